@@ -1,0 +1,1 @@
+"""Built-in energy terms; importing this package registers them."""

@@ -1,0 +1,1 @@
+"""Hydra experiments, command line and reports."""

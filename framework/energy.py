@@ -1,0 +1,224 @@
+"""The Energy protocol, the shared per-batch quantities, and weighted sums.
+
+An energy is built once for a rig (its constructor precomputes everything that
+does not depend on the deformation) and then evaluates a whole batch: P
+deformations in, P values out::
+
+    energy = ENERGIES.create("overhang", context, variant="area")
+    values = energy(batch)            # (P,)
+
+Terms never recompute what another term already computed for the same batch:
+the deformed surface, facet normals, areas and centroids and the heights above
+the build plate are lazily computed, once, on the :class:`DeformationBatch`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import cached_property
+from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
+
+import numpy as np
+
+from . import skinning
+
+if TYPE_CHECKING:  # pragma: no cover
+    from .rig import Rig
+
+
+@dataclass(frozen=True)
+class Printer:
+    """Print setup: the build direction d_p (unit) and the overhang angle.
+
+    alpha_max is the largest self-supported angle between a facet's tangent
+    plane and d_p, in degrees; tau = sin(alpha_max) (METHOD section 6).
+    """
+
+    direction: tuple[float, ...]
+    alpha_max: float = 45.0
+
+    def __post_init__(self):
+        d = np.asarray(self.direction, dtype=float)
+        norm = float(np.linalg.norm(d))
+        if d.ndim != 1 or d.size not in (2, 3) or not np.isfinite(norm) or norm < 1e-12:
+            from .errors import ConfigError
+
+            raise ConfigError(
+                f"print direction {list(self.direction)} is not a non-zero 2D or 3D vector",
+                "set printer.direction to e.g. [0, 0, 1] (3D) or [0, 1] (2D)",
+            )
+        if not 0.0 < float(self.alpha_max) < 90.0:
+            from .errors import ConfigError
+
+            raise ConfigError(
+                f"alpha_max = {self.alpha_max} is outside (0, 90) degrees",
+                "set printer.alpha_max between 0 and 90 (45 is common)",
+            )
+        object.__setattr__(self, "direction", tuple(float(v) for v in d / norm))
+
+    @classmethod
+    def default(cls, dim: int, alpha_max: float = 45.0) -> "Printer":
+        """+z in 3D, +y in 2D."""
+        return cls((0.0, 0.0, 1.0) if dim == 3 else (0.0, 1.0), alpha_max)
+
+    @property
+    def up(self) -> np.ndarray:
+        return np.asarray(self.direction)
+
+    @property
+    def tau(self) -> float:
+        return float(np.sin(np.radians(self.alpha_max)))
+
+    def for_dim(self, dim: int) -> "Printer":
+        if len(self.direction) != dim:
+            from .errors import ConfigError
+
+            raise ConfigError(
+                f"print direction {list(self.direction)} has {len(self.direction)} components but the shape is {dim}D",
+                f"give printer.direction {dim} components",
+            )
+        return self
+
+
+@dataclass(frozen=True)
+class EnergyContext:
+    """What an energy may precompute from: the rig and the printer."""
+
+    rig: "Rig"
+    printer: Printer
+
+    @property
+    def dim(self) -> int:
+        return self.rig.dim
+
+
+class DeformationBatch:
+    """P deformations of one rig, with lazily computed shared quantities.
+
+    Every cached property is computed at most once per batch, whichever term
+    asks first. Arrays are shaped (P, ...).
+    """
+
+    def __init__(self, context: EnergyContext, X: np.ndarray):
+        self.context = context
+        self.rig = context.rig
+        self.printer = context.printer
+        self.X = np.atleast_2d(np.asarray(X, dtype=float))
+
+    def __len__(self) -> int:
+        return len(self.X)
+
+    @cached_property
+    def transforms(self) -> np.ndarray:
+        """(P, (d+1) m, d) stacked transposed handle transforms."""
+        return skinning.transforms(self.X, self.rig.handles.centroids)
+
+    @cached_property
+    def surface_vertices(self) -> np.ndarray:
+        """(P, s, d) deformed positions of the volume mesh's boundary vertices."""
+        return skinning.deform(self.rig.surface_lbs, self.transforms)
+
+    @cached_property
+    def volume_vertices(self) -> np.ndarray:
+        """(P, n, d) deformed positions of all volume-mesh vertices."""
+        return skinning.deform(self.rig.lbs, self.transforms)
+
+    @cached_property
+    def _facet_frame(self) -> tuple[np.ndarray, np.ndarray]:
+        """Unnormalised facet normals (length = area) and their lengths."""
+        V = self.surface_vertices
+        F = self.rig.surface_faces
+        if self.rig.dim == 3:
+            a, b, c = V[:, F[:, 0]], V[:, F[:, 1]], V[:, F[:, 2]]
+            scaled = 0.5 * np.cross(b - a, c - a)
+        else:
+            edge = V[:, F[:, 1]] - V[:, F[:, 0]]
+            # Boundary edges run counter-clockwise: outward is the edge turned right.
+            scaled = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
+        return scaled, np.linalg.norm(scaled, axis=-1)
+
+    @cached_property
+    def facet_areas(self) -> np.ndarray:
+        """(P, f) facet areas (edge lengths in 2D)."""
+        return self._facet_frame[1]
+
+    @cached_property
+    def facet_normals(self) -> np.ndarray:
+        """(P, f, d) unit outward normals (zero for degenerate facets)."""
+        scaled, area = self._facet_frame
+        return scaled / np.where(area > 0, area, 1.0)[..., None]
+
+    @cached_property
+    def facet_centroids(self) -> np.ndarray:
+        """(P, f, d) facet centroids."""
+        return self.surface_vertices[:, self.rig.surface_faces].mean(axis=2)
+
+    @cached_property
+    def vertex_heights(self) -> np.ndarray:
+        """(P, s) height of each surface vertex above the build plate.
+
+        The plate passes through the lowest point of each deformed shape.
+        """
+        h = self.surface_vertices @ self.printer.up
+        return h - h.min(axis=1, keepdims=True)
+
+    @cached_property
+    def facet_heights(self) -> np.ndarray:
+        """(P, f) height of each facet centroid above the plate."""
+        return self.vertex_heights[:, self.rig.surface_faces].mean(axis=2)
+
+    @cached_property
+    def up_dot_normals(self) -> np.ndarray:
+        """(P, f) n_f . d_p."""
+        return self.facet_normals @ self.printer.up
+
+
+@runtime_checkable
+class Energy(Protocol):
+    """A term of the objective. Construct with ``(context, **params)``."""
+
+    name: str
+
+    def __call__(self, batch: DeformationBatch) -> np.ndarray:
+        """Values for the whole batch, shape (P,)."""
+        ...
+
+
+def check_values(name: str, values: np.ndarray, batch_size: int) -> np.ndarray:
+    """The framework's one check of what a term returned."""
+    values = np.asarray(values, dtype=float)
+    if values.shape != (batch_size,):
+        raise ValueError(f"energy {name!r} returned shape {values.shape}, expected ({batch_size},)")
+    return values
+
+
+@dataclass
+class WeightedSum:
+    """sum_i w_i E_i: itself an energy, and it reports every term."""
+
+    terms: Mapping[str, Energy]
+    weights: Mapping[str, float]
+    name: str = "total"
+    _order: tuple[str, ...] = field(init=False)
+
+    def __post_init__(self):
+        if set(self.terms) != set(self.weights):
+            raise ValueError("terms and weights must name the same energies")
+        for key, weight in self.weights.items():
+            if not np.isfinite(weight) or weight < 0:
+                from .errors import ConfigError
+
+                raise ConfigError(f"weight of energy {key!r} is {weight}", "use a finite weight >= 0")
+        self._order = tuple(self.terms)
+
+    def evaluate_terms(self, batch: DeformationBatch) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+        """Total and each term's (unweighted) values, all shaped (P,)."""
+        values = {k: check_values(k, self.terms[k](batch), len(batch)) for k in self._order}
+        total = np.zeros(len(batch))
+        for k in self._order:
+            if self.weights[k] != 0.0:
+                total += self.weights[k] * values[k]
+        return total, values
+
+    def __call__(self, batch: DeformationBatch) -> np.ndarray:
+        return self.evaluate_terms(batch)[0]

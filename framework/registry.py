@@ -1,0 +1,106 @@
+"""Small, strict name -> factory registries with entry-point plugins.
+
+``ENERGIES`` and ``OPTIMIZERS`` are the two registries. Built-ins register with
+the decorator; third-party distributions register through the entry-point
+groups ``supportless.energies`` and ``supportless.optimizers``, whose objects
+are loaded the first time a name is looked up or listed.
+"""
+
+from __future__ import annotations
+
+from importlib import metadata
+from typing import Any, Callable, Generic, Iterator, TypeVar
+
+from .errors import ConfigError
+
+F = TypeVar("F", bound=Callable[..., Any])
+
+
+class Registry(Generic[F]):
+    """Maps a name to a factory; duplicates and unknown names are errors."""
+
+    def __init__(self, kind: str, entry_point_group: str, builtin_modules: tuple[str, ...] = ()):
+        self.kind = kind
+        self.entry_point_group = entry_point_group
+        self._builtin_modules = builtin_modules
+        self._factories: dict[str, F] = {}
+        self._metadata: dict[str, dict[str, Any]] = {}
+        self._loaded = False
+
+    def register(self, name: str, **info: Any) -> Callable[[F], F]:
+        """Decorator: ``@ENERGIES.register("overhang")``."""
+
+        def decorate(factory: F) -> F:
+            self.add(name, factory, **info)
+            return factory
+
+        return decorate
+
+    def add(self, name: str, factory: F, **info: Any) -> None:
+        if not isinstance(name, str) or not name:
+            raise ValueError(f"{self.kind} name must be a non-empty string, got {name!r}")
+        existing = self._factories.get(name)
+        if existing is not None and existing is not factory:
+            raise ValueError(
+                f"{self.kind} {name!r} is already registered by "
+                f"{existing.__module__}.{getattr(existing, '__qualname__', existing)}; choose another name"
+            )
+        self._factories[name] = factory
+        self._metadata[name] = dict(info)
+
+    def _load(self) -> None:
+        if self._loaded:
+            return
+        self._loaded = True
+        import importlib
+
+        for module in self._builtin_modules:
+            importlib.import_module(module)
+        for entry_point in metadata.entry_points(group=self.entry_point_group):
+            obj = entry_point.load()
+            # An entry point may name a factory (registered under the entry
+            # point's name) or a module that registers itself on import.
+            if callable(obj) and entry_point.name not in self._factories:
+                self.add(entry_point.name, obj)
+
+    def reload(self) -> None:
+        """Scan entry points again (after installing a plugin at run time)."""
+        self._loaded = False
+        self._load()
+
+    def get(self, name: str) -> F:
+        self._load()
+        try:
+            return self._factories[name]
+        except KeyError:
+            known = ", ".join(sorted(self._factories)) or "none"
+            raise ConfigError(
+                f"unknown {self.kind} {name!r}; known {self.kind}s: {known}",
+                f"use one of the known names or install the plugin that provides {name!r}",
+            ) from None
+
+    def info(self, name: str) -> dict[str, Any]:
+        self.get(name)
+        return dict(self._metadata[name])
+
+    def create(self, name: str, *args: Any, **kwargs: Any) -> Any:
+        return self.get(name)(*args, **kwargs)
+
+    def names(self) -> list[str]:
+        self._load()
+        return sorted(self._factories)
+
+    def __contains__(self, name: object) -> bool:
+        self._load()
+        return name in self._factories
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self.names())
+
+
+ENERGIES: Registry = Registry(
+    "energy", "supportless.energies", builtin_modules=("energies",)
+)
+OPTIMIZERS: Registry = Registry(
+    "optimizer", "supportless.optimizers", builtin_modules=("optimizers",)
+)

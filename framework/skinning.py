@@ -1,0 +1,154 @@
+"""Linear blend skinning: V' = M T for a whole batch of parameter vectors.
+
+Parameter layout (x has m (d + r) entries, x = 0 is the rest pose): handle j
+owns ``x[j*(d+r) : (j+1)*(d+r)]``, first its translation t_j (d numbers, in the
+mesh's length unit), then its rotation (r = 3 Euler angles in 3D, r = 1 angle
+in 2D, radians).
+
+Euler convention (3D): extrinsic rotations about the fixed world axes x, then
+y, then z, i.e. ``R = Rz(gamma) @ Ry(beta) @ Rx(alpha)`` for angles
+``(alpha, beta, gamma)``; the same as scipy's ``Rotation.from_euler("xyz", ...)``.
+
+Each handle rotates about its own centroid c_j (METHOD section 3):
+``A_j(v) = R_j (v - c_j) + c_j + t_j``, so ``T_j = [R_j | c_j + t_j - R_j c_j]``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def rotation_dofs(dim: int) -> int:
+    """Number of rotation parameters per handle: 3 in 3D, 1 in 2D."""
+    if dim not in (2, 3):
+        raise ValueError(f"dimension must be 2 or 3, got {dim}")
+    return 3 if dim == 3 else 1
+
+
+def dofs_per_handle(dim: int) -> int:
+    return dim + rotation_dofs(dim)
+
+
+def lbs_matrix(vertices: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """The LBS matrix M, ``M[i, j*(d+1)+k] = w_ij [v_i; 1]_k``.
+
+    Parameters
+    ----------
+    vertices : (n, d) array
+    weights : (n, m) array
+
+    Returns
+    -------
+    M : (n, (d+1) m) array
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    weights = np.asarray(weights, dtype=float)
+    homogeneous = np.hstack([vertices, np.ones((len(vertices), 1))])
+    n, m = weights.shape
+    return (weights[:, :, None] * homogeneous[:, None, :]).reshape(n, m * homogeneous.shape[1])
+
+
+def rotation_matrices(angles: np.ndarray, dim: int) -> np.ndarray:
+    """Rotation matrices for a batch of angle vectors.
+
+    Parameters
+    ----------
+    angles : (..., r) array, r = 3 (3D, extrinsic xyz) or 1 (2D)
+
+    Returns
+    -------
+    R : (..., d, d) array
+    """
+    angles = np.asarray(angles, dtype=float)
+    if dim == 2:
+        c, s = np.cos(angles[..., 0]), np.sin(angles[..., 0])
+        R = np.empty(angles.shape[:-1] + (2, 2))
+        R[..., 0, 0], R[..., 0, 1] = c, -s
+        R[..., 1, 0], R[..., 1, 1] = s, c
+        return R
+    ca, sa = np.cos(angles[..., 0]), np.sin(angles[..., 0])
+    cb, sb = np.cos(angles[..., 1]), np.sin(angles[..., 1])
+    cg, sg = np.cos(angles[..., 2]), np.sin(angles[..., 2])
+    R = np.empty(angles.shape[:-1] + (3, 3))
+    # Rz(g) @ Ry(b) @ Rx(a), written out.
+    R[..., 0, 0] = cg * cb
+    R[..., 0, 1] = cg * sb * sa - sg * ca
+    R[..., 0, 2] = cg * sb * ca + sg * sa
+    R[..., 1, 0] = sg * cb
+    R[..., 1, 1] = sg * sb * sa + cg * ca
+    R[..., 1, 2] = sg * sb * ca - cg * sa
+    R[..., 2, 0] = -sb
+    R[..., 2, 1] = cb * sa
+    R[..., 2, 2] = cb * ca
+    return R
+
+
+def transforms(X: np.ndarray, centroids: np.ndarray) -> np.ndarray:
+    """Stacked transposed handle transforms for a batch of parameter vectors.
+
+    Parameters
+    ----------
+    X : (P, m (d + r)) or (m (d + r),) array of parameters
+    centroids : (m, d) array, the handles' centres of rotation
+
+    Returns
+    -------
+    T : (P, (d+1) m, d) array with ``T[p, j*(d+1):(j+1)*(d+1)] = T_j^T``
+    """
+    centroids = np.asarray(centroids, dtype=float)
+    m, dim = centroids.shape
+    per = dofs_per_handle(dim)
+    X = np.atleast_2d(np.asarray(X, dtype=float))
+    if X.shape[1] != m * per:
+        raise ValueError(f"expected {m * per} parameters for {m} handles in {dim}D, got {X.shape[1]}")
+    P = X.shape[0]
+    params = X.reshape(P, m, per)
+    translation = params[:, :, :dim]
+    R = rotation_matrices(params[:, :, dim:], dim)  # (P, m, d, d)
+    offset = centroids[None] + translation - np.einsum("pjab,jb->pja", R, centroids)
+    T = np.empty((P, m, dim + 1, dim))
+    T[:, :, :dim, :] = np.swapaxes(R, -1, -2)
+    T[:, :, dim, :] = offset
+    return T.reshape(P, m * (dim + 1), dim)
+
+
+def deform(M: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """V' = M T for every transform stack of the batch.
+
+    Parameters
+    ----------
+    M : (n, (d+1) m) array
+    T : (P, (d+1) m, d) array
+
+    Returns
+    -------
+    V' : (P, n, d) array
+    """
+    P, cols, dim = T.shape
+    # One GEMM for the whole batch: (n, cols) @ (cols, P*d).
+    flat = M @ np.moveaxis(T, 0, 1).reshape(cols, P * dim)
+    return np.moveaxis(flat.reshape(len(M), P, dim), 1, 0)
+
+
+def parameter_bounds(
+    num_handles: int,
+    dim: int,
+    *,
+    max_angle: float,
+    max_translation: float,
+    diagonal: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Box bounds for x: angles within +-max_angle (radians), translations
+    within +-max_translation * diagonal.
+
+    Returns
+    -------
+    lower, upper : (m (d + r),) arrays
+    """
+    if max_angle < 0 or max_translation < 0:
+        raise ValueError("bounds must be non-negative")
+    per_handle = np.concatenate(
+        [np.full(dim, max_translation * diagonal), np.full(rotation_dofs(dim), max_angle)]
+    )
+    upper = np.tile(per_handle, num_handles)
+    return -upper, upper

@@ -1,0 +1,1 @@
+"""Built-in optimizers; importing this package registers them."""
