@@ -40,3 +40,166 @@ class Handles:
     def centroids(self) -> np.ndarray:
         """(m, d) centres of rotation: the point, or the bone's midpoint."""
         return 0.5 * (self.starts + self.ends)
+
+
+# ---------------------------------------------------------------- reading
+
+def read_handles(path, dim: int) -> Handles:
+    """Handles from a JSON file or a libigl ``.tgf`` file.
+
+    JSON: ``{"handles": [{"point": [x, y, z]}, {"bone": [[x, y, z], [x, y, z]]}]}``
+    or simply a list of points ``[[x, y, z], ...]``.
+    TGF: vertex lines ``index x y z``, ``#``, then bone lines ``i j``; vertices
+    that no bone uses are point handles.
+    """
+    from pathlib import Path
+
+    from .errors import HandleError
+
+    path = Path(path)
+    if not path.is_file():
+        raise HandleError(f"handles file {path} does not exist", "give an existing .json or .tgf handles file")
+    suffix = path.suffix.lower()
+    try:
+        text = path.read_text()
+    except (OSError, UnicodeDecodeError) as err:
+        raise HandleError(f"handles file {path} cannot be read as text ({err.__class__.__name__})", "give a .json or .tgf text file") from None
+    if suffix == ".json":
+        starts, ends = _parse_json(text, path)
+    elif suffix == ".tgf":
+        starts, ends = _parse_tgf(text, path)
+    else:
+        raise HandleError(f"handles file {path} has unsupported extension {suffix!r}", "use .json or .tgf")
+    return _checked(starts, ends, dim, str(path))
+
+
+def _parse_json(text: str, path) -> tuple[list, list]:
+    import json
+
+    from .errors import HandleError
+
+    fix = 'write {"handles": [{"point": [x, y, z]}, {"bone": [[x, y, z], [x, y, z]]}]}'
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise HandleError(f"handles file {path} is not valid JSON (line {err.lineno}: {err.msg})", fix) from None
+    items = data.get("handles") if isinstance(data, dict) else data
+    if not isinstance(items, list):
+        raise HandleError(f"handles file {path} has no list of handles", fix)
+    starts, ends = [], []
+    for i, item in enumerate(items):
+        if isinstance(item, dict) and "point" in item:
+            a = b = item["point"]
+        elif isinstance(item, dict) and "bone" in item and isinstance(item["bone"], list) and len(item["bone"]) == 2:
+            a, b = item["bone"]
+        elif isinstance(item, list) and item and not isinstance(item[0], list):
+            a = b = item
+        else:
+            raise HandleError(f"handle {i} in {path} is neither a point nor a bone", fix)
+        starts.append(a)
+        ends.append(b)
+    return starts, ends
+
+
+def _parse_tgf(text: str, path) -> tuple[list, list]:
+    from .errors import HandleError
+
+    fix = "write one 'index x y z' line per vertex, a '#' line, then one 'i j' line per bone"
+    sections: list[list[list[str]]] = [[]]
+    for line in text.splitlines():
+        line = line.strip()
+        if not line:
+            continue
+        if line.startswith("#"):
+            sections.append([])
+        else:
+            sections[-1].append(line.split())
+    vertex_rows = sections[0]
+    bone_rows = sections[1] if len(sections) > 1 else []
+    try:
+        points = {int(r[0]): [float(v) for v in r[1:4]] for r in vertex_rows}
+        bones = [(int(r[0]), int(r[1])) for r in bone_rows]
+    except (ValueError, IndexError):
+        raise HandleError(f"handles file {path} is not a valid .tgf file", fix) from None
+    if any(len(p) < 2 for p in points.values()):
+        raise HandleError(f"handles file {path} has a vertex line with fewer than 2 coordinates", fix)
+    missing = [i for bone in bones for i in bone if i not in points]
+    if missing:
+        raise HandleError(f"handles file {path} has a bone that uses undefined vertex {missing[0]}", fix)
+    used = {i for bone in bones for i in bone}
+    starts = [points[a] for a, _ in bones] + [p for i, p in sorted(points.items()) if i not in used]
+    ends = [points[b] for _, b in bones] + [p for i, p in sorted(points.items()) if i not in used]
+    return starts, ends
+
+
+def _checked(starts, ends, dim: int, origin: str) -> Handles:
+    from .errors import HandleError
+
+    try:
+        a = np.asarray(starts, dtype=float)
+        b = np.asarray(ends, dtype=float)
+    except (TypeError, ValueError):
+        raise HandleError(f"handles in {origin} are not lists of numbers", "give each handle's coordinates as numbers") from None
+    if a.size == 0:
+        raise HandleError(f"{origin} defines no handles", "give at least one handle, or use automatic handles")
+    if a.ndim != 2 or a.shape != b.shape:
+        raise HandleError(f"handles in {origin} have inconsistent coordinate counts", f"give {dim} coordinates per point")
+    if a.shape[1] == 3 and dim == 2:
+        if np.abs(np.concatenate([a[:, 2], b[:, 2]])).max() > 0:
+            raise HandleError(f"handles in {origin} have non-zero z for a 2D shape", "give 2D handles as [x, y] or with z = 0")
+        a, b = a[:, :2], b[:, :2]
+    if a.shape[1] != dim:
+        raise HandleError(f"handles in {origin} have {a.shape[1]} coordinates but the shape is {dim}D", f"give {dim} coordinates per handle")
+    if not (np.isfinite(a).all() and np.isfinite(b).all()):
+        raise HandleError(f"handles in {origin} have NaN or infinite coordinates", "give finite coordinates")
+    return Handles(a, b)
+
+
+def write_handles(path, handles: Handles) -> None:
+    """Write handles as JSON (the format :func:`read_handles` reads), atomically."""
+    import json
+
+    from .atomic import atomic_write_text
+
+    items = [
+        {"bone": [s.tolist(), e.tolist()]} if bone else {"point": s.tolist()}
+        for s, e, bone in zip(handles.starts, handles.ends, handles.is_bone)
+    ]
+    atomic_write_text(path, json.dumps({"handles": items}, indent=2))
+
+
+# ---------------------------------------------------------------- placement
+
+def farthest_point_handles(vertices: np.ndarray, count: int, *, prefer: np.ndarray | None = None) -> Handles:
+    """``count`` point handles by farthest-point sampling of mesh vertices.
+
+    Sampling starts from the vertex nearest the centroid, so it is
+    deterministic. ``prefer`` (bool mask, e.g. interior vertices) restricts
+    the candidates when it leaves enough of them.
+    """
+    from .errors import HandleError
+
+    vertices = np.asarray(vertices, dtype=float)
+    if count < 1:
+        raise HandleError(f"handle count {count} is below 1", "ask for at least one handle")
+    candidates = np.arange(len(vertices))
+    if prefer is not None and int(np.count_nonzero(prefer)) >= count:
+        candidates = candidates[prefer]
+    if count > len(candidates):
+        raise HandleError(
+            f"{count} handles requested but the volume mesh has only {len(candidates)} vertices",
+            "ask for fewer handles or use a finer volume mesh (smaller volume.edge_length)",
+        )
+    points = vertices[candidates]
+    chosen = [int(np.argmin(np.linalg.norm(points - points.mean(0), axis=1)))]
+    distance = np.linalg.norm(points - points[chosen[0]], axis=1)
+    for _ in range(count - 1):
+        nxt = int(np.argmax(distance))
+        chosen.append(nxt)
+        distance = np.minimum(distance, np.linalg.norm(points - points[nxt], axis=1))
+    if count > 1:
+        # The seed near the centroid is a poor handle for a long shape; drop it
+        # for one more far point so handles spread to the extremities.
+        nxt = int(np.argmax(distance))
+        chosen = chosen[1:] + [nxt]
+    return Handles.from_points(points[chosen])

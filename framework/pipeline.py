@@ -1,0 +1,191 @@
+"""mesh -> solid -> handles -> weights -> rig -> problem, with the disk cache.
+
+This is the one place that strings the geometry stages together; the Hydra
+app, the benchmarks and the tests all build problems through it.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass, field
+from typing import Any, Mapping
+
+import numpy as np
+
+from . import skinning
+from .cache import Cache, digest
+from .energy import EnergyContext, Printer, WeightedSum
+from .errors import ConfigError, HandleError
+from .handles import Handles, farthest_point_handles, read_handles
+from .problem import OutputSurface, Problem
+from .registry import ENERGIES
+from .rig import Rig
+from .solid import Solid
+from .volume import VolumeOptions, interpolate_weights, solid_from_elements, tetrahedralize
+from .weights import bbw_weights
+
+log = logging.getLogger(__name__)
+
+BUILTIN_PREFIX = "builtin:"
+
+
+@dataclass(frozen=True)
+class HandleSpec:
+    """Where handles come from.
+
+    source : "auto" (farthest-point sampling inside the solid), "default"
+        (the built-in shape's own set; "auto" for files), or a .json/.tgf path.
+    count : number of automatic handles.
+    """
+
+    source: str = "default"
+    count: int = 10
+
+
+@dataclass(frozen=True)
+class TermSpec:
+    """One energy term: its registered name, weight and parameters."""
+
+    name: str
+    weight: float = 1.0
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+
+DEFAULT_TERMS = (
+    TermSpec("arap", 1.0),
+    TermSpec("overhang", 1.0),
+    TermSpec("intersection", 10.0),
+)
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """Everything upstream of the energies, for one mesh and handle set."""
+
+    name: str
+    rig: Rig
+    output: OutputSurface
+    notices: tuple[str, ...]
+
+
+def load_input(spec: str):
+    """(InputMesh, default Handles or None) for a path or ``builtin:NAME``."""
+    from .mesh import load_mesh
+
+    if str(spec).startswith(BUILTIN_PREFIX):
+        from .shapes import builtin_shape, parse_builtin
+
+        name, dim = parse_builtin(str(spec)[len(BUILTIN_PREFIX):])
+        shape = builtin_shape(name, dim=dim)
+        return shape.mesh, Handles(np.asarray(shape.handle_starts, float), np.asarray(shape.handle_ends, float))
+    return load_mesh(spec), None
+
+
+def build_solid(mesh, volume: VolumeOptions, cache: Cache) -> tuple[Solid, str]:
+    """The volume mesh for an input mesh, from the cache when possible."""
+    import pytetwild
+
+    if mesh.dim == 2:
+        return solid_from_elements(mesh.vertices, mesh.faces), digest("2d", mesh.vertices, mesh.faces)
+    if mesh.tets is not None:
+        return solid_from_elements(mesh.vertices, mesh.tets), digest("tets", mesh.vertices, mesh.tets)
+    key = digest(
+        "tetwild",
+        mesh.vertices,
+        mesh.faces,
+        asdict(volume),
+        getattr(pytetwild, "__version__", "0.2"),
+    )
+
+    def compute():
+        log.info("tetrahedralizing %d facets (fTetWild; cached afterwards)", len(mesh.faces))
+        solid = tetrahedralize(mesh.vertices, mesh.faces, volume)
+        log.info("volume mesh: %d vertices, %d tetrahedra", len(solid.vertices), len(solid.elements))
+        return {"vertices": solid.vertices, "elements": solid.elements}
+
+    arrays = cache.get_or_compute("solid", key, compute)
+    return solid_from_elements(arrays["vertices"], arrays["elements"]), key
+
+
+def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> Handles:
+    """Handles as the spec says, validated against the solid's dimension."""
+    if spec.source == "default" and defaults is not None:
+        return defaults
+    if spec.source in ("auto", "default"):
+        if spec.count < 1:
+            raise HandleError(f"handles.count = {spec.count} is below 1", "ask for at least one handle")
+        interior = np.ones(len(solid.vertices), dtype=bool)
+        interior[np.unique(solid.boundary)] = False
+        return farthest_point_handles(solid.vertices, spec.count, prefer=interior)
+    return read_handles(spec.source, solid.dim)
+
+
+def prepare(
+    mesh_spec: str,
+    *,
+    handles: HandleSpec = HandleSpec(),
+    volume: VolumeOptions = VolumeOptions(),
+    cache: Cache | None = None,
+) -> Prepared:
+    """Load, mesh, place handles and solve weights (cached)."""
+    cache = cache if cache is not None else Cache()
+    mesh, defaults = load_input(mesh_spec)
+    solid, solid_key = build_solid(mesh, volume, cache)
+    chosen = choose_handles(handles, solid, defaults)
+    if chosen.dim != solid.dim:
+        raise HandleError(f"handles are {chosen.dim}D but the shape is {solid.dim}D", f"give {solid.dim}D handles")
+    output_vertices = mesh.vertices if mesh.tets is None else solid.vertices
+    output_faces = mesh.faces if mesh.tets is None else solid.boundary
+    key = digest("bbw", solid_key, chosen.starts, chosen.ends, output_vertices)
+
+    def compute():
+        log.info("solving bounded biharmonic weights for %d handles", len(chosen))
+        W = bbw_weights(solid, chosen)
+        return {"weights": W, "output_weights": interpolate_weights(solid, W, output_vertices)}
+
+    arrays = cache.get_or_compute("weights", key, compute)
+    rig = Rig(solid, chosen, arrays["weights"])
+    output = OutputSurface(
+        np.asarray(output_vertices, dtype=float),
+        np.asarray(output_faces, dtype=np.int64),
+        skinning.lbs_matrix(output_vertices, arrays["output_weights"]),
+    )
+    return Prepared(getattr(mesh, "name", str(mesh_spec)), rig, output, tuple(getattr(mesh, "repairs", ())))
+
+
+def make_energy(context: EnergyContext, terms: tuple[TermSpec, ...] | list[TermSpec]) -> WeightedSum:
+    """The weighted sum of the named, registered terms."""
+    if not terms:
+        raise ConfigError("no energy terms are configured", "enable at least one of: " + ", ".join(ENERGIES.names()))
+    built, weights = {}, {}
+    for term in terms:
+        factory = ENERGIES.get(term.name)
+        try:
+            built[term.name] = factory(context, **dict(term.params))
+        except TypeError as err:
+            raise ConfigError(f"energy {term.name!r} rejected its parameters ({err})", "check the parameter names in the energy config") from None
+        weights[term.name] = float(term.weight)
+    return WeightedSum(built, weights)
+
+
+def build_problem(
+    prepared: Prepared,
+    *,
+    printer: Printer | None = None,
+    terms: tuple[TermSpec, ...] | list[TermSpec] = DEFAULT_TERMS,
+    max_angle_deg: float = 30.0,
+    max_translation: float = 0.1,
+) -> Problem:
+    """A Problem over the prepared rig with box bounds for x."""
+    rig = prepared.rig
+    printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
+    context = EnergyContext(rig, printer)
+    energy = make_energy(context, terms)
+    lower, upper = skinning.parameter_bounds(
+        len(rig.handles),
+        rig.dim,
+        max_angle=np.radians(max_angle_deg),
+        max_translation=max_translation,
+        diagonal=rig.solid.diagonal,
+    )
+    return Problem(context, energy, lower, upper, prepared.output)

@@ -1,0 +1,191 @@
+"""From an input mesh to the volume mesh (a coarse proxy) and back.
+
+3D surfaces are tetrahedralized with fTetWild (pytetwild). Dense scans are first
+decimated to a proxy surface, because fTetWild's time grows with the input
+size (minutes on a 70k-facet scan) while the skinning weights only need a few
+thousand tetrahedra. The deformation is then applied to the full-resolution
+input surface, whose weights are interpolated from the tet mesh.
+
+2D inputs are planar triangle meshes and are their own volume mesh.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from .errors import MeshError
+from .solid import Solid, boundary_facets, simplex_volumes
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class VolumeOptions:
+    """How the volume mesh is built (3D surfaces only).
+
+    Attributes
+    ----------
+    edge_length : float
+        Target tet edge length relative to the bounding-box diagonal.
+    max_input_facets : int
+        Surfaces with more facets are decimated to this many before fTetWild.
+    epsilon : float
+        fTetWild's envelope size relative to the diagonal.
+    coarsen : bool
+        Let fTetWild coarsen the output while keeping quality.
+    optimize_iterations : int
+        fTetWild's mesh-improvement iterations (quality against time).
+    """
+
+    edge_length: float = 0.06
+    max_input_facets: int = 4000
+    epsilon: float = 1e-3
+    coarsen: bool = True
+    optimize_iterations: int = 20
+
+    def __post_init__(self):
+        if not 0.0 < self.edge_length <= 1.0:
+            from .errors import ConfigError
+
+            raise ConfigError(
+                f"volume edge_length = {self.edge_length} is not in (0, 1]",
+                "give the tet edge length as a fraction of the bounding-box diagonal, e.g. 0.05",
+            )
+        if self.max_input_facets < 100:
+            from .errors import ConfigError
+
+            raise ConfigError(f"volume max_input_facets = {self.max_input_facets} is too small", "use at least 100")
+
+
+def decimate(vertices: np.ndarray, faces: np.ndarray, target_facets: int) -> tuple[np.ndarray, np.ndarray]:
+    """Quadric decimation (fast-simplification) to about ``target_facets`` facets."""
+    import fast_simplification
+
+    V, F = fast_simplification.simplify(
+        np.ascontiguousarray(vertices, dtype=np.float64),
+        np.ascontiguousarray(faces, dtype=np.int32),
+        target_count=int(target_facets),
+    )
+    return np.asarray(V, dtype=float), np.asarray(F, dtype=np.int64)
+
+
+def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptions = VolumeOptions()) -> Solid:
+    """Tet mesh of a (possibly open or self-intersecting) triangle surface."""
+    import pytetwild
+
+    V, F = np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64)
+    if len(F) > options.max_input_facets:
+        log.info("decimating %d facets to %d before tetrahedralization", len(F), options.max_input_facets)
+        V, F = decimate(V, F, options.max_input_facets)
+    try:
+        TV, TT = pytetwild.tetrahedralize(
+            V,
+            F.astype(np.int32),
+            edge_length_fac=options.edge_length,
+            epsilon=options.epsilon,
+            coarsen=options.coarsen,
+            num_opt_iter=options.optimize_iterations,
+            quiet=True,
+        )
+    except Exception as err:  # fTetWild reports failures as generic runtime errors
+        raise MeshError(
+            f"fTetWild could not tetrahedralize the surface ({err})",
+            "repair the surface (close holes, remove stray parts) or try a larger volume.epsilon",
+        ) from None
+    return solid_from_elements(np.asarray(TV, dtype=float), np.asarray(TT, dtype=np.int64))
+
+
+def solid_from_elements(vertices: np.ndarray, elements: np.ndarray) -> Solid:
+    """A Solid from simplices: drops unused vertices and degenerate elements,
+    orients every element positively and finds the outward boundary."""
+    vertices = np.asarray(vertices, dtype=float)
+    elements = np.asarray(elements, dtype=np.int64)
+    if len(elements) == 0:
+        raise MeshError(
+            "the volume mesh has no elements (the surface encloses no volume)",
+            "check that the input is a closed solid, not a sheet or a line",
+        )
+    volumes = simplex_volumes(vertices, elements)
+    scale = np.abs(volumes).max()
+    keep = np.abs(volumes) > 1e-12 * scale
+    elements, volumes = elements[keep], volumes[keep]
+    flip = volumes < 0
+    if flip.any():
+        elements = elements.copy()
+        elements[flip, 0], elements[flip, 1] = elements[flip, 1].copy(), elements[flip, 0].copy()
+    used, compact = np.unique(elements, return_inverse=True)
+    elements = compact.reshape(elements.shape)
+    vertices = vertices[used]
+    return Solid(vertices, elements, boundary_facets(elements))
+
+
+def interpolate_weights(
+    solid: Solid, weights: np.ndarray, points: np.ndarray
+) -> np.ndarray:
+    """Weights at arbitrary points from the volume mesh's vertex weights.
+
+    Barycentric interpolation in the containing element; a point outside the
+    volume mesh (the proxy is coarser than the input surface) takes the
+    element whose boundary facet is nearest, with its barycentric coordinates
+    clamped to the element and renormalised.
+
+    Parameters
+    ----------
+    solid : Solid with n vertices
+    weights : (n, m) array
+    points : (q, d) array
+
+    Returns
+    -------
+    (q, m) array, rows summing to 1 when the rows of ``weights`` do.
+    """
+    import igl
+
+    V, T = solid.vertices, solid.elements
+    points = np.ascontiguousarray(points, dtype=float)
+    tree = igl.AABB()
+    tree.init(V, T)
+    element = np.asarray(igl.in_element(V, T, points, tree), dtype=np.int64)
+    outside = element < 0
+    if outside.any():
+        element[outside] = _least_outside_element(solid, points[outside])
+    bary = barycentric(V[T[element]], points)
+    if outside.any():
+        clamped = np.clip(bary[outside], 0.0, None)
+        bary[outside] = clamped / clamped.sum(axis=1, keepdims=True)
+    return np.einsum("qc,qcm->qm", bary, weights[T[element]])
+
+
+def barycentric(corners: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """Barycentric coordinates of points in simplices.
+
+    Parameters
+    ----------
+    corners : (q, d+1, d) array
+    points : (q, d) array
+
+    Returns
+    -------
+    (q, d+1) array
+    """
+    edges = np.swapaxes(corners[:, 1:] - corners[:, :1], 1, 2)  # (q, d, d)
+    rest = np.linalg.solve(edges, (points - corners[:, 0])[..., None])[..., 0]
+    return np.concatenate([1.0 - rest.sum(axis=1, keepdims=True), rest], axis=1)
+
+
+def _least_outside_element(solid: Solid, points: np.ndarray, candidates: int = 16) -> np.ndarray:
+    """For points outside the mesh: among the elements with the nearest
+    centroids, the one whose smallest barycentric coordinate is largest."""
+    from scipy.spatial import cKDTree
+
+    T, V = solid.elements, solid.vertices
+    k = min(candidates, len(T))
+    _, near = cKDTree(V[T].mean(axis=1)).query(points, k=k)
+    near = np.asarray(near).reshape(len(points), k)
+    corners = V[T[near.ravel()]]
+    bary = barycentric(corners, np.repeat(points, k, axis=0)).reshape(len(points), k, -1)
+    best = bary.min(axis=2).argmax(axis=1)
+    return near[np.arange(len(points)), best]

@@ -1,0 +1,105 @@
+"""Bounded biharmonic weights (igl.bbw) for point and bone handles."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .errors import HandleError
+from .handles import Handles
+from .solid import Solid
+
+
+def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
+    """The volume-mesh vertices each handle constrains.
+
+    A point handle takes its nearest vertex; a bone takes the nearest vertex
+    of each of a dense row of samples along its segment. Handles must lie
+    inside the solid and must not share vertices.
+    """
+    from scipy.spatial import cKDTree
+
+    check_inside(solid, handles)
+    tree = cKDTree(solid.vertices)
+    spacing = _mean_edge_length(solid)
+    constrained: list[np.ndarray] = []
+    for start, end in zip(handles.starts, handles.ends):
+        samples = max(2, int(np.ceil(np.linalg.norm(end - start) / (0.5 * spacing))) + 1)
+        points = start + np.linspace(0.0, 1.0, samples)[:, None] * (end - start)
+        constrained.append(np.unique(tree.query(points)[1]))
+    owner: dict[int, int] = {}
+    for j, ids in enumerate(constrained):
+        for v in ids.tolist():
+            if v in owner:
+                raise HandleError(
+                    f"handles {owner[v]} and {j} are closer than the volume mesh resolution ({spacing:.3g})",
+                    "remove one of them, move them apart, or use a finer volume mesh (smaller volume.edge_length)",
+                )
+            owner[v] = j
+    return constrained
+
+
+def check_inside(solid: Solid, handles: Handles, tolerance: float = 1e-3) -> None:
+    """Raise HandleError for a handle (or bone end) outside the solid."""
+    import igl
+
+    points = np.ascontiguousarray(np.vstack([handles.starts, handles.ends]), dtype=float)
+    tree = igl.AABB()
+    tree.init(solid.vertices, solid.elements)
+    inside = np.asarray(igl.in_element(solid.vertices, solid.elements, points, tree)) >= 0
+    if inside.all():
+        return
+    # Allow points on the boundary (within a small fraction of the diagonal).
+    from scipy.spatial import cKDTree
+
+    gap = cKDTree(solid.vertices).query(points[~inside])[0]
+    bad = np.flatnonzero(~inside)[gap > tolerance * solid.diagonal]
+    if len(bad) == 0:
+        return
+    m = len(handles)
+    j = int(bad[0] % m)
+    raise HandleError(
+        f"handle {j} at {np.round(points[bad[0]], 4).tolist()} lies outside the solid",
+        "move it inside the shape or use automatic handles (handles=auto)",
+    )
+
+
+def bbw_weights(solid: Solid, handles: Handles, *, max_iterations: int = 20) -> np.ndarray:
+    """Bounded biharmonic weights, clipped to [0, 1] and rows normalised.
+
+    Returns
+    -------
+    W : (n, m) array, ``W[v, j] = 1`` on the vertices handle j constrains.
+    """
+    import igl
+
+    constrained = handle_vertices(solid, handles)
+    m = len(handles)
+    b = np.concatenate(constrained).astype(np.int64)
+    bc = np.zeros((len(b), m))
+    bc[np.arange(len(b)), np.repeat(np.arange(m), [len(c) for c in constrained])] = 1.0
+    if m == 1:
+        return np.ones((len(solid.vertices), 1))
+    W = igl.bbw(
+        np.ascontiguousarray(solid.vertices, dtype=float),
+        np.ascontiguousarray(solid.elements, dtype=np.int64),
+        b,
+        bc,
+        partition_unity=False,
+        max_iter=max_iterations,
+    )
+    W = np.clip(np.asarray(W, dtype=float), 0.0, 1.0)
+    sums = W.sum(axis=1, keepdims=True)
+    if (sums <= 0).any():
+        raise HandleError(
+            "some parts of the solid get no weight from any handle (disconnected parts?)",
+            "put at least one handle in every connected part of the shape",
+        )
+    W /= sums
+    W[b] = bc  # exact 1 / 0 on the constrained vertices
+    return W
+
+
+def _mean_edge_length(solid: Solid) -> float:
+    E = solid.elements
+    corners = solid.vertices[E]
+    return float(np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1).mean())
