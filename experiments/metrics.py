@@ -1,0 +1,579 @@
+"""Outcome metrics: what a user of a result gets, measured, never optimised.
+
+METHOD section 9. Everything here works on plain arrays (a rest and a deformed
+surface sharing one connectivity) and is independent of the energies that the
+optimiser minimises, so that a flaw in an energy cannot hide in its own
+measurement:
+
+* :func:`support_volume` -- support by column ray casting, with its own exact
+  rasteriser (no ray library, no BVH): every grid column is intersected with
+  every facet whose projection covers it, with a consistent tie-break so that
+  a column through a shared edge or vertex hits a watertight surface exactly
+  once per layer;
+* :func:`risky_facets` -- risky facets (n.d_p < -sin(alpha_max)), not counting
+  facets that lie on the build plate;
+* :func:`hausdorff_after_alignment` -- Hausdorff distance to the rest surface
+  after the best rigid (Kabsch) alignment, point-to-surface both ways;
+* :func:`enclosed_volume`, :func:`inverted_elements`;
+* :func:`outcome_metrics` -- all of them in one JSON-able dict.
+
+2D shapes (vertices (n, 2), boundary edges (f, 2), counter-clockwise so that
+the outward normal is the edge turned right) get the 2D analogue of each
+metric: a row of rays instead of a grid, areas instead of volumes, lengths
+instead of areas.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from framework.solid import simplex_volumes
+
+__all__ = [
+    "support_volume",
+    "risky_facets",
+    "facet_normals_and_areas",
+    "kabsch",
+    "hausdorff_after_alignment",
+    "point_surface_distances",
+    "enclosed_volume",
+    "inverted_elements",
+    "outcome_metrics",
+    "cell_union_surface",
+]
+
+
+# --------------------------------------------------------------------------- basics
+def _unit(direction: np.ndarray) -> np.ndarray:
+    direction = np.asarray(direction, dtype=float)
+    norm = np.linalg.norm(direction)
+    if direction.ndim != 1 or not np.isfinite(norm) or norm < 1e-12:
+        from framework.errors import ConfigError
+
+        raise ConfigError(f"print direction {direction.tolist()} is not a non-zero vector", "give e.g. [0, 0, 1]")
+    return direction / norm
+
+
+def _check_surface(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
+    if vertices.ndim != 2 or vertices.shape[1] not in (2, 3):
+        raise ValueError(f"vertices must be (n, 2) or (n, 3), got {vertices.shape}")
+    if faces.ndim != 2 or faces.shape[1] != vertices.shape[1]:
+        raise ValueError(
+            f"faces must be (f, {vertices.shape[1]}) for {vertices.shape[1]}D vertices, got {faces.shape}"
+        )
+    return vertices, faces
+
+
+def facet_normals_and_areas(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Unit outward normals and areas of surface facets.
+
+    Parameters
+    ----------
+    vertices : (n, d) array, d = 3 (triangles) or 2 (edges, counter-clockwise boundary)
+    faces : (f, d) int array
+
+    Returns
+    -------
+    normals : (f, d) array (zero rows for degenerate facets)
+    areas : (f,) array, triangle areas (3D) or edge lengths (2D)
+    """
+    vertices, faces = _check_surface(vertices, faces)
+    if vertices.shape[1] == 3:
+        a, b, c = (vertices[faces[:, k]] for k in range(3))
+        scaled = 0.5 * np.cross(b - a, c - a)
+    else:
+        edge = vertices[faces[:, 1]] - vertices[faces[:, 0]]
+        # Counter-clockwise boundary: the outward normal is the edge turned right.
+        scaled = np.stack([edge[:, 1], -edge[:, 0]], axis=1)
+    areas = np.linalg.norm(scaled, axis=1)
+    normals = scaled / np.where(areas > 0, areas, 1.0)[:, None]
+    return normals, areas
+
+
+def _on_plate(vertices: np.ndarray, faces: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """(f,) bool: facets whose corners all lie on the plate (supported by it)."""
+    heights = vertices @ up
+    plate = heights.min()
+    tolerance = 1e-9 * max(float(np.ptp(vertices, axis=0).max()), 1e-300)
+    return np.all(heights[faces] - plate <= tolerance, axis=1)
+
+
+def risky_facets(
+    vertices: np.ndarray, faces: np.ndarray, up: np.ndarray, alpha_max: float = 45.0
+) -> np.ndarray:
+    """Which facets need support: n.d_p < -sin(alpha_max) and not on the plate.
+
+    Parameters
+    ----------
+    vertices : (n, d) array
+    faces : (f, d) int array
+    up : (d,) print direction d_p
+    alpha_max : degrees, the largest self-supported angle to d_p (METHOD 6)
+
+    Returns
+    -------
+    risky : (f,) bool array
+    """
+    vertices, faces = _check_surface(vertices, faces)
+    up = _unit(up)
+    normals, areas = facet_normals_and_areas(vertices, faces)
+    tau = np.sin(np.radians(alpha_max))
+    return (normals @ up < -tau) & (areas > 0) & ~_on_plate(vertices, faces, up)
+
+
+# --------------------------------------------------------------------------- column casting
+def _plane_basis(up: np.ndarray) -> np.ndarray:
+    """(d-1, d) orthonormal rows spanning the plane normal to up."""
+    if len(up) == 2:
+        return np.array([[up[1], -up[0]]])
+    helper = np.eye(3)[np.argmin(np.abs(up))]
+    e1 = np.cross(up, helper)
+    e1 /= np.linalg.norm(e1)
+    return np.stack([e1, np.cross(up, e1)])
+
+
+def _column_grid(coords: np.ndarray, resolution: int) -> tuple[np.ndarray, np.ndarray, float]:
+    """Origin (k,), counts (k,) and cell size of a square grid of columns that
+    covers the projected bounding box, ``resolution`` cells along its longer side."""
+    low, high = coords.min(axis=0), coords.max(axis=0)
+    extent = float((high - low).max())
+    if extent <= 0:
+        return low, np.ones(len(low), dtype=np.int64), 1.0
+    cell = extent / resolution
+    counts = np.maximum(np.ceil((high - low) / cell - 1e-9).astype(np.int64), 1)
+    # Centre the grid on the box so the columns sample it symmetrically.
+    origin = 0.5 * (low + high) - 0.5 * counts * cell
+    return origin, counts, cell
+
+
+def _tie_break(du: np.ndarray, dv: np.ndarray) -> np.ndarray:
+    """Sign of cross(d, delta) for the fixed infinitesimal offset delta = (eps, eps^2).
+
+    A column exactly on an edge is treated as moved by delta, the same delta for
+    every facet, so it lands in exactly one of the facets sharing that edge or
+    vertex (simulation of simplicity).
+    """
+    return np.where(dv != 0, -np.sign(dv), np.sign(du))
+
+
+def _column_hits_3d(
+    planar: np.ndarray, heights: np.ndarray, faces: np.ndarray, origin, counts, cell, chunk: int
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (column, facet) crossing of a triangle surface.
+
+    Returns ray ids (k,), hit heights (k,) and facet ids (k,).
+    """
+    ray_ids, hit_heights, facet_ids = [], [], []
+    corners = planar[faces]  # (f, 3, 2)
+    du_area = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    # Vertical facets are missed by vertical rays in the limit; skip them.
+    candidates = np.flatnonzero(np.abs(du_area) > 1e-14 * cell * cell)
+    low = np.floor((corners[candidates].min(axis=1) - origin) / cell - 0.5).astype(np.int64) + 1
+    high = np.floor((corners[candidates].max(axis=1) - origin) / cell - 0.5).astype(np.int64)
+    low = np.maximum(low, 0)
+    high = np.minimum(high, counts - 1)
+    span = np.maximum(high - low + 1, 0)  # (c, 2)
+    sizes = span[:, 0] * span[:, 1]
+    keep = sizes > 0
+    candidates, low, span, sizes = candidates[keep], low[keep], span[keep], sizes[keep]
+    # Edge k runs from corner k to corner k+1; the opposite corner is k+2.
+    starts = np.cumsum(sizes) - sizes
+    begin = 0
+    while begin < len(candidates):
+        # Chunks of facets whose column candidates fit in `chunk` entries.
+        end = int(np.searchsorted(starts, starts[begin] + chunk, side="left"))
+        end = max(end, begin + 1)
+        sel = slice(begin, end)
+        begin = end
+        facet = np.repeat(candidates[sel], sizes[sel])
+        local = np.arange(sizes[sel].sum()) - np.repeat(starts[sel] - starts[sel][0], sizes[sel])
+        width = np.repeat(span[sel, 1], sizes[sel])
+        i = np.repeat(low[sel, 0], sizes[sel]) + local // width
+        j = np.repeat(low[sel, 1], sizes[sel]) + local % width
+        pu = origin[0] + (i + 0.5) * cell
+        pv = origin[1] + (j + 0.5) * cell
+        tri = corners[facet]  # (q, 3, 2)
+        inside = np.ones(len(facet), dtype=bool)
+        for k in range(3):
+            a, b, opposite = tri[:, k], tri[:, (k + 1) % 3], tri[:, (k + 2) % 3]
+            # Canonical edge direction (lexicographic), so both facets sharing
+            # the edge compute bit-identical values.
+            swap = (a[:, 0] > b[:, 0]) | ((a[:, 0] == b[:, 0]) & (a[:, 1] > b[:, 1]))
+            lo = np.where(swap[:, None], b, a)
+            hi = np.where(swap[:, None], a, b)
+            du, dv = hi[:, 0] - lo[:, 0], hi[:, 1] - lo[:, 1]
+            value = du * (pv - lo[:, 1]) - dv * (pu - lo[:, 0])
+            side = np.sign(du * (opposite[:, 1] - lo[:, 1]) - dv * (opposite[:, 0] - lo[:, 0]))
+            value = np.where(value != 0, np.sign(value), _tie_break(du, dv))
+            inside &= value * side > 0
+        facet, i, j, pu, pv = facet[inside], i[inside], j[inside], pu[inside], pv[inside]
+        tri = corners[facet]
+        e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+        det = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
+        ru, rv = pu - tri[:, 0, 0], pv - tri[:, 0, 1]
+        beta = (ru * e2[:, 1] - rv * e2[:, 0]) / det
+        gamma = (e1[:, 0] * rv - e1[:, 1] * ru) / det
+        h = heights[faces[facet]]
+        ray_ids.append(i * counts[1] + j)
+        hit_heights.append(h[:, 0] + beta * (h[:, 1] - h[:, 0]) + gamma * (h[:, 2] - h[:, 0]))
+        facet_ids.append(facet)
+    if not ray_ids:
+        empty = np.zeros(0)
+        return empty.astype(np.int64), empty, empty.astype(np.int64)
+    return np.concatenate(ray_ids), np.concatenate(hit_heights), np.concatenate(facet_ids)
+
+
+def _column_hits_2d(
+    planar: np.ndarray, heights: np.ndarray, faces: np.ndarray, origin, counts, cell
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every (ray, edge) crossing of a 2D boundary: rays on a row along the plate."""
+    u = planar[:, 0][faces]  # (f, 2)
+    lo, hi = u.min(axis=1), u.max(axis=1)
+    candidates = np.flatnonzero(hi - lo > 1e-14 * cell)
+    # Half-open [lo, hi): a ray through a shared vertex of a monotone chain
+    # crosses exactly one of its two edges (the ray is moved by +eps).
+    first = np.maximum(np.ceil((lo[candidates] - origin[0]) / cell - 0.5).astype(np.int64), 0)
+    last = np.minimum(np.ceil((hi[candidates] - origin[0]) / cell - 0.5).astype(np.int64) - 1, counts[0] - 1)
+    sizes = np.maximum(last - first + 1, 0)
+    edge = np.repeat(candidates, sizes)
+    i = np.repeat(first, sizes) + np.arange(sizes.sum()) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    pu = origin[0] + (i + 0.5) * cell
+    a, b = faces[edge, 0], faces[edge, 1]
+    ua, ub = planar[a, 0], planar[b, 0]
+    t = (pu - ua) / (ub - ua)
+    # A ray exactly at an edge's upper end belongs to the next edge: drop it here.
+    valid = (pu >= lo[edge]) & (pu < hi[edge])
+    h = heights[a] + t * (heights[b] - heights[a])
+    return i[valid], h[valid], edge[valid]
+
+
+def support_volume(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    up: np.ndarray,
+    alpha_max: float = 45.0,
+    resolution: int = 256,
+    *,
+    chunk: int = 2_000_000,
+) -> float:
+    """Support volume by column ray casting (METHOD section 9).
+
+    A square grid of columns along ``up`` (a row of rays in 2D) covers the
+    shape's shadow on the plate, ``resolution`` cells along its longer side.
+    Along each column, every hit with a risky facet (n.up < -sin(alpha_max))
+    at height z adds ``z - z_below``, where z_below is the next surface hit
+    below it, or the plate through the lowest vertex; the sum times the cell
+    area (cell width in 2D) is the support volume (an area in 2D).
+
+    Parameters
+    ----------
+    vertices : (n, 3) array with faces (f, 3) triangles, outward oriented; or
+        (n, 2) array with faces (f, 2) counter-clockwise boundary edges
+    up : (d,) print direction
+    alpha_max : degrees
+    resolution : columns along the longer side of the shadow
+    chunk : largest number of (column, facet) candidates processed at once
+
+    Returns
+    -------
+    volume : float, in the mesh's length unit cubed (squared in 2D)
+    """
+    vertices, faces = _check_surface(vertices, faces)
+    up = _unit(up)
+    if len(up) != vertices.shape[1]:
+        raise ValueError(f"up has {len(up)} components, vertices are {vertices.shape[1]}D")
+    if resolution < 1:
+        raise ValueError("resolution must be >= 1")
+    if len(faces) == 0:
+        return 0.0
+    risky = risky_facets(vertices, faces, up, alpha_max)
+    if not risky.any():
+        return 0.0
+    heights = vertices @ up
+    plate = float(heights.min())
+    planar = vertices @ _plane_basis(up).T  # (n, d-1)
+    origin, counts, cell = _column_grid(planar, resolution)
+    if vertices.shape[1] == 3:
+        rays, z, facet = _column_hits_3d(planar, heights, faces, origin, counts, cell, chunk)
+        cell_measure = cell * cell
+    else:
+        rays, z, facet = _column_hits_2d(planar, heights, faces, origin, counts, cell)
+        cell_measure = cell
+    order = np.lexsort((z, rays))
+    rays, z, facet = rays[order], z[order], facet[order]
+    below = np.empty_like(z)
+    below[0] = plate
+    below[1:] = np.where(rays[1:] == rays[:-1], z[:-1], plate)
+    gaps = np.maximum(z - below, 0.0)
+    return float(gaps[risky[facet]].sum() * cell_measure)
+
+
+# --------------------------------------------------------------------------- distortion
+def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Best rigid motion (no scaling, no reflection) taking source onto target.
+
+    Parameters
+    ----------
+    source, target : (n, d) arrays of corresponding points
+
+    Returns
+    -------
+    R : (d, d) rotation, t : (d,) translation, so that ``source @ R.T + t ~ target``
+    """
+    source = np.asarray(source, dtype=float)
+    target = np.asarray(target, dtype=float)
+    cs, ct = source.mean(axis=0), target.mean(axis=0)
+    H = (source - cs).T @ (target - ct)
+    U, _, Vt = np.linalg.svd(H)
+    D = np.eye(len(cs))
+    D[-1, -1] = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    R = Vt.T @ D @ U.T
+    return R, ct - R @ cs
+
+
+def _point_segment_distances(points: np.ndarray, vertices: np.ndarray, edges: np.ndarray, chunk: int = 4_000_000):
+    """(k,) distance of each 2D point to the nearest of the segments (brute force, chunked)."""
+    a = vertices[edges[:, 0]]
+    d = vertices[edges[:, 1]] - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-300)
+    out = np.empty(len(points))
+    step = max(1, chunk // max(len(edges), 1))
+    for start in range(0, len(points), step):
+        p = points[start : start + step, None, :]
+        t = np.clip(((p - a) * d).sum(axis=2) / dd, 0.0, 1.0)
+        gap = p - (a + t[..., None] * d)
+        out[start : start + step] = np.sqrt((gap * gap).sum(axis=2).min(axis=1))
+    return out
+
+
+def point_surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Distance from each point to the nearest point of a surface.
+
+    Parameters
+    ----------
+    points : (k, d) array
+    vertices : (n, d) array, faces : (f, d) int array (triangles in 3D, edges in 2D)
+
+    Returns
+    -------
+    distances : (k,) array
+    """
+    points = np.asarray(points, dtype=float)
+    vertices, faces = _check_surface(vertices, faces)
+    if vertices.shape[1] == 2:
+        return _point_segment_distances(points, vertices, faces)
+    import igl
+
+    result = igl.point_mesh_squared_distance(points, vertices, faces)
+    return np.sqrt(np.maximum(np.asarray(result[0], dtype=float), 0.0))
+
+
+def _surface_samples(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Vertices plus facet centroids (and edge midpoints in 3D): where a
+    one-sided point-to-surface distance is sampled."""
+    centroids = vertices[faces].mean(axis=1)
+    if vertices.shape[1] == 2:
+        return np.vstack([vertices, centroids])
+    midpoints = 0.5 * (vertices[faces] + vertices[np.roll(faces, -1, axis=1)]).reshape(-1, 3)
+    return np.vstack([vertices, centroids, midpoints])
+
+
+def hausdorff_after_alignment(
+    rest_vertices: np.ndarray, deformed_vertices: np.ndarray, faces: np.ndarray
+) -> tuple[float, float]:
+    """Hausdorff distance between the rest and deformed surfaces after the best
+    rigid alignment (a reorientation is not a distortion; METHOD 9).
+
+    The deformed surface is aligned onto the rest one by Kabsch on the shared
+    vertices, then the distance is sampled both ways from vertices, facet
+    centroids and edge midpoints to the other *surface* (point-to-triangle,
+    not vertex-to-vertex).
+
+    Parameters
+    ----------
+    rest_vertices, deformed_vertices : (n, d) arrays, same connectivity
+    faces : (f, d) int array
+
+    Returns
+    -------
+    distance : float, in the mesh's unit
+    relative : float, distance / rest bounding-box diagonal
+    """
+    rest, faces = _check_surface(rest_vertices, faces)
+    deformed = np.asarray(deformed_vertices, dtype=float)
+    if deformed.shape != rest.shape:
+        raise ValueError(f"deformed vertices {deformed.shape} do not match rest {rest.shape}")
+    used = np.unique(faces)
+    R, t = kabsch(deformed[used], rest[used])
+    aligned = deformed @ R.T + t
+    forward = point_surface_distances(_surface_samples(aligned, faces), rest, faces).max()
+    backward = point_surface_distances(_surface_samples(rest, faces), aligned, faces).max()
+    distance = float(max(forward, backward))
+    diagonal = float(np.linalg.norm(np.ptp(rest[used], axis=0)))
+    return distance, distance / diagonal if diagonal > 0 else float("nan")
+
+
+def enclosed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Signed volume enclosed by a closed outward surface (area in 2D),
+    by the divergence theorem.
+
+    Parameters
+    ----------
+    vertices : (n, d) array; faces : (f, d) outward triangles or CCW edges
+    """
+    vertices, faces = _check_surface(vertices, faces)
+    corners = vertices[faces]
+    if vertices.shape[1] == 3:
+        return float(np.einsum("fi,fi->f", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum() / 6.0)
+    return float((corners[:, 0, 0] * corners[:, 1, 1] - corners[:, 1, 0] * corners[:, 0, 1]).sum() / 2.0)
+
+
+def inverted_elements(deformed_volume_vertices: np.ndarray, elements: np.ndarray) -> int:
+    """Number of elements (tetrahedra / triangles, positively oriented at rest)
+    whose deformed signed volume is <= 0.
+
+    Parameters
+    ----------
+    deformed_volume_vertices : (n, d) array
+    elements : (e, d+1) int array
+    """
+    volumes = simplex_volumes(np.asarray(deformed_volume_vertices, dtype=float), np.asarray(elements))
+    return int(np.count_nonzero(volumes <= 0.0))
+
+
+# --------------------------------------------------------------------------- all at once
+def outcome_metrics(
+    rest_vertices: np.ndarray,
+    deformed_vertices: np.ndarray,
+    faces: np.ndarray,
+    up: np.ndarray,
+    alpha_max: float = 45.0,
+    *,
+    elements: np.ndarray | None = None,
+    rest_volume_vertices: np.ndarray | None = None,
+    deformed_volume_vertices: np.ndarray | None = None,
+    self_intersection: float | Callable[[np.ndarray, np.ndarray], float] | None = None,
+    resolution: int = 256,
+) -> dict[str, float]:
+    """Every outcome metric of one run, for the rest and the deformed shape.
+
+    Parameters
+    ----------
+    rest_vertices, deformed_vertices : (n, d) surface vertices sharing ``faces``
+        (the deformed shape as it would be printed: any translation is fine,
+        the plate passes through its lowest point)
+    faces : (f, d) int array, outward triangles (3D) or CCW edges (2D)
+    up : (d,) print direction; alpha_max : degrees
+    elements : (e, d+1) volume elements over ``*_volume_vertices``, optional
+    rest_volume_vertices, deformed_volume_vertices : (N, d), optional; with
+        ``elements`` they give ``inverted_elements`` and a volume change
+        measured on the elements instead of the surface
+    self_intersection : the self-intersection volume of the deformed shape,
+        or a callable ``f(deformed_vertices, faces) -> float`` that measures
+        it (this module does not reimplement it); NaN when not given
+    resolution : columns along the longer side for the support volume
+
+    Returns
+    -------
+    dict of plain floats (NaN where a metric was not measurable)::
+
+        rest_support_volume, support_volume, support_reduction (1 - deformed/rest),
+        rest_risky_area, risky_area, rest_risky_facets, risky_facets,
+        hausdorff, hausdorff_rel (to the rest bounding-box diagonal),
+        rest_volume, volume, volume_change_rel, inverted_elements,
+        self_intersection_volume, diagonal
+    """
+    rest, faces = _check_surface(rest_vertices, faces)
+    deformed = np.asarray(deformed_vertices, dtype=float)
+    up = _unit(up)
+    out: dict[str, float] = {}
+    for prefix, V in (("rest_", rest), ("", deformed)):
+        risky = risky_facets(V, faces, up, alpha_max)
+        _, areas = facet_normals_and_areas(V, faces)
+        out[prefix + "support_volume"] = support_volume(V, faces, up, alpha_max, resolution)
+        out[prefix + "risky_area"] = float(areas[risky].sum())
+        out[prefix + "risky_facets"] = float(np.count_nonzero(risky))
+    rest_support = out["rest_support_volume"]
+    out["support_reduction"] = (
+        1.0 - out["support_volume"] / rest_support if rest_support > 0 else float("nan")
+    )
+    distance, relative = hausdorff_after_alignment(rest, deformed, faces)
+    out["hausdorff"], out["hausdorff_rel"] = distance, relative
+    if elements is not None and rest_volume_vertices is not None and deformed_volume_vertices is not None:
+        rest_volume = float(simplex_volumes(np.asarray(rest_volume_vertices, float), np.asarray(elements)).sum())
+        volume = float(simplex_volumes(np.asarray(deformed_volume_vertices, float), np.asarray(elements)).sum())
+        out["inverted_elements"] = float(inverted_elements(deformed_volume_vertices, elements))
+    else:
+        rest_volume, volume = enclosed_volume(rest, faces), enclosed_volume(deformed, faces)
+        out["inverted_elements"] = float("nan")
+    out["rest_volume"], out["volume"] = rest_volume, volume
+    out["volume_change_rel"] = volume / rest_volume - 1.0 if rest_volume != 0 else float("nan")
+    if callable(self_intersection):
+        out["self_intersection_volume"] = float(self_intersection(deformed, faces))
+    else:
+        out["self_intersection_volume"] = float("nan") if self_intersection is None else float(self_intersection)
+    out["diagonal"] = float(np.linalg.norm(np.ptp(rest[np.unique(faces)], axis=0)))
+    return out
+
+
+# --------------------------------------------------------------------------- test shapes
+def cell_union_surface(occupied: np.ndarray, *edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Watertight outward triangle surface of a union of axis-aligned grid cells.
+
+    Shapes with analytic support volumes (a cube, a T, shelves) are unions of
+    boxes; building them on one grid makes every face share its vertices with
+    its neighbours, so the surface is closed and manifold (as long as no two
+    cells touch only along an edge or at a corner).
+
+    Parameters
+    ----------
+    occupied : (nx, ny, nz) bool array, True for solid cells
+    edges : three increasing arrays of grid-line coordinates, lengths nx+1, ny+1, nz+1
+
+    Returns
+    -------
+    vertices : (n, 3) array; faces : (f, 3) int array (two triangles per cell face)
+    """
+    occupied = np.asarray(occupied, dtype=bool)
+    edges = [np.asarray(e, dtype=float) for e in edges]
+    if occupied.ndim != 3 or len(edges) != 3 or any(len(e) != s + 1 for e, s in zip(edges, occupied.shape)):
+        raise ValueError("give a 3D occupancy array and three edge arrays one longer than its sides")
+    padded = np.pad(occupied, 1)
+    shape = np.array(occupied.shape) + 1  # grid points per axis
+
+    def point_id(idx):  # idx: (..., 3) grid-point indices
+        return (idx[..., 0] * shape[1] + idx[..., 1]) * shape[2] + idx[..., 2]
+
+    quads = []
+    for a in range(3):
+        b, c = (a + 1) % 3, (a + 2) % 3
+        lower = np.take(padded, np.arange(0, padded.shape[a] - 1), axis=a)
+        upper = np.take(padded, np.arange(1, padded.shape[a]), axis=a)
+        # Interior cells of the padded array in the two other axes.
+        trim = [slice(1, -1)] * 3
+        trim[a] = slice(None)
+        lower, upper = lower[tuple(trim)], upper[tuple(trim)]
+        for sign, mask in ((+1, lower & ~upper), (-1, upper & ~lower)):
+            idx = np.argwhere(mask)  # plane index along a, cell indices along b, c
+            if len(idx) == 0:
+                continue
+            corner = np.zeros((len(idx), 4, 3), dtype=np.int64)
+            corner[:, :, a] = idx[:, a, None]
+            offsets = np.array([[0, 0], [1, 0], [1, 1], [0, 1]])
+            corner[:, :, b] = idx[:, b, None] + offsets[:, 0]
+            corner[:, :, c] = idx[:, c, None] + offsets[:, 1]
+            # (b, c) counter-clockwise seen from +a is an outward +a face.
+            ids = point_id(corner)
+            quads.append(ids if sign > 0 else ids[:, ::-1])
+    quads = np.concatenate(quads)
+    used, local = np.unique(quads, return_inverse=True)
+    local = local.reshape(quads.shape)
+    i, rem = np.divmod(used, shape[1] * shape[2])
+    j, k = np.divmod(rem, shape[2])
+    vertices = np.stack([edges[0][i], edges[1][j], edges[2][k]], axis=1)
+    faces = np.concatenate([local[:, [0, 1, 2]], local[:, [0, 2, 3]]])
+    return vertices, faces

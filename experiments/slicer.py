@@ -1,0 +1,519 @@
+"""Slicer-measured support: what PrusaSlicer would print under a shape.
+
+METHOD section 9. The mesh is written as STL, rotated so that the print
+direction is +z, scaled by a factor shared by every mesh that is compared
+(rest and deformed, so their supports are comparable), put on the bed and
+centred; ``prusa-slicer --export-gcode`` slices it with automatic supports at
+the overhang threshold theta = 90 - alpha_max (METHOD 6); the G-code is parsed
+for the filament extruded under ``;TYPE:Support material`` and
+``;TYPE:Support material interface``.
+
+Without PrusaSlicer (Debian package ``prusa-slicer``) nothing fails:
+:func:`slicer_available` says so, :func:`slicer_metrics` returns NaN values
+and a message telling how to install it, and the command
+``supportless slice`` (:func:`slice_command`) exits with status 2 and that
+message. 2D shapes cannot be sliced; they get NaN values and the reason.
+
+Entry points
+------------
+* :func:`parse_gcode_filament` -- pure G-code parser;
+* :func:`slice_meshes` -- slice several meshes at one common scale;
+* :func:`slicer_metrics` -- rest against deformed, as flat JSON-able values;
+* :func:`slice_command` -- ``supportless slice MESH [MESH ...]``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from framework.errors import ConfigError, MeshError, SupportlessError
+
+__all__ = [
+    "SUPPORT_TYPES",
+    "INSTALL_HINT",
+    "FilamentUse",
+    "SlicerSettings",
+    "SliceResult",
+    "parse_gcode_filament",
+    "slicer_executable",
+    "slicer_available",
+    "slicer_threshold",
+    "common_scale",
+    "slice_meshes",
+    "slicer_metrics",
+    "slice_command",
+]
+
+SUPPORT_TYPES = ("Support material", "Support material interface")
+INSTALL_HINT = (
+    "PrusaSlicer is not installed, so slicer-measured support is not available. "
+    "Fix: install it with `apt-get install prusa-slicer` (Debian/Ubuntu) or put "
+    "`prusa-slicer` on PATH (or set SUPPORTLESS_PRUSA_SLICER to its path)"
+)
+
+
+# --------------------------------------------------------------------------- G-code
+@dataclass(frozen=True)
+class FilamentUse:
+    """Filament deposited by a G-code program, in mm of filament.
+
+    Attributes
+    ----------
+    by_type : filament per ``;TYPE:`` feature ("" before the first one)
+    support : under the support material types
+    total : all of it
+    """
+
+    by_type: dict[str, float]
+    support: float
+    total: float
+
+    @property
+    def support_share(self) -> float:
+        return self.support / self.total if self.total > 0 else float("nan")
+
+
+_WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
+
+
+def parse_gcode_filament(gcode: str | Iterable[str], support_types: Sequence[str] = SUPPORT_TYPES) -> FilamentUse:
+    """Sum the filament deposited per feature type of a G-code program.
+
+    Understands absolute (``M82``, the default) and relative (``M83``)
+    extrusion, ``G92 E`` resets, and retractions: a negative E move pulls
+    filament back, and the following positive moves first re-prime that
+    amount (it was never deposited, so it is not counted) before anything is
+    counted as extruded. Only positive increments beyond that count, under the
+    ``;TYPE:`` comment that is current when they are made. ``G10``/``G11``
+    firmware retraction moves no E and needs no special case.
+
+    Parameters
+    ----------
+    gcode : the program text, or an iterable of its lines
+    support_types : feature names whose filament counts as support
+
+    Returns
+    -------
+    FilamentUse
+    """
+    lines = gcode.splitlines() if isinstance(gcode, str) else gcode
+    relative = False
+    position = 0.0
+    retracted = 0.0
+    current = ""
+    by_type: dict[str, float] = {}
+    for raw in lines:
+        line = raw.strip()
+        if line.startswith(";TYPE:"):
+            current = line[len(";TYPE:") :].strip()
+            continue
+        code = line.split(";", 1)[0].strip()
+        if not code:
+            continue
+        command = code.split(None, 1)[0].upper()
+        if command == "M82":
+            relative = False
+        elif command == "M83":
+            relative = True
+        elif command == "G92":
+            words = dict((k.upper(), float(v)) for k, v in _WORD.findall(code[len(command) :]))
+            if "E" in words:
+                position = words["E"]
+            elif len(code.split()) == 1:  # bare G92 resets every axis
+                position = 0.0
+        elif command in ("G0", "G1", "G2", "G3"):
+            words = dict((k.upper(), float(v)) for k, v in _WORD.findall(code[len(command) :]))
+            if "E" not in words:
+                continue
+            delta = words["E"] if relative else words["E"] - position
+            position = position + delta if relative else words["E"]
+            if delta < 0:
+                retracted -= delta
+            elif delta > 0:
+                primed = min(delta, retracted)
+                retracted -= primed
+                deposited = delta - primed
+                if deposited > 0:
+                    by_type[current] = by_type.get(current, 0.0) + deposited
+    support = float(sum(by_type.get(t, 0.0) for t in support_types))
+    return FilamentUse(by_type, support, float(sum(by_type.values())))
+
+
+# --------------------------------------------------------------------------- slicer
+def slicer_executable() -> str | None:
+    """Path of the PrusaSlicer command line, or None.
+
+    ``SUPPORTLESS_PRUSA_SLICER`` overrides the search of PATH (``prusa-slicer``,
+    then ``PrusaSlicer``).
+    """
+    override = os.environ.get("SUPPORTLESS_PRUSA_SLICER")
+    if override:
+        return override if shutil.which(override) else None
+    for name in ("prusa-slicer", "PrusaSlicer", "prusa-slicer-console"):
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def slicer_available() -> bool:
+    """True when the PrusaSlicer command line is installed."""
+    return slicer_executable() is not None
+
+
+def slicer_threshold(alpha_max: float) -> int:
+    """PrusaSlicer's ``support_material_threshold`` for our alpha_max.
+
+    theta = 90 - alpha_max (the steepest slope from the horizontal that needs
+    support, METHOD 6), rounded to whole degrees because PrusaSlicer stores it
+    as an integer, and at least 1 because 0 means "automatic" there.
+    """
+    if not 0.0 < alpha_max < 90.0:
+        raise ConfigError(f"alpha_max = {alpha_max} is outside (0, 90) degrees", "use e.g. 45")
+    return max(1, int(round(90.0 - alpha_max)))
+
+
+@dataclass(frozen=True)
+class SlicerSettings:
+    """How the meshes are sliced.
+
+    Attributes
+    ----------
+    size_mm : the largest extent over all compared meshes is scaled to this
+    bed_mm : square bed side; meshes are centred on it
+    filament_diameter : mm, for the cm3 figures
+    layer_height : mm
+    timeout_s : per slicer call
+    extra : further ``--key=value`` options passed to PrusaSlicer as given
+    """
+
+    size_mm: float = 120.0
+    bed_mm: float = 200.0
+    filament_diameter: float = 1.75
+    layer_height: float = 0.2
+    timeout_s: float = 300.0
+    extra: tuple[str, ...] = field(default_factory=tuple)
+
+    def __post_init__(self):
+        for name in ("size_mm", "bed_mm", "filament_diameter", "layer_height", "timeout_s"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ConfigError(f"slicer setting {name} = {value} is not positive", f"give {name} > 0")
+        if self.size_mm > self.bed_mm:
+            raise ConfigError(
+                f"slicer size_mm = {self.size_mm} does not fit the {self.bed_mm} mm bed",
+                "use size_mm <= bed_mm",
+            )
+
+    def filament_cm3(self, millimetres: float) -> float:
+        return millimetres * math.pi * (0.5 * self.filament_diameter) ** 2 / 1000.0
+
+
+@dataclass(frozen=True)
+class SliceResult:
+    """Support measured by the slicer on one mesh (NaN values and a message when unavailable)."""
+
+    name: str
+    support_mm: float
+    support_cm3: float
+    total_mm: float
+    total_cm3: float
+    support_share: float
+    scale: float
+    message: str | None = None
+
+    @classmethod
+    def unavailable(cls, name: str, message: str, scale: float = float("nan")) -> "SliceResult":
+        nan = float("nan")
+        return cls(name, nan, nan, nan, nan, nan, scale, message)
+
+    @property
+    def ok(self) -> bool:
+        return self.message is None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def _to_print_frame(vertices: np.ndarray, up: np.ndarray) -> np.ndarray:
+    """Rotate so that ``up`` becomes +z (the slicer's build direction)."""
+    up = np.asarray(up, dtype=float)
+    up = up / np.linalg.norm(up)
+    z = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(up, z)
+    s, c = np.linalg.norm(axis), float(up @ z)
+    if s < 1e-12:
+        R = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    else:
+        k = axis / s
+        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+        R = np.eye(3) + s * K + (1 - c) * K @ K
+    return vertices @ R.T
+
+
+def common_scale(meshes: Sequence[np.ndarray], up: np.ndarray, size_mm: float) -> float:
+    """One scale factor for all meshes: the largest bounding-box extent of any
+    of them (in the print frame) becomes ``size_mm``.
+
+    Parameters
+    ----------
+    meshes : vertex arrays (n_i, 3)
+    """
+    extent = max(float(np.ptp(_to_print_frame(np.asarray(V, float), up), axis=0).max()) for V in meshes)
+    if not extent > 0:
+        raise MeshError("the meshes to slice have zero extent", "pass a non-degenerate solid")
+    return size_mm / extent
+
+
+def _write_stl(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
+    import trimesh
+
+    trimesh.Trimesh(vertices, faces, process=False).export(path, file_type="stl")
+
+
+def _slice_one(
+    executable: str, vertices: np.ndarray, faces: np.ndarray, alpha_max: float, settings: SlicerSettings, workdir: Path, name: str
+) -> SliceResult:
+    stl = workdir / f"{name}.stl"
+    gcode = workdir / f"{name}.gcode"
+    _write_stl(stl, vertices, faces)
+    centre = 0.5 * settings.bed_mm
+    command = [
+        executable,
+        "--datadir", str(workdir / "datadir"),  # never read or write the user's profiles
+        "--loglevel", "1",
+        "--export-gcode",
+        f"--bed-shape=0x0,{settings.bed_mm:g}x0,{settings.bed_mm:g}x{settings.bed_mm:g},0x{settings.bed_mm:g}",
+        f"--center={centre:g},{centre:g}",
+        "--support-material",
+        "--support-material-auto",
+        f"--support-material-threshold={slicer_threshold(alpha_max)}",
+        f"--filament-diameter={settings.filament_diameter:g}",
+        f"--layer-height={settings.layer_height:g}",
+        f"--first-layer-height={settings.layer_height:g}",
+        # No skirt or brim: the share is of the part and its support.
+        "--skirts=0",
+        "--brim-width=0",
+        *settings.extra,
+        "--output", str(gcode),
+        str(stl),
+    ]
+    try:
+        run = subprocess.run(command, capture_output=True, text=True, timeout=settings.timeout_s)
+    except subprocess.TimeoutExpired:
+        return SliceResult.unavailable(name, f"prusa-slicer took longer than {settings.timeout_s:g} s on {name}")
+    except OSError as error:
+        return SliceResult.unavailable(name, f"prusa-slicer could not be started: {error}")
+    if run.returncode != 0 or not gcode.exists():
+        tail = " ".join((run.stderr or run.stdout or "").strip().splitlines()[-2:])
+        return SliceResult.unavailable(name, f"prusa-slicer failed on {name} (exit {run.returncode}): {tail}")
+    with gcode.open() as handle:
+        use = parse_gcode_filament(handle)
+    return SliceResult(
+        name=name,
+        support_mm=use.support,
+        support_cm3=settings.filament_cm3(use.support),
+        total_mm=use.total,
+        total_cm3=settings.filament_cm3(use.total),
+        support_share=use.support_share,
+        scale=float("nan"),
+    )
+
+
+def slice_meshes(
+    meshes: Sequence[tuple[np.ndarray, np.ndarray]],
+    up: Sequence[float] = (0.0, 0.0, 1.0),
+    alpha_max: float = 45.0,
+    *,
+    names: Sequence[str] | None = None,
+    settings: SlicerSettings | None = None,
+    keep_dir: str | os.PathLike | None = None,
+) -> list[SliceResult]:
+    """Slice several meshes at one common scale and measure their support.
+
+    Parameters
+    ----------
+    meshes : (vertices (n, 3), faces (f, 3)) pairs, outward triangle surfaces in
+        one length unit (2D meshes are not sliceable and come back unavailable)
+    up : print direction (mapped to the slicer's +z)
+    alpha_max : degrees; the slicer threshold is 90 - alpha_max
+    names : one label per mesh (default mesh0, mesh1, ...)
+    settings : :class:`SlicerSettings`
+    keep_dir : if given, the STL and G-code files are written there and kept
+
+    Returns
+    -------
+    one :class:`SliceResult` per mesh, in order; never raises because the
+    slicer is missing, fails or times out (the result carries the message)
+    """
+    settings = settings or SlicerSettings()
+    names = list(names) if names is not None else [f"mesh{i}" for i in range(len(meshes))]
+    if len(names) != len(meshes):
+        raise ValueError("give one name per mesh")
+    executable = slicer_executable()
+    if executable is None:
+        return [SliceResult.unavailable(n, INSTALL_HINT) for n in names]
+    up = np.asarray(up, dtype=float)
+    if len(up) != 3:
+        return [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
+    sliceable = [np.asarray(V).ndim == 2 and np.asarray(V).shape[1] == 3 for V, _ in meshes]
+    frames = [_to_print_frame(np.asarray(V, float), up) for (V, _), ok in zip(meshes, sliceable) if ok]
+    if not frames:
+        return [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
+    scale = common_scale(frames, (0.0, 0.0, 1.0), settings.size_mm)
+    results: list[SliceResult] = []
+    with tempfile.TemporaryDirectory(prefix="supportless-slice-") as tmp:
+        workdir = Path(keep_dir) if keep_dir is not None else Path(tmp)
+        workdir.mkdir(parents=True, exist_ok=True)
+        frames_iter = iter(frames)
+        for (V, F), ok, name in zip(meshes, sliceable, names):
+            if not ok:
+                results.append(SliceResult.unavailable(name, "2D shapes cannot be sliced (the slicer needs a 3D solid)"))
+                continue
+            placed = next(frames_iter) * scale
+            placed -= [0.0, 0.0, placed[:, 2].min()]  # on the bed
+            safe = re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "mesh"
+            result = _slice_one(executable, placed, np.asarray(F, dtype=np.int64), alpha_max, settings, workdir, safe)
+            results.append(SliceResult(**{**result.as_dict(), "name": name, "scale": scale}))
+    return results
+
+
+def slicer_metrics(
+    rest_vertices: np.ndarray,
+    deformed_vertices: np.ndarray,
+    faces: np.ndarray,
+    up: Sequence[float],
+    alpha_max: float = 45.0,
+    *,
+    settings: SlicerSettings | None = None,
+    keep_dir: str | os.PathLike | None = None,
+) -> dict[str, float | str | None]:
+    """Slicer-measured support of the rest and the deformed shape, at one scale.
+
+    Parameters
+    ----------
+    rest_vertices, deformed_vertices : (n, d) arrays sharing ``faces``
+    faces : (f, d) int array
+    up : (d,) print direction; alpha_max : degrees
+
+    Returns
+    -------
+    dict with float values (NaN when not measured) ``rest_slicer_support_mm``,
+    ``slicer_support_mm``, ``rest_slicer_support_cm3``, ``slicer_support_cm3``,
+    ``rest_slicer_total_mm``, ``slicer_total_mm``, ``rest_slicer_support_share``,
+    ``slicer_support_share``, ``slicer_support_reduction`` (1 - deformed/rest),
+    ``slicer_scale`` (mm per mesh unit), and ``slicer_message``: None, or why
+    the values are NaN (slicer not installed, 2D shape, failure, timeout).
+    """
+    names = ("rest", "deformed")
+    if np.asarray(rest_vertices).shape[1] != 3:
+        results = [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
+    else:
+        results = slice_meshes(
+            [(rest_vertices, faces), (deformed_vertices, faces)], up, alpha_max,
+            names=names, settings=settings, keep_dir=keep_dir,
+        )
+    out: dict[str, float | str | None] = {}
+    for prefix, r in zip(("rest_", ""), results):
+        out[prefix + "slicer_support_mm"] = r.support_mm
+        out[prefix + "slicer_support_cm3"] = r.support_cm3
+        out[prefix + "slicer_total_mm"] = r.total_mm
+        out[prefix + "slicer_support_share"] = r.support_share
+    rest_support = results[0].support_mm
+    out["slicer_support_reduction"] = (
+        1.0 - results[1].support_mm / rest_support if rest_support > 0 else float("nan")
+    )
+    out["slicer_scale"] = results[0].scale
+    messages = [r.message for r in results if r.message]
+    out["slicer_message"] = messages[0] if messages else None
+    return out
+
+
+# --------------------------------------------------------------------------- command
+def _load_surface(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    if not path.is_file():
+        raise MeshError(f"mesh file {path} does not exist", "check the path")
+    import trimesh
+
+    try:
+        mesh = trimesh.load(path, force="mesh", process=True)
+    except Exception as error:  # trimesh raises many types for bad files
+        raise MeshError(f"mesh file {path} cannot be read ({error})", "export it again as STL, OBJ, OFF or PLY") from None
+    if not isinstance(mesh, trimesh.Trimesh) or len(mesh.faces) == 0:
+        raise MeshError(f"mesh file {path} has no triangles", "export it again as a triangle surface")
+    return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+
+
+def _format_table(results: Sequence[SliceResult]) -> str:
+    header = ("mesh", "support mm", "support cm3", "total mm", "support share")
+    rows = []
+    for r in results:
+        if r.ok:
+            rows.append((r.name, f"{r.support_mm:.1f}", f"{r.support_cm3:.2f}", f"{r.total_mm:.1f}", f"{100 * r.support_share:.1f} %"))
+        else:
+            rows.append((r.name, "-", "-", "-", r.message or ""))
+    widths = [max(len(h), *(len(row[i]) for row in rows)) for i, h in enumerate(header)]
+    lines = ["  ".join(h.ljust(w) for h, w in zip(header, widths))]
+    lines += ["  ".join(c.ljust(w) for c, w in zip(row, widths)) for row in rows]
+    return "\n".join(lines)
+
+
+def slice_command(argv: list[str]) -> int:
+    """``supportless slice MESH [MESH ...]``: slicer support of each mesh, at one scale.
+
+    Prints a table (mesh, support filament in mm and cm3, total, support share)
+    and returns the exit status: 0 when every mesh was sliced, 1 when the
+    slicer failed on one, 2 with a one-line message on bad input or when
+    PrusaSlicer is not installed.
+    """
+    parser = argparse.ArgumentParser(
+        prog="supportless slice",
+        description="Slice meshes with PrusaSlicer (automatic supports, one common scale) and report support filament.",
+    )
+    parser.add_argument("meshes", nargs="+", metavar="MESH", help="triangle surfaces (STL, OBJ, OFF, PLY)")
+    parser.add_argument("--alpha-max", type=float, default=45.0, help="largest self-supported angle to the print direction, degrees (slicer threshold = 90 - alpha)")
+    parser.add_argument("--up", type=float, nargs=3, default=(0.0, 0.0, 1.0), metavar=("X", "Y", "Z"), help="print direction in mesh coordinates")
+    parser.add_argument("--size-mm", type=float, default=SlicerSettings.size_mm, help="largest extent over all meshes, in mm after scaling")
+    parser.add_argument("--layer-height", type=float, default=SlicerSettings.layer_height)
+    parser.add_argument("--filament-diameter", type=float, default=SlicerSettings.filament_diameter)
+    parser.add_argument("--timeout", type=float, default=SlicerSettings.timeout_s, help="seconds per slicer run")
+    parser.add_argument("--keep", metavar="DIR", help="keep the STL and G-code files in DIR")
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exit_:  # argparse already printed its one-line usage error
+        return int(exit_.code or 0)
+    try:
+        settings = SlicerSettings(
+            size_mm=args.size_mm, layer_height=args.layer_height,
+            filament_diameter=args.filament_diameter, timeout_s=args.timeout,
+        )
+        if not 0.0 < args.alpha_max < 90.0:
+            raise ConfigError(f"--alpha-max {args.alpha_max} is outside (0, 90) degrees", "use e.g. --alpha-max 45")
+        if not np.linalg.norm(args.up) > 0:
+            raise ConfigError("--up is the zero vector", "give a print direction such as --up 0 0 1")
+        if not slicer_available():
+            raise SupportlessError(INSTALL_HINT)
+        meshes = [_load_surface(Path(p)) for p in args.meshes]
+    except SupportlessError as error:
+        print(f"supportless slice: {error}", file=sys.stderr)
+        return error.exit_code
+    results = slice_meshes(meshes, args.up, args.alpha_max, names=args.meshes, settings=settings, keep_dir=args.keep)
+    print(f"scale {results[0].scale:.4g} mm per mesh unit, overhang threshold {slicer_threshold(args.alpha_max)} deg")
+    print(_format_table(results))
+    return 0 if all(r.ok for r in results) else 1
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(slice_command(sys.argv[1:]))
