@@ -142,13 +142,9 @@ def interpolate_weights(
     -------
     (q, m) array, rows summing to 1 when the rows of ``weights`` do.
     """
-    import igl
-
     V, T = solid.vertices, solid.elements
     points = np.ascontiguousarray(points, dtype=float)
-    tree = igl.AABB()
-    tree.init(V, T)
-    element = np.asarray(igl.in_element(V, T, points, tree), dtype=np.int64)
+    element = containing_element(solid, points)
     outside = element < 0
     if outside.any():
         element[outside] = _least_outside_element(solid, points[outside])
@@ -157,6 +153,23 @@ def interpolate_weights(
         clamped = np.clip(bary[outside], 0.0, None)
         bary[outside] = clamped / clamped.sum(axis=1, keepdims=True)
     return np.einsum("qc,qcm->qm", bary, weights[T[element]])
+
+
+def containing_element(solid: Solid, points: np.ndarray) -> np.ndarray:
+    """Index of an element containing each point, -1 outside; (q,) int array."""
+    points = np.ascontiguousarray(points, dtype=float)
+    if solid.dim == 3:
+        import igl
+
+        tree = igl.AABB()
+        tree.init(solid.vertices, solid.elements)
+        return np.asarray(igl.in_element(solid.vertices, solid.elements, points, tree), dtype=np.int64)
+    # libigl's Python AABB is 3D only; matplotlib's trapezoid map locates
+    # points in a 2D triangulation exactly.
+    from matplotlib.tri import Triangulation
+
+    tri = Triangulation(solid.vertices[:, 0], solid.vertices[:, 1], solid.elements)
+    return np.asarray(tri.get_trifinder()(points[:, 0], points[:, 1]), dtype=np.int64)
 
 
 def barycentric(corners: np.ndarray, points: np.ndarray) -> np.ndarray:

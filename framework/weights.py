@@ -40,12 +40,10 @@ def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
 
 def check_inside(solid: Solid, handles: Handles, tolerance: float = 1e-3) -> None:
     """Raise HandleError for a handle (or bone end) outside the solid."""
-    import igl
+    from .volume import containing_element
 
     points = np.ascontiguousarray(np.vstack([handles.starts, handles.ends]), dtype=float)
-    tree = igl.AABB()
-    tree.init(solid.vertices, solid.elements)
-    inside = np.asarray(igl.in_element(solid.vertices, solid.elements, points, tree)) >= 0
+    inside = containing_element(solid, points) >= 0
     if inside.all():
         return
     # Allow points on the boundary (within a small fraction of the diagonal).

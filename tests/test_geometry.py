@@ -1,0 +1,176 @@
+"""Volume mesh, handles, weights, interpolation and the cache, in 2D and 3D."""
+
+import json
+import warnings
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import Delaunay
+
+from framework.cache import Cache, digest
+from framework.errors import HandleError, SupportlessError
+from framework.handles import Handles, farthest_point_handles, read_handles, write_handles
+from framework.solid import simplex_volumes
+from framework.volume import VolumeOptions, interpolate_weights, solid_from_elements, tetrahedralize
+from framework.weights import bbw_weights, handle_vertices
+
+
+@pytest.fixture(scope="module")
+def box_solid():
+    box = trimesh.creation.box(extents=(4.0, 2.0, 1.0))
+    return tetrahedralize(box.vertices, box.faces, VolumeOptions(edge_length=0.15))
+
+
+@pytest.fixture(scope="module")
+def square_solid():
+    g = np.linspace(0.0, 1.0, 9)
+    P = np.array([(x, y) for x in g for y in g])
+    return solid_from_elements(P, Delaunay(P).simplices)
+
+
+def test_tet_mesh_is_positive_and_boundary_outward(box_solid):
+    assert box_solid.dim == 3
+    assert (simplex_volumes(box_solid.vertices, box_solid.elements) > 0).all()
+    np.testing.assert_allclose(box_solid.volume, 8.0, rtol=1e-3)
+    # Divergence theorem over the boundary: sum A (n . c) / 3 = +volume when outward.
+    tri = box_solid.vertices[box_solid.boundary]
+    scaled_normal = 0.5 * np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    flux = (scaled_normal * tri.mean(1)).sum() / 3.0
+    np.testing.assert_allclose(flux, box_solid.volume, rtol=1e-9)
+
+
+def test_2d_boundary_runs_counter_clockwise(square_solid):
+    E = square_solid.vertices[square_solid.boundary]
+    # Shoelace over boundary edges: positive for counter-clockwise.
+    area = 0.5 * np.sum(E[:, 0, 0] * E[:, 1, 1] - E[:, 1, 0] * E[:, 0, 1])
+    np.testing.assert_allclose(area, 1.0)
+
+
+@pytest.mark.parametrize("which", ["box_solid", "square_solid"])
+def test_bbw_weights_properties(which, request):
+    solid = request.getfixturevalue(which)
+    handles = farthest_point_handles(solid.vertices, 4)
+    W = bbw_weights(solid, handles)
+    np.testing.assert_allclose(W.sum(1), 1.0, atol=1e-12)
+    assert W.min() >= 0.0 and W.max() <= 1.0
+    for j, ids in enumerate(handle_vertices(solid, handles)):
+        np.testing.assert_array_equal(W[ids, j], 1.0)
+
+
+def test_bone_constrains_vertices_along_segment(box_solid):
+    bone = Handles(np.array([[-1.5, 0.0, 0.0], [1.5, 0.0, 0.0]]), np.array([[-0.5, 0.0, 0.0], [1.5, 0.0, 0.0]]))
+    ids = handle_vertices(box_solid, bone)
+    assert len(ids[0]) >= 3  # a row of vertices, not one point
+    W = bbw_weights(box_solid, bone)
+    np.testing.assert_array_equal(W[ids[0], 0], 1.0)
+    along = box_solid.vertices[ids[0]]
+    assert along[:, 0].min() < -1.2 and along[:, 0].max() > -0.8
+
+
+@pytest.mark.parametrize("which", ["box_solid", "square_solid"])
+def test_interpolated_weights_at_vertices_equal_vertex_weights(which, request):
+    solid = request.getfixturevalue(which)
+    W = bbw_weights(solid, farthest_point_handles(solid.vertices, 3))
+    picks = np.arange(0, len(solid.vertices), 7)
+    np.testing.assert_allclose(interpolate_weights(solid, W, solid.vertices[picks]), W[picks], atol=1e-9)
+
+
+def test_interpolation_outside_uses_nearby_element(box_solid):
+    W = bbw_weights(box_solid, farthest_point_handles(box_solid.vertices, 3))
+    outside = np.array([[2.0 + 1e-3, 0.3, 0.1]])
+    w = interpolate_weights(box_solid, W, outside)
+    np.testing.assert_allclose(w.sum(), 1.0)
+    assert (w >= 0).all()
+    nearest = np.argmin(np.linalg.norm(box_solid.vertices - outside, axis=1))
+    assert np.abs(w[0] - W[nearest]).max() < 0.2
+
+
+def test_handle_outside_solid_is_an_error(box_solid):
+    with pytest.raises(HandleError, match="handle 1 .* lies outside the solid"):
+        handle_vertices(box_solid, Handles.from_points([[0, 0, 0], [9.0, 0, 0]]))
+
+
+def test_duplicate_handles_are_an_error(box_solid):
+    with pytest.raises(HandleError, match="handles 0 and 1 are closer than"):
+        handle_vertices(box_solid, Handles.from_points([[0.5, 0, 0], [0.5, 0, 1e-6]]))
+
+
+def test_more_handles_than_vertices_is_an_error(square_solid):
+    with pytest.raises(HandleError, match="only 81 vertices"):
+        farthest_point_handles(square_solid.vertices, 500)
+
+
+def test_handles_json_and_tgf_round_trip(tmp_path):
+    h = Handles(np.array([[0.0, 0, 0], [1.0, 0, 0]]), np.array([[0.0, 0, 0], [1.0, 1, 0]]))
+    write_handles(tmp_path / "h.json", h)
+    back = read_handles(tmp_path / "h.json", 3)
+    np.testing.assert_array_equal(back.starts, h.starts)
+    np.testing.assert_array_equal(back.ends, h.ends)
+    (tmp_path / "h.tgf").write_text("1 1 0 0\n2 1 1 0\n3 0 0 0\n#\n1 2 1 0 0 0\n#\n")
+    tgf = read_handles(tmp_path / "h.tgf", 3)
+    np.testing.assert_array_equal(tgf.starts, [[1, 0, 0], [0, 0, 0]])
+    np.testing.assert_array_equal(tgf.is_bone, [True, False])
+
+
+@pytest.mark.parametrize(
+    "name, text, message",
+    [
+        ("a.json", "{not json", "is not valid JSON"),
+        ("b.json", json.dumps({"handles": []}), "defines no handles"),
+        ("c.json", json.dumps({"handles": [{"pt": [1, 2, 3]}]}), "handle 0 .* neither a point nor a bone"),
+        ("d.json", json.dumps([[1, 2], [3, 4]]), "have 2 coordinates but the shape is 3D"),
+        ("e.json", json.dumps([[1, 2, "x"]]), "are not lists of numbers"),
+        ("f.tgf", "1 0 0 0\n#\n1 7\n", "undefined vertex 7"),
+        ("g.tgf", "one two three\n", "not a valid .tgf"),
+        ("h.yaml", "x", "unsupported extension"),
+    ],
+)
+def test_malformed_handle_files(tmp_path, name, text, message):
+    path = tmp_path / name
+    path.write_text(text)
+    with pytest.raises(HandleError, match=message) as err:
+        read_handles(path, 3)
+    assert "\n" not in str(err.value) and "Fix:" in str(err.value)
+
+
+def test_missing_handles_file():
+    with pytest.raises(HandleError, match="does not exist"):
+        read_handles("/nonexistent/h.json", 3)
+
+
+def test_cache_hit_and_corrupt_entry(tmp_path):
+    cache = Cache(tmp_path)
+    calls = []
+
+    def compute():
+        calls.append(1)
+        return {"a": np.arange(5.0)}
+
+    key = digest("test", np.arange(3))
+    first = cache.get_or_compute("thing", key, compute)
+    second = cache.get_or_compute("thing", key, compute)
+    assert len(calls) == 1 and cache.hits == 1 and cache.misses == 1
+    np.testing.assert_array_equal(first["a"], second["a"])
+    cache.path("thing", key).write_bytes(b"garbage, not an npz file")
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        third = cache.get_or_compute("thing", key, compute)
+    assert any("corrupt" in str(w.message) for w in caught)
+    assert len(calls) == 2
+    np.testing.assert_array_equal(third["a"], np.arange(5.0))
+    # ...and the recomputed entry is good again.
+    cache.get_or_compute("thing", key, compute)
+    assert len(calls) == 2
+
+
+def test_digest_depends_on_every_input():
+    base = digest("x", np.arange(3), {"a": 1})
+    assert base == digest("x", np.arange(3), {"a": 1})
+    assert base != digest("x", np.arange(3), {"a": 2})
+    assert base != digest("x", np.arange(3.0), {"a": 1})
+
+
+def test_errors_are_one_line():
+    err = SupportlessError("file\nis bad", "do\nthis")
+    assert str(err) == "file is bad. Fix: do this"

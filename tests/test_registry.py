@@ -1,0 +1,63 @@
+"""Registries: decorator registration, strict names, entry-point plugins."""
+
+import sys
+import textwrap
+
+import pytest
+
+from framework.errors import ConfigError
+from framework.registry import ENERGIES, OPTIMIZERS, Registry
+
+
+def test_register_get_and_duplicate():
+    reg = Registry("widget", "supportless.test-widgets")
+
+    @reg.register("a", tag=1)
+    def make_a():
+        return "A"
+
+    assert reg.create("a") == "A"
+    assert reg.info("a") == {"tag": 1}
+    with pytest.raises(ValueError, match="already registered"):
+        reg.add("a", lambda: "other")
+    reg.add("a", make_a)  # re-registering the same factory is harmless
+
+
+def test_unknown_name_lists_known_ones():
+    reg = Registry("widget", "supportless.test-widgets")
+    reg.add("beta", object)
+    reg.add("alpha", object)
+    with pytest.raises(ConfigError, match=r"unknown widget 'gamma'; known widgets: alpha, beta"):
+        reg.get("gamma")
+
+
+def test_builtin_terms_and_optimizers_are_registered():
+    assert {"arap", "overhang", "intersection"} <= set(ENERGIES.names())
+    assert {"pso", "nlopt"} <= set(OPTIMIZERS.names())
+
+
+@pytest.mark.parametrize("group", ["supportless.energies", "supportless.optimizers"])
+def test_third_party_entry_point(tmp_path, monkeypatch, group):
+    """A throw-away distribution on a temporary path registers through its entry point."""
+    package = tmp_path / "throwaway_plugin"
+    package.mkdir()
+    (package / "__init__.py").write_text(
+        textwrap.dedent(
+            """
+            class Thing:
+                name = "throwaway"
+                def __init__(self, *args, **kwargs):
+                    self.kwargs = kwargs
+            """
+        )
+    )
+    dist = tmp_path / "throwaway_plugin-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: throwaway-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text(f"[{group}]\nthrowaway = throwaway_plugin:Thing\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reg = Registry("thing", group)
+    assert "throwaway" in reg.names()
+    made = reg.create("throwaway", level=3)
+    assert type(made).__module__ == "throwaway_plugin" and made.kwargs == {"level": 3}
+    sys.modules.pop("throwaway_plugin", None)
