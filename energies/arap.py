@@ -1,0 +1,231 @@
+"""As-rigid-as-possible energy, reduced to the skinning subspace (METHOD section 5).
+
+For deformed vertices V' = M T and rest vertices V,
+
+    E(V') = min_R 1/2 sum_e sum_{(i,j) in e} c_ij |(v'_i - v'_j) - R_g(e) (v_i - v_j)|^2
+
+with c_ij the per-element cotangent weights (``igl.cotmatrix_entries``) and
+one rotation per cluster g of elements. Expanding the square,
+
+    E = 1/2 tr(T^T L~ T) - sum_g max_R tr(R S_g) + 1/2 sum c_ij |v_i - v_j|^2,
+
+where L~ = M^T (D^T C D) M, D is the per-element edge difference operator and
+C = diag(c), so D^T C D = -igl.cotmatrix (positive semidefinite), and
+S_g = A_g T with A_g = E_g^T C_g D_g M (E_g: rest edge vectors of cluster g).
+The maximum over rotations is sigma_1 + sigma_2 + sign(det S_g) sigma_3
+(sigma_1 + sign(det S_g) sigma_2 in 2D): the optimal rotation itself is never
+needed. Everything but the small (k d, (d+1) m) matrix product and k d x d
+singular-value problems per deformation is precomputed, so an evaluation costs
+the same for any number of elements.
+
+Each element deforms affinely (F = deformation gradient), and its term equals
+1/2 vol |F - R|_F^2 >= 0, so E >= 0 even where some cotangent weights are
+negative; E = 0 at rest and under any rigid motion of the whole shape.
+
+Normalisation: E is divided by the rest term 1/2 sum c_ij |v_i - v_j|^2
+(= d * volume / 2), so the value is dimensionless and scale invariant:
+it is the volume-weighted mean of |F - R|^2 / d.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from numba import njit
+
+import igl
+
+from framework.energy import DeformationBatch, EnergyContext
+from framework.errors import ConfigError
+from framework.registry import ENERGIES
+
+# igl.cotmatrix_entries' column order: the element-local edges (i, j) it weighs.
+_EDGES = {
+    3: np.array([[1, 2], [2, 0], [0, 1]]),
+    4: np.array([[1, 2], [2, 0], [0, 1], [3, 0], [3, 1], [3, 2]]),
+}
+
+
+def cluster_elements(weights: np.ndarray, elements: np.ndarray, clusters: int | None, seed: int = 0) -> np.ndarray:
+    """Rotation cluster of each element: k-means on the elements' mean weight rows.
+
+    Parameters
+    ----------
+    weights : (n, m) skinning weights
+    elements : (e, d+1)
+    clusters : requested number of clusters k, or None for one per element
+    seed : k-means seed
+
+    Returns
+    -------
+    labels : (e,) int array with values 0..k'-1 (k' <= k: empty clusters are dropped)
+    """
+    count = len(elements)
+    if clusters is None or clusters >= count:
+        return np.arange(count)
+    from scipy.cluster.vq import kmeans2
+
+    features = weights[elements].mean(axis=1)
+    # Distinct feature rows cap k-means' useful k (else it warns about empty clusters).
+    distinct = len(np.unique(np.round(features, 12), axis=0))
+    k = max(1, min(int(clusters), distinct))
+    _, labels = kmeans2(features, k, seed=np.random.default_rng(seed), minit="++", missing="raise")
+    return np.unique(labels, return_inverse=True)[1].ravel()
+
+
+@njit(cache=True)
+def _max_rotation_trace_3d(S):
+    """max over rotations R of tr(R S) for each 3 x 3 block: the largest
+    eigenvalue of Horn's symmetric 4 x 4 quaternion matrix (backward stable,
+    no SVD), found by Jacobi sweeps."""
+    n = S.shape[0]
+    out = np.empty(n)
+    N = np.empty((4, 4))
+    for t in range(n):
+        sxx, sxy, sxz = S[t, 0, 0], S[t, 0, 1], S[t, 0, 2]
+        syx, syy, syz = S[t, 1, 0], S[t, 1, 1], S[t, 1, 2]
+        szx, szy, szz = S[t, 2, 0], S[t, 2, 1], S[t, 2, 2]
+        N[0, 0] = sxx + syy + szz
+        N[0, 1] = N[1, 0] = syz - szy
+        N[0, 2] = N[2, 0] = szx - sxz
+        N[0, 3] = N[3, 0] = sxy - syx
+        N[1, 1] = sxx - syy - szz
+        N[1, 2] = N[2, 1] = sxy + syx
+        N[1, 3] = N[3, 1] = szx + sxz
+        N[2, 2] = -sxx + syy - szz
+        N[2, 3] = N[3, 2] = syz + szy
+        N[3, 3] = -sxx - syy + szz
+        scale = 0.0
+        for i in range(4):
+            for j in range(4):
+                scale += N[i, j] * N[i, j]
+        for sweep in range(30):
+            off = 0.0
+            for i in range(4):
+                for j in range(i + 1, 4):
+                    off += N[i, j] * N[i, j]
+            if off <= 1e-32 * scale or off == 0.0:
+                break
+            for p in range(3):
+                for q in range(p + 1, 4):
+                    apq = N[p, q]
+                    if apq == 0.0:
+                        continue
+                    theta = (N[q, q] - N[p, p]) / (2.0 * apq)
+                    sign = 1.0 if theta >= 0.0 else -1.0
+                    tan = sign / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                    cos = 1.0 / np.sqrt(tan * tan + 1.0)
+                    sin = tan * cos
+                    for k in range(4):
+                        akp = N[k, p]
+                        akq = N[k, q]
+                        N[k, p] = cos * akp - sin * akq
+                        N[k, q] = sin * akp + cos * akq
+                    for k in range(4):
+                        apk = N[p, k]
+                        aqk = N[q, k]
+                        N[p, k] = cos * apk - sin * aqk
+                        N[q, k] = sin * apk + cos * aqk
+        best = N[0, 0]
+        for i in range(1, 4):
+            if N[i, i] > best:
+                best = N[i, i]
+        out[t] = best
+    return out
+
+
+def max_rotation_trace(S: np.ndarray) -> np.ndarray:
+    """max over rotations R of tr(R S), for a stack of d x d matrices.
+
+    Equals sigma_1 + ... + sign(det S) sigma_d (singular values descending).
+
+    Parameters
+    ----------
+    S : (..., d, d) array, d = 2 or 3
+
+    Returns
+    -------
+    (...) array
+    """
+    S = np.asarray(S, dtype=float)
+    if S.shape[-1] == 2:
+        # R(theta) S has trace (s00 + s11) cos - (s01 - s10) sin: the amplitude.
+        return np.hypot(S[..., 0, 0] + S[..., 1, 1], S[..., 0, 1] - S[..., 1, 0])
+    flat = np.ascontiguousarray(S.reshape(-1, 3, 3))
+    return _max_rotation_trace_3d(flat).reshape(S.shape[:-2])
+
+
+@ENERGIES.register("arap", kind="distortion")
+class ArapEnergy:
+    """Reduced ARAP energy with rotation clusters, normalised by the rest term.
+
+    Parameters
+    ----------
+    context : EnergyContext
+    clusters : int, None or "elements"
+        Number of rotation clusters k (k-means on the elements' mean weight
+        rows, capped at the number of elements); None or "elements" gives one
+        rotation per element (the exact, unreduced-rotation reference).
+    seed : int, k-means seed
+    normalize : bool, divide by the rest term (default True)
+
+    Calling it on a batch returns (P,) values >= 0.
+    """
+
+    name = "arap"
+
+    def __init__(self, context: EnergyContext, *, clusters: int | str | None = 64, seed: int = 0, normalize: bool = True):
+        rig = context.rig
+        solid = rig.solid
+        dim = solid.dim
+        if clusters == "elements":
+            clusters = None
+        if clusters is not None and (not isinstance(clusters, (int, np.integer)) or clusters < 1):
+            raise ConfigError(
+                f"arap clusters = {clusters!r} is not a positive integer",
+                "set clusters to e.g. 64, or to 'elements' for one rotation per element",
+            )
+        V = solid.vertices
+        elements = np.asarray(solid.elements, dtype=np.int64)
+        count, corners = elements.shape
+        local = _EDGES[corners]
+        cot = igl.cotmatrix_entries(V if dim == 3 else np.hstack([V, np.zeros((len(V), 1))]), elements)
+        heads = elements[:, local[:, 0]].ravel()
+        tails = elements[:, local[:, 1]].ravel()
+        c = cot.ravel()  # (e * edges,)
+        rows = np.arange(c.size)
+        D = sp.csr_matrix(
+            (np.concatenate([np.ones(c.size), -np.ones(c.size)]), (np.tile(rows, 2), np.concatenate([heads, tails]))),
+            shape=(c.size, len(V)),
+        )
+        M = rig.lbs
+        # D^T C D = -igl.cotmatrix (positive semidefinite); L~ = M^T (D^T C D) M.
+        stiffness = (D.T @ sp.diags(c) @ D).tocsr()
+        self.laplacian = M.T @ (stiffness @ M)
+        rest_edges = V[heads] - V[tails]
+        self.labels = cluster_elements(rig.weights, elements, clusters, seed)
+        edge_labels = np.repeat(self.labels, len(local))
+        k = int(self.labels.max()) + 1
+        # A_g = E_g^T C_g D_g M, stacked so that rows g*d + a give S_g[a, :] = (A T)[g*d + a].
+        # Built through sparse (k d, n) factors: a dense (edges, d, cols) array
+        # would not fit for big meshes.
+        scatter_rows = edge_labels[:, None] * dim + np.arange(dim)[None, :]  # (edges, d)
+        scatter = sp.csr_matrix(
+            ((c[:, None] * rest_edges).ravel(), (scatter_rows.ravel(), np.repeat(rows, dim))),
+            shape=(k * dim, c.size),
+        )
+        self.covariance = np.asarray((scatter @ D) @ M)
+        self.num_clusters = k
+        self.rest_term = 0.5 * float(np.sum(c * np.einsum("ij,ij->i", rest_edges, rest_edges)))
+        self.scale = 1.0 / self.rest_term if normalize else 1.0
+        self.dim = dim
+
+    def __call__(self, batch: DeformationBatch) -> np.ndarray:
+        T = batch.transforms  # (P, cols, d)
+        P = T.shape[0]
+        quadratic = 0.5 * np.einsum("pcd,pcd->p", T, self.laplacian @ T)
+        S = (self.covariance @ T).reshape(P, self.num_clusters, self.dim, self.dim)
+        rotated = max_rotation_trace(S).sum(axis=1)
+        energy = quadratic - rotated + self.rest_term
+        # Exact arithmetic gives energy >= 0; clamp the round-off of the cancellation.
+        return np.maximum(energy, 0.0) * self.scale

@@ -1,0 +1,115 @@
+"""Overhang energy (METHOD section 6).
+
+A surface facet f with unit outward normal n_f is risky when
+n_f . d_p < -tau, tau = sin(alpha_max); its penalty is
+
+    p_f = max(0, -(n_f . d_p) - tau) >= 0.
+
+Variants (``variant=``), each summed over the facets:
+
+* ``count``:  p_f
+* ``area``:   A_f p_f                                  (default)
+* ``prism``:  A_f |n_f . d_p| h(c_f) on risky facets: the volume of the
+  vertical prism from the facet down to the plate (h from the plate through
+  the deformed shape's lowest point)
+* ``smooth``: A_f p_f^2 (squared hinge: continuous derivative at the threshold)
+
+Facets lying on the plate (every vertex within ``plate_tolerance`` x the rest
+bounding-box diagonal of it) are supported by it and never risky.
+
+Normalisation (``normalize=True``, the default): ``count`` is divided by the
+number of facets, ``area`` and ``smooth`` by the rest surface area, ``prism``
+by the rest volume, so the values are dimensionless and one weight means the
+same on every mesh. ``normalize=False`` gives the raw sums (area in 3D, length
+in 2D; prism: volume in 3D, area in 2D).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from framework.energy import DeformationBatch, EnergyContext
+from framework.errors import ConfigError
+from framework.registry import ENERGIES
+
+VARIANTS = ("count", "area", "prism", "smooth")
+
+
+@ENERGIES.register("overhang", kind="printability")
+class OverhangEnergy:
+    """Overhang penalty of the deformed surface.
+
+    Parameters
+    ----------
+    context : EnergyContext
+    variant : {"count", "area", "prism", "smooth"}
+    alpha_max : float, optional
+        Overrides the printer's largest self-supported angle (degrees).
+    plate_tolerance : float
+        Facets whose vertices all lie within this fraction of the rest
+        bounding-box diagonal above the plate are never risky.
+    normalize : bool
+        Divide by the rest size (see the module docstring).
+
+    Calling it on a batch returns (P,) values >= 0.
+    """
+
+    name = "overhang"
+
+    def __init__(
+        self,
+        context: EnergyContext,
+        *,
+        variant: str = "area",
+        alpha_max: float | None = None,
+        plate_tolerance: float = 1e-6,
+        normalize: bool = True,
+    ):
+        if variant not in VARIANTS:
+            raise ConfigError(
+                f"unknown overhang variant {variant!r}", f"use one of {', '.join(VARIANTS)}"
+            )
+        angle = context.printer.alpha_max if alpha_max is None else float(alpha_max)
+        if not 0.0 < angle < 90.0:
+            raise ConfigError(f"overhang alpha_max = {angle} is outside (0, 90) degrees", "use e.g. 45")
+        self.variant = variant
+        self.tau = float(np.sin(np.radians(angle)))
+        rig = context.rig
+        self.faces = rig.surface_faces
+        self.plate_tolerance = plate_tolerance * rig.solid.diagonal
+        scale = 1.0
+        if normalize:
+            if variant == "count":
+                scale = 1.0 / len(self.faces)
+            elif variant == "prism":
+                scale = 1.0 / abs(rig.solid.volume)
+            else:
+                rest = rig.rest_surface[self.faces]
+                if rig.dim == 3:
+                    areas = 0.5 * np.linalg.norm(np.cross(rest[:, 1] - rest[:, 0], rest[:, 2] - rest[:, 0]), axis=1)
+                else:
+                    areas = np.linalg.norm(rest[:, 1] - rest[:, 0], axis=1)
+                scale = 1.0 / areas.sum()
+        self.scale = scale
+
+    def on_plate(self, batch: DeformationBatch) -> np.ndarray:
+        """(P, f) bool: facets with every vertex on the plate."""
+        return (batch.vertex_heights[:, self.faces] <= self.plate_tolerance).all(axis=2)
+
+    def penalties(self, batch: DeformationBatch) -> np.ndarray:
+        """(P, f) hinge p_f, zero on the plate."""
+        p = np.maximum(0.0, -batch.up_dot_normals - self.tau)
+        return np.where(self.on_plate(batch), 0.0, p)
+
+    def __call__(self, batch: DeformationBatch) -> np.ndarray:
+        p = self.penalties(batch)
+        if self.variant == "count":
+            total = p.sum(axis=1)
+        elif self.variant == "area":
+            total = np.einsum("pf,pf->p", batch.facet_areas, p)
+        elif self.variant == "smooth":
+            total = np.einsum("pf,pf->p", batch.facet_areas, p * p)
+        else:  # prism: projected area x height of the centroid, on risky facets
+            weight = batch.facet_areas * np.abs(batch.up_dot_normals) * batch.facet_heights
+            total = np.where(p > 0.0, weight, 0.0).sum(axis=1)
+        return total * self.scale

@@ -1,0 +1,450 @@
+"""A grid of parallel rays along the print direction, cast at a closed surface.
+
+The rays start under the shape, on a regular grid of the plane normal to the
+print direction d_p, and go up along d_p. Instead of intersecting every ray
+with a triangle tree, each facet is *rasterised*: its projection onto the grid
+plane covers some grid points, and each covered point gets one hit at the
+interpolated height. That is exact (up to round-off) for planar facets and far
+cheaper than tracing, because a facet touches only the few rays under it.
+
+Two sweeps over the sorted hits of each ray share the rasteriser:
+
+* :meth:`RayGrid.overlap`: the length along each ray where the surface
+  encloses the point at least twice (depth = entries - exits >= 2), times the
+  cell area. That is the self-intersection volume of METHOD section 7 (an area
+  in 2D).
+* :meth:`RayGrid.support`: for each risky down-facing hit at height z, the
+  distance z - z_below to the hit below it (or to the plate), times the cell
+  area: the support volume by column casting of METHOD section 9.
+
+:meth:`RayGrid.hits` returns the sorted hits of one shape for any other sweep.
+
+Grid. Every shape of a batch gets its own grid of ``nu x nv`` rays (a row of
+``nu`` rays in 2D) through the cell centres of its own projected bounding
+box, so one shape's value never depends on the rest of the batch and the cell
+area du * dv is exact for the grid used.
+
+Rasterisation rule. A grid point exactly on an edge shared by two facets must
+hit exactly one of them, or the depth count breaks (that happens all the time
+with axis-aligned boxes and a regular grid). The rasteriser uses the top-left
+fill rule of GPU rasterisers, with every edge function evaluated in a canonical
+vertex order (lower vertex index first), so both facets of a shared edge see
+bit-identical values. In 2D a facet (an edge) covers the half-open interval
+[min u, max u).
+
+The kernels are compiled with numba (``cache=True``, so the compilation is
+paid once per machine). The batch kernels run ``prange`` over the shapes of the
+batch: that is a compiled, multi-threaded loop, not a Python loop.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numba import njit, prange
+
+__all__ = ["RayGrid", "RayHits", "print_frame"]
+
+
+def print_frame(direction: np.ndarray) -> np.ndarray:
+    """Right-handed orthonormal frame whose last row is the print direction.
+
+    Parameters
+    ----------
+    direction : (d,) array, d = 2 or 3, non-zero
+
+    Returns
+    -------
+    frame : (d, d) array with rows (e_u, e_v, d_p) in 3D or (e_u, d_p) in 2D,
+        ``det(frame) = +1``; for d_p = +z it is the identity (e_u = x, e_v = y).
+    """
+    up = np.asarray(direction, dtype=float)
+    up = up / np.linalg.norm(up)
+    if up.size == 2:
+        return np.array([[up[1], -up[0]], up])
+    # The world axis least aligned with d_p, made orthogonal to it.
+    axis = np.eye(3)[int(np.argmin(np.abs(up)))]
+    e_u = axis - (axis @ up) * up
+    e_u /= np.linalg.norm(e_u)
+    e_v = np.cross(up, e_u)
+    return np.array([e_u, e_v, up])
+
+
+@dataclass(frozen=True)
+class RayHits:
+    """Sorted hits of every ray of one shape's grid.
+
+    Attributes
+    ----------
+    offsets : (r + 1,) int array; the hits of ray i are ``offsets[i]:offsets[i+1]``
+        (rays in row-major order, ``i = iv * nu + iu``)
+    heights : (h,) float array, hit heights along d_p (the frame coordinate),
+        ascending within each ray
+    facets : (h,) int array, the facet hit
+    entering : (h,) bool array, True where the facet faces down (n . d_p < 0)
+    origins : (r, d - 1) float array, the rays' coordinates in the (e_u, e_v) plane
+    cell_area : float, du * dv (du in 2D)
+    """
+
+    offsets: np.ndarray
+    heights: np.ndarray
+    facets: np.ndarray
+    entering: np.ndarray
+    origins: np.ndarray
+    cell_area: float
+
+
+# ---------------------------------------------------------------------------
+# Compiled kernels.
+
+
+@njit(cache=True)
+def _grid_setup(plane, counts):
+    """Grid coordinates of the projected vertices and the cell area.
+
+    plane : (s, d-1) coordinates in the grid plane. Returns (g, lo, step,
+    cell_area) with g (s, d-1) in grid units (ray i sits at g = i).
+    """
+    s, k = plane.shape
+    lo = np.empty(k)
+    step = np.empty(k)
+    g = np.empty((s, k))
+    cell_area = 1.0
+    for a in range(k):
+        mn = np.inf
+        mx = -np.inf
+        for i in range(s):
+            x = plane[i, a]
+            if x < mn:
+                mn = x
+            if x > mx:
+                mx = x
+        lo[a] = mn
+        step[a] = (mx - mn) / counts[a]
+        cell_area *= step[a]
+        if step[a] > 0:
+            for i in range(s):
+                g[i, a] = (plane[i, a] - mn) / step[a] - 0.5
+        else:
+            for i in range(s):
+                g[i, a] = -1.0
+    return g, lo, step, cell_area
+
+
+@njit(cache=True)
+def _grow(rays, heights, facets, n):
+    size = 2 * rays.size
+    new_rays = np.empty(size, np.int64)
+    new_heights = np.empty(size)
+    new_facets = np.empty(size, np.int64)
+    new_rays[:n] = rays[:n]
+    new_heights[:n] = heights[:n]
+    new_facets[:n] = facets[:n]
+    return new_rays, new_heights, new_facets
+
+
+@njit(cache=True)
+def _edge(g, ia, ib, x, y):
+    """cross(b - a, p - a) evaluated in a canonical vertex order (bit-exact
+    antisymmetry between the two facets of a shared edge)."""
+    if ia < ib:
+        return (g[ib, 0] - g[ia, 0]) * (y - g[ia, 1]) - (g[ib, 1] - g[ia, 1]) * (x - g[ia, 0])
+    return -((g[ia, 0] - g[ib, 0]) * (y - g[ib, 1]) - (g[ia, 1] - g[ib, 1]) * (x - g[ib, 0]))
+
+
+@njit(cache=True)
+def _top_left(g, ia, ib, orient):
+    """Top-left rule on the edge a -> b of a triangle made counter-clockwise."""
+    dx = orient * (g[ib, 0] - g[ia, 0])
+    dy = orient * (g[ib, 1] - g[ia, 1])
+    return dy < 0.0 or (dy == 0.0 and dx < 0.0)
+
+
+@njit(cache=True)
+def _rasterise(g, h, faces, nu, nv):
+    """All hits of one shape: (rays, heights, facets, n, entering_per_facet).
+
+    g : (s, d-1) grid coordinates, h : (s,) heights, faces : (f, d).
+    """
+    f_count, corners = faces.shape
+    capacity = 4 * nu * nv + 64
+    rays = np.empty(capacity, np.int64)
+    heights = np.empty(capacity)
+    facets = np.empty(capacity, np.int64)
+    entering = np.zeros(f_count, np.bool_)
+    n = 0
+    if corners == 2:
+        for f in range(f_count):
+            a = faces[f, 0]
+            b = faces[f, 1]
+            ga = g[a, 0]
+            gb = g[b, 0]
+            if ga == gb:
+                continue
+            # An edge running in +u has its outward normal pointing down.
+            entering[f] = gb > ga
+            lo = min(ga, gb)
+            hi = max(ga, gb)
+            i0 = max(0, int(np.ceil(lo)))
+            i1 = min(nu - 1, int(np.ceil(hi)) - 1)
+            for i in range(i0, i1 + 1):
+                if n == rays.size:
+                    rays, heights, facets = _grow(rays, heights, facets, n)
+                rays[n] = i
+                heights[n] = h[a] + (h[b] - h[a]) * ((i - ga) / (gb - ga))
+                facets[n] = f
+                n += 1
+        return rays, heights, facets, n, entering
+    for f in range(f_count):
+        a = faces[f, 0]
+        b = faces[f, 1]
+        c = faces[f, 2]
+        area2 = _edge(g, a, b, g[c, 0], g[c, 1])
+        if area2 == 0.0:
+            continue
+        # The projected area has the sign of n . d_p (the frame is right-handed).
+        entering[f] = area2 < 0.0
+        orient = 1.0 if area2 > 0.0 else -1.0
+        xmin = min(g[a, 0], g[b, 0], g[c, 0])
+        xmax = max(g[a, 0], g[b, 0], g[c, 0])
+        ymin = min(g[a, 1], g[b, 1], g[c, 1])
+        ymax = max(g[a, 1], g[b, 1], g[c, 1])
+        x0 = max(0, int(np.ceil(xmin)))
+        x1 = min(nu - 1, int(np.floor(xmax)))
+        y0 = max(0, int(np.ceil(ymin)))
+        y1 = min(nv - 1, int(np.floor(ymax)))
+        if x0 > x1 or y0 > y1:
+            continue
+        tl_bc = _top_left(g, b, c, orient)
+        tl_ca = _top_left(g, c, a, orient)
+        tl_ab = _top_left(g, a, b, orient)
+        inv = 1.0 / area2
+        for y in range(y0, y1 + 1):
+            for x in range(x0, x1 + 1):
+                e_bc = _edge(g, b, c, x, y)
+                s_bc = orient * e_bc
+                if s_bc < 0.0 or (s_bc == 0.0 and not tl_bc):
+                    continue
+                e_ca = _edge(g, c, a, x, y)
+                s_ca = orient * e_ca
+                if s_ca < 0.0 or (s_ca == 0.0 and not tl_ca):
+                    continue
+                e_ab = _edge(g, a, b, x, y)
+                s_ab = orient * e_ab
+                if s_ab < 0.0 or (s_ab == 0.0 and not tl_ab):
+                    continue
+                if n == rays.size:
+                    rays, heights, facets = _grow(rays, heights, facets, n)
+                rays[n] = y * nu + x
+                heights[n] = (e_bc * h[a] + e_ca * h[b] + e_ab * h[c]) * inv
+                facets[n] = f
+                n += 1
+    return rays, heights, facets, n, entering
+
+
+@njit(cache=True)
+def _sort_by_ray(rays, heights, facets, n, ray_count):
+    """Counting sort by ray, then insertion sort by height within each ray."""
+    offsets = np.zeros(ray_count + 1, np.int64)
+    for k in range(n):
+        offsets[rays[k] + 1] += 1
+    for r in range(ray_count):
+        offsets[r + 1] += offsets[r]
+    cursor = offsets[:-1].copy()
+    sorted_heights = np.empty(n)
+    sorted_facets = np.empty(n, np.int64)
+    for k in range(n):
+        r = rays[k]
+        j = cursor[r]
+        sorted_heights[j] = heights[k]
+        sorted_facets[j] = facets[k]
+        cursor[r] += 1
+    for r in range(ray_count):
+        start = offsets[r]
+        stop = offsets[r + 1]
+        # Rays cross a closed surface a handful of times: insertion sort wins.
+        for j in range(start + 1, stop):
+            hj = sorted_heights[j]
+            fj = sorted_facets[j]
+            i = j - 1
+            while i >= start and sorted_heights[i] > hj:
+                sorted_heights[i + 1] = sorted_heights[i]
+                sorted_facets[i + 1] = sorted_facets[i]
+                i -= 1
+            sorted_heights[i + 1] = hj
+            sorted_facets[i + 1] = fj
+    return offsets, sorted_heights, sorted_facets
+
+
+@njit(cache=True)
+def _cast_one(plane, h, faces, counts):
+    g, lo, step, cell_area = _grid_setup(plane, counts)
+    nu = counts[0]
+    nv = counts[1] if counts.size > 1 else 1
+    if cell_area <= 0.0:
+        return (np.zeros(nu * nv + 1, np.int64), np.empty(0), np.empty(0, np.int64),
+                np.zeros(faces.shape[0], np.bool_), lo, step, 0.0)
+    rays, heights, facets, n, entering = _rasterise(g, h, faces, nu, nv)
+    offsets, sorted_heights, sorted_facets = _sort_by_ray(rays, heights, facets, n, nu * nv)
+    return offsets, sorted_heights, sorted_facets, entering, lo, step, cell_area
+
+
+@njit(cache=True)
+def _overlap_sweep(offsets, heights, facets, entering):
+    """Sum over rays of the length where depth >= 2."""
+    total = 0.0
+    for r in range(offsets.size - 1):
+        depth = 0
+        previous = 0.0
+        for k in range(offsets[r], offsets[r + 1]):
+            if depth >= 2:
+                total += heights[k] - previous
+            depth += 1 if entering[facets[k]] else -1
+            previous = heights[k]
+    return total
+
+
+@njit(cache=True)
+def _support_sweep(offsets, heights, facets, risky):
+    """Sum over rays of z - z_below for every risky hit (z_below: the hit
+    below it, or the plate at height 0)."""
+    total = 0.0
+    for r in range(offsets.size - 1):
+        below = 0.0
+        for k in range(offsets[r], offsets[r + 1]):
+            if risky[facets[k]]:
+                total += heights[k] - below
+            below = heights[k]
+    return total
+
+
+@njit(parallel=True, cache=True)
+def _overlap_batch(plane, heights, faces, counts):
+    P = plane.shape[0]
+    out = np.zeros(P)
+    for p in prange(P):
+        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane[p], heights[p], faces, counts)
+        if cell_area > 0.0:
+            out[p] = cell_area * _overlap_sweep(offsets, hs, fs, entering)
+    return out
+
+
+@njit(parallel=True, cache=True)
+def _support_batch(plane, heights, faces, counts, risky):
+    P = plane.shape[0]
+    out = np.zeros(P)
+    for p in prange(P):
+        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane[p], heights[p], faces, counts)
+        if cell_area > 0.0:
+            out[p] = cell_area * _support_sweep(offsets, hs, fs, risky[p])
+    return out
+
+
+# ---------------------------------------------------------------------------
+# Python interface.
+
+
+class RayGrid:
+    """Parallel rays along d_p through the cell centres of a regular grid.
+
+    Parameters
+    ----------
+    direction : (d,) print direction (d = 2 or 3)
+    resolution : int or (int, int)
+        Rays per side of each shape's projected bounding box: ``nu x nv`` in
+        3D (an int means nu = nv), a row of ``nu`` rays in 2D.
+    """
+
+    def __init__(self, direction, resolution):
+        self.frame = print_frame(direction)
+        self.dim = self.frame.shape[0]
+        if np.isscalar(resolution):
+            resolution = (int(resolution),) * (self.dim - 1)
+        counts = np.asarray(resolution, dtype=np.int64).ravel()
+        if counts.size != self.dim - 1 or np.any(counts < 1):
+            from .errors import ConfigError
+
+            raise ConfigError(
+                f"ray grid resolution {list(counts)} does not fit a {self.dim}D shape",
+                f"give {self.dim - 1} positive ray count(s), e.g. {[64] * (self.dim - 1)}",
+            )
+        self.counts = counts
+
+    @property
+    def ray_count(self) -> int:
+        return int(np.prod(self.counts))
+
+    def _coordinates(self, vertices: np.ndarray, heights: np.ndarray | None):
+        vertices = np.asarray(vertices, dtype=float)
+        plane = np.ascontiguousarray(vertices @ self.frame[:-1].T)
+        if heights is None:
+            heights = vertices @ self.frame[-1]
+            heights = heights - heights.min(axis=-1, keepdims=True)
+        return plane, np.ascontiguousarray(heights, dtype=float)
+
+    def overlap(self, vertices: np.ndarray, faces: np.ndarray, heights: np.ndarray | None = None) -> np.ndarray:
+        """Volume (area in 2D) enclosed at least twice by each surface.
+
+        Parameters
+        ----------
+        vertices : (P, s, d) surface vertices of a batch of shapes
+        faces : (f, d) outward facets (triangles in 3D, edges in 2D)
+        heights : optional (P, s) heights along d_p (e.g. the batch's
+            vertex_heights); any per-shape offset gives the same result
+
+        Returns
+        -------
+        (P,) array
+        """
+        plane, heights = self._coordinates(vertices, heights)
+        faces = np.ascontiguousarray(faces, dtype=np.int64)
+        return _overlap_batch(plane, heights, faces, self.counts)
+
+    def support(
+        self,
+        vertices: np.ndarray,
+        faces: np.ndarray,
+        risky: np.ndarray,
+        heights: np.ndarray | None = None,
+    ) -> np.ndarray:
+        """Support volume (area in 2D) by column casting.
+
+        Parameters
+        ----------
+        vertices : (P, s, d) surface vertices
+        faces : (f, d) outward facets
+        risky : (P, f) bool, the facets that need support (n . d_p < -tau and
+            not on the plate)
+        heights : optional (P, s) heights above the plate; by default measured
+            from each shape's lowest vertex
+
+        Returns
+        -------
+        (P,) array: for each risky hit at height z, z - z_below (the hit below,
+        or the plate), times the cell area
+        """
+        plane, heights = self._coordinates(vertices, heights)
+        faces = np.ascontiguousarray(faces, dtype=np.int64)
+        risky = np.ascontiguousarray(risky, dtype=np.bool_)
+        return _support_batch(plane, heights, faces, self.counts, risky)
+
+    def hits(self, vertices: np.ndarray, faces: np.ndarray, heights: np.ndarray | None = None) -> RayHits:
+        """Sorted hits of every ray for one shape.
+
+        Parameters
+        ----------
+        vertices : (s, d) surface vertices
+        faces : (f, d) outward facets
+        heights : optional (s,) heights along d_p
+
+        Returns
+        -------
+        RayHits
+        """
+        plane, heights = self._coordinates(vertices, heights)
+        faces = np.ascontiguousarray(faces, dtype=np.int64)
+        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, heights, faces, self.counts)
+        axes = [lo[a] + (np.arange(self.counts[a]) + 0.5) * step[a] for a in range(self.dim - 1)]
+        origins = np.stack([c.ravel() for c in np.meshgrid(*axes, indexing="xy")], axis=-1)
+        return RayHits(offsets, hs, fs, entering[fs], origins, float(cell_area))

@@ -1,0 +1,139 @@
+"""Simple solids for tests: unions of axis-aligned boxes as tet (or triangle) meshes.
+
+Boxes are voxelised on the rectilinear grid of all their corner coordinates
+(optionally refined), so a union of boxes is represented exactly. Each grid
+cube is split into 6 tetrahedra around its main diagonal (Kuhn subdivision, the
+same split in every cube, so the mesh is conforming); in 2D each square is split
+into 2 triangles. Elements are positively oriented and the boundary comes from
+:func:`framework.solid.boundary_facets`, so it is outward.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from framework.energy import EnergyContext, Printer
+from framework.handles import Handles
+from framework.rig import Rig
+from framework.skinning import dofs_per_handle, rotation_matrices
+from framework.solid import Solid, boundary_facets, simplex_volumes
+
+_KUHN_TETS = np.array(
+    [[0, 1 << a, (1 << a) | (1 << b), 7] for a, b, _ in itertools.permutations(range(3))]
+)
+_SQUARE_TRIANGLES = np.array([[0, 1, 3], [0, 3, 2]])
+
+
+def _breakpoints(values: list[float], refine: float | None) -> np.ndarray:
+    """Sorted unique coordinates; with ``refine`` each gap is split into pieces
+    no longer than ``refine``."""
+    coords = np.unique(np.asarray(values, dtype=float))
+    if refine is None:
+        return coords
+    pieces = [coords[:1]]
+    for lo, hi in zip(coords[:-1], coords[1:]):
+        count = max(1, int(np.ceil((hi - lo) / refine - 1e-9)))
+        pieces.append(np.linspace(lo, hi, count + 1)[1:])
+    return np.concatenate(pieces)
+
+
+def box_union(boxes, refine: float | None = None) -> Solid:
+    """Union of axis-aligned boxes (3D) or rectangles (2D) as a simplex mesh.
+
+    Parameters
+    ----------
+    boxes : sequence of (lo, hi) pairs, each a length-d sequence, d = 2 or 3
+    refine : optional largest grid spacing
+
+    Returns
+    -------
+    Solid with outward boundary
+    """
+    boxes = [(np.asarray(lo, float), np.asarray(hi, float)) for lo, hi in boxes]
+    dim = boxes[0][0].size
+    axes = [_breakpoints([c for lo, hi in boxes for c in (lo[a], hi[a])], refine) for a in range(dim)]
+    shape = tuple(len(ax) for ax in axes)
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, dim)
+    vertex_id = np.arange(grid.shape[0]).reshape(shape)
+    centres = [0.5 * (ax[1:] + ax[:-1]) for ax in axes]
+    cell_centres = np.stack(np.meshgrid(*centres, indexing="ij"), axis=-1)
+    inside = np.zeros(cell_centres.shape[:-1], bool)
+    for lo, hi in boxes:
+        inside |= np.all((cell_centres > lo) & (cell_centres < hi), axis=-1)
+    cells = np.argwhere(inside)
+    # Corner b of a cell has offset bit a of b along axis a.
+    corner_offsets = np.array([[(b >> a) & 1 for a in range(dim)] for b in range(1 << dim)])
+    corners = vertex_id[tuple((cells[:, None, :] + corner_offsets[None]).transpose(2, 0, 1))]
+    local = _KUHN_TETS if dim == 3 else _SQUARE_TRIANGLES
+    elements = corners[:, local].reshape(-1, dim + 1)
+    return _finish(grid, elements)
+
+
+def _finish(vertices: np.ndarray, elements: np.ndarray) -> Solid:
+    negative = simplex_volumes(vertices, elements) < 0
+    elements = elements.copy()
+    elements[negative, :2] = elements[negative, 1::-1]
+    used, remap = np.unique(elements, return_inverse=True)
+    elements = remap.reshape(elements.shape)
+    vertices = vertices[used]
+    return Solid(vertices, elements, boundary_facets(elements))
+
+
+def concatenate(*solids: Solid) -> Solid:
+    """Disjoint union of solids (they may overlap in space)."""
+    offsets = np.cumsum([0] + [len(s.vertices) for s in solids])
+    return Solid(
+        np.vstack([s.vertices for s in solids]),
+        np.vstack([s.elements + o for s, o in zip(solids, offsets)]),
+        np.vstack([s.boundary + o for s, o in zip(solids, offsets)]),
+    )
+
+
+def tee(dim: int = 3, refine: float | None = None) -> Solid:
+    """A T: column [-0.5, 0.5]^(d-1) x [0, 2] under a cap [-2, 2]^(d-1) x [2, 3].
+
+    The cap's underside (outside the column) is at height 2; its area is
+    4 * 4 - 1 = 15 in 3D (length 4 - 1 = 3 in 2D).
+    """
+    if dim == 3:
+        return box_union([((-0.5, -0.5, 0), (0.5, 0.5, 2)), ((-2, -2, 2), (2, 2, 3))], refine)
+    return box_union([((-0.5, 0), (0.5, 2)), ((-2, 2), (2, 3))], refine)
+
+
+def inverse_distance_weights(vertices: np.ndarray, points: np.ndarray, power: float = 2.0) -> np.ndarray:
+    """Smooth skinning weights (n, m): w_ij ~ 1 / (|v_i - c_j|^2 + eps)^(power/2),
+    rows normalised to 1."""
+    scale = np.linalg.norm(vertices.max(0) - vertices.min(0))
+    d2 = ((vertices[:, None, :] - points[None]) ** 2).sum(-1)
+    w = 1.0 / (d2 + (1e-2 * scale) ** 2) ** (power / 2)
+    return w / w.sum(axis=1, keepdims=True)
+
+
+def make_context(solid: Solid, points, weights: np.ndarray | None = None, alpha_max: float = 45.0,
+                 direction=None) -> EnergyContext:
+    """Rig with point handles at ``points`` (inverse-distance weights unless
+    given) and the default printer (+z / +y)."""
+    points = np.atleast_2d(np.asarray(points, float))
+    if weights is None:
+        weights = inverse_distance_weights(solid.vertices, points)
+    rig = Rig(solid, Handles.from_points(points), weights)
+    printer = Printer.default(solid.dim, alpha_max) if direction is None else Printer(tuple(direction), alpha_max)
+    return EnergyContext(rig, printer)
+
+
+def rigid_parameters(centroids: np.ndarray, angles, translation) -> np.ndarray:
+    """Parameters x that move the whole shape rigidly: v -> R v + t.
+
+    Each handle rotates about its own centroid c_j, so it needs the translation
+    t_j = t + R c_j - c_j for all of them to agree on one rigid motion.
+    """
+    centroids = np.asarray(centroids, float)
+    m, dim = centroids.shape
+    angles = np.atleast_1d(np.asarray(angles, float))
+    R = rotation_matrices(angles, dim)
+    t = np.asarray(translation, float)
+    per_handle = np.hstack([t + centroids @ R.T - centroids, np.tile(angles, (m, 1))])
+    assert per_handle.shape[1] == dofs_per_handle(dim)
+    return per_handle.ravel()

@@ -1,0 +1,139 @@
+"""Reduced ARAP: zero on rigid motions, exact against a per-element brute force."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from energies.arap import ArapEnergy, max_rotation_trace
+from framework.energy import DeformationBatch
+from framework.errors import ConfigError
+from framework.skinning import deform, transforms
+from solids import box_union, make_context, rigid_parameters
+
+
+def bar_context(dim: int, scale: float = 1.0):
+    """A bar 4 x 1 (x 1) with three handles along it."""
+    if dim == 3:
+        solid = box_union([((0, 0, 0), (4 * scale, scale, scale))], refine=0.5 * scale)
+        points = np.array([(0.5, 0.5, 0.5), (2, 0.5, 0.5), (3.5, 0.5, 0.5)]) * scale
+    else:
+        solid = box_union([((0, 0), (4 * scale, scale))], refine=0.25 * scale)
+        points = np.array([(0.5, 0.5), (2, 0.5), (3.5, 0.5)]) * scale
+    return make_context(solid, points)
+
+
+def random_deformations(context, count, rng, amplitude=0.3):
+    x = rng.uniform(-amplitude, amplitude, size=(count, context.rig.num_parameters))
+    return x
+
+
+def brute_force_arap(context, x: np.ndarray) -> float:
+    """Per-element loop: deformation gradient F, optimal rotation by SVD (polar
+    factor, last singular vector flipped when det < 0), 1/2 vol |F - R|^2,
+    summed and divided by the rest term d * volume / 2.
+
+    Shares nothing with the reduced matrices (no cotangent weights: for linear
+    elements the cotangent energy of an affine map equals vol |F - R|^2)."""
+    solid = context.rig.solid
+    T = transforms(x[None], context.rig.handles.centroids)
+    deformed = deform(context.rig.lbs, T)[0]
+    dim = solid.dim
+    total = 0.0
+    volume = 0.0
+    for element in solid.elements:
+        rest = (solid.vertices[element[1:]] - solid.vertices[element[0]]).T  # columns: edges
+        now = (deformed[element[1:]] - deformed[element[0]]).T
+        F = now @ np.linalg.inv(rest)
+        U, _, Vt = np.linalg.svd(F)
+        flip = np.eye(dim)
+        flip[-1, -1] = np.sign(np.linalg.det(U @ Vt))
+        R = U @ flip @ Vt
+        vol = abs(np.linalg.det(rest)) / (6.0 if dim == 3 else 2.0)
+        total += 0.5 * vol * np.sum((F - R) ** 2)
+        volume += vol
+    return total / (0.5 * dim * volume)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("clusters", [None, 64, 3])
+def test_zero_at_rest_and_under_rigid_motions(dim, clusters):
+    context = bar_context(dim)
+    energy = ArapEnergy(context, clusters=clusters)
+    rng = np.random.default_rng(7)
+    rows = [np.zeros(context.rig.num_parameters)]
+    for _ in range(5):
+        angles = rng.uniform(-np.pi, np.pi, size=3 if dim == 3 else 1)
+        rows.append(rigid_parameters(context.rig.handles.centroids, angles, rng.normal(size=dim) * 3))
+    values = energy(DeformationBatch(context, np.array(rows)))
+    # Normalised by the rest term, so this is a relative tolerance.
+    assert np.all(np.abs(values) < 1e-9), values
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_positive_for_a_bending(dim):
+    context = bar_context(dim)
+    x = np.zeros(context.rig.num_parameters)
+    per = len(x) // 3
+    x[per - 1] = 0.4  # rotate the first handle only: the bar bends
+    x[-1] = -0.4
+    value = ArapEnergy(context)(DeformationBatch(context, x))[0]
+    assert value > 1e-3
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_one_rotation_per_element_equals_brute_force(dim):
+    context = bar_context(dim)
+    energy = ArapEnergy(context, clusters="elements")
+    assert energy.num_clusters == len(context.rig.solid.elements)
+    rng = np.random.default_rng(3)
+    X = random_deformations(context, 4, rng)
+    values = energy(DeformationBatch(context, X))
+    reference = np.array([brute_force_arap(context, x) for x in X])
+    assert np.all(reference > 1e-4)
+    np.testing.assert_allclose(values, reference, rtol=1e-9)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("clusters", [1, 5, 40])
+def test_clusters_never_below_the_per_element_reference(dim, clusters):
+    context = bar_context(dim)
+    rng = np.random.default_rng(11)
+    X = random_deformations(context, 6, rng)
+    batch = DeformationBatch(context, X)
+    reference = ArapEnergy(context, clusters=None)(batch)
+    clustered = ArapEnergy(context, clusters=clusters)(batch)
+    assert np.all(clustered >= reference * (1 - 1e-12))
+    # Fewer rotations can only raise the minimum; one rotation for the whole
+    # bar is strictly worse for a bending.
+    if clusters == 1:
+        assert np.all(clustered > reference)
+
+
+def test_normalisation_makes_it_scale_invariant():
+    small, large = bar_context(3, 1.0), bar_context(3, 10.0)
+    rng = np.random.default_rng(5)
+    x = random_deformations(small, 1, rng)[0]
+    per = 6
+    x_large = x.copy().reshape(-1, per)
+    x_large[:, :3] *= 10.0  # translations scale with the mesh, angles do not
+    e_small = ArapEnergy(small, clusters=None)(DeformationBatch(small, x))
+    e_large = ArapEnergy(large, clusters=None)(DeformationBatch(large, x_large.ravel()))
+    np.testing.assert_allclose(e_small, e_large, rtol=1e-9)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_max_rotation_trace_matches_singular_values(dim):
+    rng = np.random.default_rng(0)
+    S = rng.normal(size=(500, dim, dim))
+    S[:5] = np.eye(dim)  # repeated singular values
+    S[5:10] = -np.eye(dim) if dim == 3 else S[5:10]  # det < 0
+    sigma = np.linalg.svd(S, compute_uv=False)
+    expected = sigma[:, :-1].sum(axis=1) + np.sign(np.linalg.det(S)) * sigma[:, -1]
+    np.testing.assert_allclose(max_rotation_trace(S), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_rejects_bad_cluster_count():
+    context = bar_context(2)
+    with pytest.raises(ConfigError, match="clusters"):
+        ArapEnergy(context, clusters=0)
