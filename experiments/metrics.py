@@ -42,6 +42,7 @@ __all__ = [
     "inverted_elements",
     "outcome_metrics",
     "cell_union_surface",
+    "column_origins",
 ]
 
 
@@ -150,6 +151,32 @@ def _column_grid(coords: np.ndarray, resolution: int) -> tuple[np.ndarray, np.nd
     return origin, counts, cell
 
 
+def column_origins(
+    vertices: np.ndarray, up: np.ndarray, resolution: int = 256
+) -> tuple[np.ndarray, np.ndarray, float]:
+    """The columns :func:`support_volume` casts, as explicit rays (for
+    cross-checks with a ray-casting library and for plots).
+
+    Parameters
+    ----------
+    vertices : (n, d) array; up : (d,); resolution : as in :func:`support_volume`
+
+    Returns
+    -------
+    origins : (k, d) ray origins one unit below the plate, in column order
+    direction : (d,) the unit ray direction (up)
+    cell_measure : area of one column's cell (its width in 2D)
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    up = _unit(up)
+    basis = _plane_basis(up)
+    origin, counts, cell = _column_grid(vertices @ basis.T, resolution)
+    axes = [origin[a] + (np.arange(counts[a]) + 0.5) * cell for a in range(len(counts))]
+    planar = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(counts))
+    below = (vertices @ up).min() - 1.0
+    return planar @ basis + below * up, up, cell ** len(counts)
+
+
 def _tie_break(du: np.ndarray, dv: np.ndarray) -> np.ndarray:
     """Sign of cross(d, delta) for the fixed infinitesimal offset delta = (eps, eps^2).
 
@@ -169,7 +196,8 @@ def _column_hits_3d(
     """
     ray_ids, hit_heights, facet_ids = [], [], []
     corners = planar[faces]  # (f, 3, 2)
-    du_area = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    du_area = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     # Vertical facets are missed by vertical rays in the limit; skip them.
     candidates = np.flatnonzero(np.abs(du_area) > 1e-14 * cell * cell)
     low = np.floor((corners[candidates].min(axis=1) - origin) / cell - 0.5).astype(np.int64) + 1
