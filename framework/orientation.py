@@ -332,7 +332,7 @@ def best_orientation(
     if refine > 0 and refine_evaluations > 0:
         import nlopt
 
-        tilt_axes = _tilt_axes(up)
+        tilt_axes = _tilt_axes(up) if dim == 3 else None
 
         def local_rotation(params: np.ndarray, R0: np.ndarray) -> np.ndarray:
             if dim == 2:
