@@ -185,7 +185,8 @@ def load_mesh(path_or_spec: str | Path, *, dim: int | None = None) -> InputMesh:
         return _surface_mesh(vertices, triangles, label, dim)
 
     vertices, faces = _read_surface(data, suffix, label)
-    return _surface_mesh(vertices, faces, label, dim)
+    # STL stores three corners per facet, never shared vertices: merging them is reading, not repairing.
+    return _surface_mesh(vertices, faces, label, dim, report_merge=suffix != ".stl")
 
 
 def _read_surface(data: bytes, suffix: str, label: str) -> tuple[np.ndarray, np.ndarray]:
@@ -350,7 +351,9 @@ def _flat_rank(points: np.ndarray) -> int:
     return int((singular > FLAT_TOLERANCE * singular[0]).sum())
 
 
-def _surface_mesh(vertices: np.ndarray, faces: np.ndarray, label: str, dim: int | None) -> InputMesh:
+def _surface_mesh(
+    vertices: np.ndarray, faces: np.ndarray, label: str, dim: int | None, *, report_merge: bool = True
+) -> InputMesh:
     """Validate and repair a triangle surface (3D) or planar triangle mesh (2D)."""
     import trimesh
 
@@ -364,7 +367,7 @@ def _surface_mesh(vertices: np.ndarray, faces: np.ndarray, label: str, dim: int 
         repairs.append(f"removed {unused} vertices not used by any facet")
     before = len(mesh.vertices)
     mesh.merge_vertices(merge_tex=True, merge_norm=True)
-    if len(mesh.vertices) < before:
+    if len(mesh.vertices) < before and report_merge:
         repairs.append(f"merged {before - len(mesh.vertices)} duplicate vertices")
     keep = mesh.nondegenerate_faces()
     if not keep.all():
