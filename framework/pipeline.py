@@ -26,9 +26,6 @@ from .weights import bbw_weights
 
 log = logging.getLogger(__name__)
 
-BUILTIN_PREFIX = "builtin:"
-
-
 @dataclass(frozen=True)
 class HandleSpec:
     """Where handles come from.
@@ -69,13 +66,14 @@ class Prepared:
 
 
 def load_input(spec: str):
-    """(InputMesh, default Handles or None) for a path or ``builtin:NAME``."""
-    from .mesh import load_mesh
+    """(InputMesh, default Handles or None) for a path or ``builtin:NAME[2d]``."""
+    from .mesh import load_mesh, parse_builtin_spec
 
-    if str(spec).startswith(BUILTIN_PREFIX):
-        from .shapes import builtin_shape, parse_builtin
+    builtin = parse_builtin_spec(spec)
+    if builtin is not None:
+        from .shapes import builtin_shape
 
-        name, dim = parse_builtin(str(spec)[len(BUILTIN_PREFIX):])
+        name, dim = builtin
         shape = builtin_shape(name, dim=dim)
         return shape.mesh, Handles(np.asarray(shape.handle_starts, float), np.asarray(shape.handle_ends, float))
     return load_mesh(spec), None

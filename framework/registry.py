@@ -19,8 +19,15 @@ F = TypeVar("F", bound=Callable[..., Any])
 class Registry(Generic[F]):
     """Maps a name to a factory; duplicates and unknown names are errors."""
 
-    def __init__(self, kind: str, entry_point_group: str, builtin_modules: tuple[str, ...] = ()):
+    def __init__(
+        self,
+        kind: str,
+        entry_point_group: str,
+        builtin_modules: tuple[str, ...] = (),
+        plural: str | None = None,
+    ):
         self.kind = kind
+        self.plural = plural or f"{kind}s"
         self.entry_point_group = entry_point_group
         self._builtin_modules = builtin_modules
         self._factories: dict[str, F] = {}
@@ -75,7 +82,7 @@ class Registry(Generic[F]):
         except KeyError:
             known = ", ".join(sorted(self._factories)) or "none"
             raise ConfigError(
-                f"unknown {self.kind} {name!r}; known {self.kind}s: {known}",
+                f"unknown {self.kind} {name!r}; known {self.plural}: {known}",
                 f"use one of the known names or install the plugin that provides {name!r}",
             ) from None
 
@@ -99,7 +106,7 @@ class Registry(Generic[F]):
 
 
 ENERGIES: Registry = Registry(
-    "energy", "supportless.energies", builtin_modules=("energies",)
+    "energy", "supportless.energies", builtin_modules=("energies",), plural="energies"
 )
 OPTIMIZERS: Registry = Registry(
     "optimizer", "supportless.optimizers", builtin_modules=("optimizers",)

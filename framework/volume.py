@@ -38,13 +38,18 @@ class VolumeOptions:
         Let fTetWild coarsen the output while keeping quality.
     optimize_iterations : int
         fTetWild's mesh-improvement iterations (quality against time).
+    stop_energy : float
+        fTetWild stops improving once the worst element's AMIPS energy is
+        below this; 20 (fTetWild's default is 10) is ample for a weight proxy
+        and halves the time on scans.
     """
 
     edge_length: float = 0.06
-    max_input_facets: int = 4000
+    max_input_facets: int = 3000
     epsilon: float = 1e-3
     coarsen: bool = True
     optimize_iterations: int = 20
+    stop_energy: float = 20.0
 
     def __post_init__(self):
         if not 0.0 < self.edge_length <= 1.0:
@@ -88,6 +93,7 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptio
             epsilon=options.epsilon,
             coarsen=options.coarsen,
             num_opt_iter=options.optimize_iterations,
+            stop_energy=options.stop_energy,
             quiet=True,
         )
     except Exception as err:  # fTetWild reports failures as generic runtime errors

@@ -1,8 +1,14 @@
 from __future__ import annotations
 
+import os
+import tempfile
 from pathlib import Path
 
 import pytest
+
+# One disk cache for the whole test session (never the user's own cache):
+# a volume mesh or weights solved by one test are reused by the next.
+os.environ.setdefault("SUPPORTLESS_CACHE_DIR", tempfile.mkdtemp(prefix="supportless-test-cache-"))
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_MESHES = ROOT.parent / "shared" / "meshes"

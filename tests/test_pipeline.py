@@ -1,0 +1,72 @@
+"""mesh -> solid -> handles -> weights -> problem, end to end, in 2D and 3D."""
+
+import numpy as np
+import pytest
+
+from framework.cache import Cache
+from framework.energy import Printer
+from framework.errors import ConfigError
+from framework.pipeline import HandleSpec, TermSpec, build_problem, prepare
+from framework.volume import VolumeOptions
+
+from conftest import shared_mesh
+
+
+@pytest.fixture(scope="module", params=["builtin:mushroom", "builtin:figure2d"])
+def problem(request):
+    return build_problem(prepare(request.param, volume=VolumeOptions(edge_length=0.08)))
+
+
+def test_evaluate_terms_and_deform(problem):
+    rng = np.random.default_rng(1)
+    X = rng.uniform(problem.lower, problem.upper, size=(6, problem.num_parameters))
+    X[0] = 0.0
+    total, terms = problem.evaluate_terms(X)
+    assert total.shape == (6,) and set(terms) == {"arap", "overhang", "intersection"}
+    expected = sum(problem.energy.weights[k] * terms[k] for k in terms)
+    np.testing.assert_allclose(total, expected, rtol=1e-12)
+    np.testing.assert_allclose(problem.evaluate(X), total)
+    assert abs(terms["arap"][0]) < 1e-9  # the rest pose is not distorted
+    V, F = problem.deform(X[0])
+    R, _ = problem.rest()
+    np.testing.assert_allclose(V, R, atol=1e-9 * problem.diagonal)
+    V1, _ = problem.deform(X[1])
+    assert (V1 @ problem.printer.up).min() == pytest.approx(0.0, abs=1e-12)  # on the plate
+    assert len(F) == len(problem.output.faces)
+
+
+def test_second_prepare_hits_the_cache(tmp_path):
+    cache = Cache(tmp_path)
+    prepare("builtin:cantilever", volume=VolumeOptions(edge_length=0.1), cache=cache)
+    assert cache.hits == 0 and cache.misses == 2  # volume mesh and weights
+    again = Cache(tmp_path)
+    prepare("builtin:cantilever", volume=VolumeOptions(edge_length=0.1), cache=again)
+    assert again.hits == 2 and again.misses == 0
+
+
+def test_automatic_handle_count(tmp_path):
+    prepared = prepare("builtin:arch", handles=HandleSpec("auto", 7), volume=VolumeOptions(edge_length=0.1))
+    assert len(prepared.rig.handles) == 7
+
+
+def test_unknown_energy_and_bad_printer_fail_clearly():
+    prepared = prepare("builtin:figure2d")
+    with pytest.raises(ConfigError, match="unknown energy 'nope'; known energies: .*arap"):
+        build_problem(prepared, terms=[TermSpec("nope")])
+    with pytest.raises(ConfigError, match="has 3 components but the shape is 2D"):
+        build_problem(prepared, printer=Printer((0, 0, 1)))
+    with pytest.raises(ConfigError, match="weight of energy 'arap' is -1"):
+        build_problem(prepared, terms=[TermSpec("arap", -1.0)])
+
+
+def test_dense_scan_deforms_at_full_resolution():
+    """The 70k-facet bunny: weights on a coarse proxy, output at full resolution."""
+    prepared = prepare(str(shared_mesh("stanford-bunny.obj")), handles=HandleSpec("auto", 11))
+    assert len(prepared.output.faces) > 69000
+    assert len(prepared.rig.solid.elements) < 15000
+    problem = build_problem(prepared, printer=Printer((0, 1, 0)))
+    x = np.zeros(problem.num_parameters)
+    x[3] = 0.2  # rotate one handle
+    V, F = problem.deform(x)
+    assert V.shape == prepared.output.vertices.shape
+    assert np.isfinite(V).all()
