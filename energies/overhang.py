@@ -101,6 +101,14 @@ class OverhangEnergy:
         p = np.maximum(0.0, -batch.up_dot_normals - self.tau)
         return np.where(self.on_plate(batch), 0.0, p)
 
+    def risky(self, batch: DeformationBatch) -> np.ndarray:
+        """(P, f) bool: n_f . d_p < -tau and not on the plate."""
+        return self.penalties(batch) > 0.0
+
+    def risky_area(self, batch: DeformationBatch) -> np.ndarray:
+        """(P,) total area (length in 2D) of the risky facets, never normalised."""
+        return np.where(self.risky(batch), batch.facet_areas, 0.0).sum(axis=1)
+
     def __call__(self, batch: DeformationBatch) -> np.ndarray:
         p = self.penalties(batch)
         if self.variant == "count":

@@ -24,6 +24,15 @@ Grid. Every shape of a batch gets its own grid of ``nu x nv`` rays (a row of
 box, so one shape's value never depends on the rest of the batch and the cell
 area du * dv is exact for the grid used.
 
+Twist. A lattice aligned with the shape's edges is the worst case of point
+sampling: the count along an axis-aligned edge is off by up to a whole row of
+cells, and axis-aligned faces are common in printed parts. The 3D grid is
+therefore turned about d_p by an angle with an irrational tangent
+(:data:`GRID_TWIST`), which spreads that error along the edges: for two
+overlapping random boxes at 64 x 64 rays the worst error of the overlap volume
+drops from 5.8 % (aligned grid) to 0.9 % (40 random pairs; median 1.6 % ->
+0.3 %).
+
 Rasterisation rule. A grid point exactly on an edge shared by two facets must
 hit exactly one of them, or the depth count breaks (that happens all the time
 with axis-aligned boxes and a regular grid). The rasteriser uses the top-left
@@ -44,20 +53,27 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit, prange
 
-__all__ = ["RayGrid", "RayHits", "print_frame"]
+__all__ = ["GRID_TWIST", "RayGrid", "RayHits", "print_frame"]
 
 
-def print_frame(direction: np.ndarray) -> np.ndarray:
+#: Default twist of the 3D grid about d_p: atan(1 / golden ratio), about 31.7 degrees.
+GRID_TWIST = float(np.arctan(2.0 / (1.0 + np.sqrt(5.0))))
+
+
+def print_frame(direction: np.ndarray, twist: float = 0.0) -> np.ndarray:
     """Right-handed orthonormal frame whose last row is the print direction.
 
     Parameters
     ----------
     direction : (d,) array, d = 2 or 3, non-zero
+    twist : float
+        3D only: rotation of (e_u, e_v) about d_p, radians.
 
     Returns
     -------
     frame : (d, d) array with rows (e_u, e_v, d_p) in 3D or (e_u, d_p) in 2D,
-        ``det(frame) = +1``; for d_p = +z it is the identity (e_u = x, e_v = y).
+        ``det(frame) = +1``; for d_p = +z and no twist it is the identity
+        (e_u = x, e_v = y).
     """
     up = np.asarray(direction, dtype=float)
     up = up / np.linalg.norm(up)
@@ -68,7 +84,8 @@ def print_frame(direction: np.ndarray) -> np.ndarray:
     e_u = axis - (axis @ up) * up
     e_u /= np.linalg.norm(e_u)
     e_v = np.cross(up, e_u)
-    return np.array([e_u, e_v, up])
+    c, s = np.cos(twist), np.sin(twist)
+    return np.array([c * e_u + s * e_v, -s * e_u + c * e_v, up])
 
 
 @dataclass(frozen=True)
@@ -354,10 +371,13 @@ class RayGrid:
     resolution : int or (int, int)
         Rays per side of each shape's projected bounding box: ``nu x nv`` in
         3D (an int means nu = nv), a row of ``nu`` rays in 2D.
+    twist : float
+        3D only: rotation of the grid about d_p, radians (see the module
+        docstring); 0 aligns e_u with the world axis least aligned with d_p.
     """
 
-    def __init__(self, direction, resolution):
-        self.frame = print_frame(direction)
+    def __init__(self, direction, resolution, twist: float = GRID_TWIST):
+        self.frame = print_frame(direction, twist)
         self.dim = self.frame.shape[0]
         if np.isscalar(resolution):
             resolution = (int(resolution),) * (self.dim - 1)

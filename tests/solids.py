@@ -137,3 +137,59 @@ def rigid_parameters(centroids: np.ndarray, angles, translation) -> np.ndarray:
     per_handle = np.hstack([t + centroids @ R.T - centroids, np.tile(angles, (m, 1))])
     assert per_handle.shape[1] == dofs_per_handle(dim)
     return per_handle.ravel()
+
+
+def tetrahedralize_file(path, edge_length_fac: float = 0.1) -> Solid:
+    """Tet mesh of a surface file by fTetWild (pytetwild), positively oriented.
+
+    ``optimize=False`` keeps it fast enough for tests; only the boundary
+    matters to the tests that use it.
+    """
+    import pytetwild
+    import trimesh
+
+    mesh = trimesh.load(str(path), force="mesh")
+    vertices, tets = pytetwild.tetrahedralize(
+        np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32), edge_length_fac=edge_length_fac, optimize=False
+    )
+    return _finish(np.asarray(vertices, float), np.asarray(tets, np.int64))
+
+
+def figure_with_arm(dim: int = 3):
+    """A body with one arm, and a rig that swings the arm about a shoulder
+    pivot inside the body.
+
+    Body [0, 1] x [0, 1] x [0, 3] (2D: [0, 1] x [0, 3]); arm along +x on top,
+    [1, 3] x [0.25, 0.75] x [2.5, 3] (2D: [1, 3] x [2.5, 3]). Handle 0 (the
+    body) owns every vertex with x <= 1, handle 1 (the arm) the others.
+
+    Returns
+    -------
+    context : EnergyContext
+    swing : callable(angle) -> (num_parameters,) parameters turning the arm
+        down (towards -z, or -y in 2D) about the pivot (0.75, 0.5, 2.75)
+    """
+    if dim == 3:
+        solid = box_union([((0, 0, 0), (1, 1, 3)), ((1, 0.25, 2.5), (3, 0.75, 3))], refine=0.25)
+        points = np.array([(0.5, 0.5, 1.5), (2.0, 0.5, 2.75)])
+        pivot = np.array([0.75, 0.5, 2.75])
+    else:
+        solid = box_union([((0, 0), (1, 3)), ((1, 2.5), (3, 3))], refine=0.25)
+        points = np.array([(0.5, 1.5), (2.0, 2.75)])
+        pivot = np.array([0.75, 2.75])
+    arm = solid.vertices[:, 0] > 1.0 + 1e-9
+    weights = np.stack([~arm, arm], axis=1).astype(float)
+    context = make_context(solid, points, weights=weights)
+    centre = points[1]
+
+    def swing(angle: float) -> np.ndarray:
+        # 3D: about +y (x turns towards -z); 2D: clockwise.
+        angles = np.array([0.0, angle, 0.0]) if dim == 3 else np.array([-angle])
+        R = rotation_matrices(angles, dim)
+        x = np.zeros((2, dofs_per_handle(dim)))
+        # Rotate about the pivot: t = (R - I)(c - pivot).
+        x[1, :dim] = (R - np.eye(dim)) @ (centre - pivot)
+        x[1, dim:] = angles
+        return x.ravel()
+
+    return context, swing

@@ -1,0 +1,152 @@
+"""Self-intersection by the ray grid, and the ray grid itself."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from energies.intersection import IntersectionEnergy
+from framework.energy import DeformationBatch
+from framework.errors import ConfigError
+from framework.raygrid import RayGrid, print_frame
+from solids import box_union, concatenate, figure_with_arm, make_context, tee, tetrahedralize_file
+from conftest import shared_mesh
+
+
+def rest_batch(solid):
+    context = make_context(solid, [solid.vertices.mean(axis=0)], weights=np.ones((len(solid.vertices), 1)))
+    return context, DeformationBatch(context, np.zeros(context.rig.num_parameters))
+
+
+def two_boxes(dim: int):
+    """Two separate boxes that overlap in space, and the analytic overlap."""
+    if dim == 3:
+        a, b = ((0, 0, 0), (1.2, 1.0, 0.9)), ((0.45, 0.3, 0.2), (1.7, 1.35, 1.4))
+    else:
+        a, b = ((0, 0), (1.2, 0.9)), ((0.45, 0.2), (1.7, 1.4))
+    lo = np.maximum(a[0], b[0])
+    hi = np.minimum(a[1], b[1])
+    return concatenate(box_union([a]), box_union([b])), float(np.prod(hi - lo))
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_two_boxes_give_their_overlap_at_the_default_resolution(dim):
+    solid, overlap = two_boxes(dim)
+    context, batch = rest_batch(solid)
+    value = IntersectionEnergy(context, normalize=False)(batch)[0]
+    assert value == pytest.approx(overlap, rel=0.02)
+    normalised = IntersectionEnergy(context)(batch)[0]
+    assert normalised == pytest.approx(value / solid.volume, rel=1e-12)
+
+
+@pytest.mark.parametrize("direction", [(1.0, 0.0, 0.0), (0.3, -0.5, 0.8)])
+def test_overlap_does_not_depend_on_the_print_direction(direction):
+    solid, overlap = two_boxes(3)
+    value = RayGrid(direction, 96).overlap(solid.vertices[None], solid.boundary)[0]
+    assert value == pytest.approx(overlap, rel=0.02)
+
+
+def test_overlap_converges_with_resolution():
+    solid, overlap = two_boxes(3)
+    errors = [abs(RayGrid((0, 0, 1), r).overlap(solid.vertices[None], solid.boundary)[0] - overlap) for r in (16, 256)]
+    assert errors[1] < 0.2 * errors[0]
+    assert errors[1] < 2e-3 * overlap
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_shapes_that_do_not_overlap_give_zero(dim):
+    for solid in (tee(dim), box_union([((0,) * dim, (1,) * dim)], refine=0.3)):
+        context, batch = rest_batch(solid)
+        assert IntersectionEnergy(context)(batch)[0] == 0.0
+
+
+@pytest.mark.parametrize("name", ["cow.obj", "fandisk.obj"])
+def test_rest_meshes_give_zero(name):
+    solid = tetrahedralize_file(shared_mesh(name))
+    context, batch = rest_batch(solid)
+    assert IntersectionEnergy(context)(batch)[0] == 0.0
+    # Also along a direction no face of the mesh is aligned with.
+    assert RayGrid((0.3, 0.5, 0.8), 64).overlap(solid.vertices[None], solid.boundary)[0] == 0.0
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_swinging_the_arm_into_the_body_grows_the_value(dim):
+    context, swing = figure_with_arm(dim)
+    energy = IntersectionEnergy(context, normalize=False)
+    angles = np.radians([0.0, 45.0, 67.5, 90.0])
+    values = energy(DeformationBatch(context, np.array([swing(a) for a in angles])))
+    assert values[0] == 0.0
+    assert np.all(np.diff(values) > 0), values
+    # At 90 degrees the rigid part of the arm (x >= 1.25, i.e. 0.5 to 2.25
+    # from the pivot) hangs inside the body: 1.75 x 0.5 (x 0.5 in 3D), plus
+    # part of the stretched joint.
+    assert values[-1] >= (0.4375 if dim == 3 else 0.875) * 0.98
+
+
+def test_support_sweep_under_the_tee_cap():
+    """Column casting: the cap underside (area 15) is 2 above the plate."""
+    solid = tee(3)
+    down = np.array([np.einsum("ij,ij->i", *_normals_and_up(solid))]) < -np.sin(np.radians(45))
+    grid = RayGrid((0, 0, 1), 64, twist=0.0)  # the column's sides fall between rays
+    assert grid.support(solid.vertices[None], solid.boundary, down)[0] == pytest.approx(30.0, rel=1e-12)
+
+
+def test_support_sweep_stacked_overhangs():
+    """Two shelves over each other: the upper one is supported down to the lower."""
+    solid = box_union(
+        [((0, 0, 0), (1, 1, 3)), ((1, 0, 1), (2, 1, 1.5)), ((1, 0, 2.5), (2, 1, 3))]
+    )
+    down = np.array([np.einsum("ij,ij->i", *_normals_and_up(solid))]) < -0.5
+    grid = RayGrid((0, 0, 1), 64, twist=0.0)
+    # Lower shelf: area 1 at height 1. Upper shelf: area 1 at 2.5, above the
+    # lower shelf's top at 1.5.
+    assert grid.support(solid.vertices[None], solid.boundary, down)[0] == pytest.approx(1.0 + 1.0, rel=1e-12)
+
+
+def _normals_and_up(solid):
+    corners = solid.vertices[solid.boundary]
+    n = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    return n, np.tile([0.0, 0.0, 1.0], (len(n), 1))
+
+
+@pytest.mark.parametrize("resolution", [1, 2, 3, 5])
+def test_rays_through_shared_edges_hit_once(resolution):
+    """Aligned with a unit cube, odd grids put a ray exactly through the
+    diagonal of the top and bottom squares (both triangles share it), and
+    every grid puts rays on the diagonals: each ray must still see exactly
+    one entry and one exit."""
+    cube = box_union([((0, 0, 0), (1, 1, 1))])
+    hits = RayGrid((0, 0, 1), resolution, twist=0.0).hits(cube.vertices, cube.boundary)
+    counts = np.diff(hits.offsets)
+    assert np.all(counts == 2), counts
+    assert np.all(hits.entering[0::2]) and not np.any(hits.entering[1::2])
+    np.testing.assert_allclose(hits.heights, np.tile([0.0, 1.0], resolution**2), atol=1e-15)
+    assert hits.cell_area == pytest.approx(1.0 / resolution**2)
+    assert hits.origins.shape == (resolution**2, 2)
+
+
+def test_hits_are_sorted_and_balanced_on_a_real_mesh():
+    solid = box_union([((0, 0, 0), (2, 1, 1)), ((0, 0, 1), (1, 1, 2)), ((0, 0, 2), (2, 1, 3))], refine=0.5)
+    hits = RayGrid((0.2, 0.1, 1.0), 40).hits(solid.vertices, solid.boundary)
+    for r in range(len(hits.offsets) - 1):
+        segment = slice(hits.offsets[r], hits.offsets[r + 1])
+        heights, entering = hits.heights[segment], hits.entering[segment]
+        assert np.all(np.diff(heights) >= 0)
+        depth = np.cumsum(np.where(entering, 1, -1))
+        assert len(depth) == 0 or (depth[-1] == 0 and depth.min() >= 0 and depth.max() <= 1)
+
+
+def test_frame_is_right_handed_with_the_direction_last():
+    for direction in ((0, 0, 1), (1, 0, 0), (0.3, -0.5, 0.8), (0, -1, 0)):
+        frame = print_frame(direction, twist=0.4)
+        np.testing.assert_allclose(frame @ frame.T, np.eye(3), atol=1e-12)
+        assert np.linalg.det(frame) == pytest.approx(1.0)
+        np.testing.assert_allclose(frame[-1], np.asarray(direction) / np.linalg.norm(direction))
+    np.testing.assert_allclose(print_frame((0, 1)), np.eye(2))
+
+
+def test_rejects_a_bad_resolution():
+    context, _ = rest_batch(tee(3))
+    with pytest.raises(ConfigError, match="resolution"):
+        IntersectionEnergy(context, resolution=(64, 0))

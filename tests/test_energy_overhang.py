@@ -1,0 +1,125 @@
+"""Overhang: closed forms on tilted cubes and a T, in 3D and 2D."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from energies.overhang import OverhangEnergy
+from framework.energy import DeformationBatch
+from framework.errors import ConfigError
+from solids import box_union, make_context, rigid_parameters, tee
+
+
+def tilted_cube_batch(dim: int, phi: float, alpha_max: float = 45.0):
+    """Unit cube (square) centred at 0, rotated by phi about x (3D) or z (2D)."""
+    if dim == 3:
+        solid = box_union([((-0.5,) * 3, (0.5,) * 3)])
+        angles = [phi, 0.0, 0.0]
+    else:
+        solid = box_union([((-0.5,) * 2, (0.5,) * 2)])
+        angles = [phi]
+    centre = np.zeros((1, dim))
+    context = make_context(solid, centre, weights=np.ones((len(solid.vertices), 1)), alpha_max=alpha_max)
+    x = rigid_parameters(centre, angles, np.zeros(dim))
+    return context, DeformationBatch(context, x)
+
+
+def tilted_cube_closed_form(phi: float, alpha_max: float):
+    """After the rotation two faces (edges) of size 1 face down: the former
+    bottom with n . d = -cos(phi) and the former -y (3D) / -x (2D) side with
+    n . d = -sin(phi). Their centres lie at heights sin(phi)/2 and cos(phi)/2
+    above the lowest corner (unit size, centred cube)."""
+    tau = np.sin(np.radians(alpha_max))
+    down = np.array([np.cos(phi), np.sin(phi)])  # |n . d| of the two faces
+    centre_height = np.array([np.sin(phi), np.cos(phi)]) / 2
+    hinge = np.maximum(0.0, down - tau)
+    return {
+        "area": hinge.sum(),
+        "smooth": (hinge**2).sum(),
+        "prism": (down * centre_height)[hinge > 0].sum(),
+        "risky_area": float((hinge > 0).sum()),
+    }
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("alpha_max", [30.0, 45.0, 60.0])
+@pytest.mark.parametrize("phi_degrees", [20.0, 50.0])
+def test_tilted_facets_closed_forms(dim, alpha_max, phi_degrees):
+    phi = np.radians(phi_degrees)
+    # The printer keeps 45 degrees; the term's override must win.
+    context, batch = tilted_cube_batch(dim, phi, alpha_max=45.0)
+    expected = tilted_cube_closed_form(phi, alpha_max)
+    for variant in ("area", "smooth", "prism"):
+        energy = OverhangEnergy(context, variant=variant, alpha_max=alpha_max, normalize=False)
+        np.testing.assert_allclose(energy(batch), [expected[variant]], rtol=1e-12, atol=1e-14, err_msg=variant)
+    energy = OverhangEnergy(context, alpha_max=alpha_max, normalize=False)
+    np.testing.assert_allclose(energy.risky_area(batch), [expected["risky_area"]], rtol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_count_variant_on_a_tilted_cube(dim):
+    phi = np.radians(20.0)
+    context, batch = tilted_cube_batch(dim, phi, alpha_max=30.0)
+    energy = OverhangEnergy(context, variant="count", normalize=False)
+    facets_per_face = 2 if dim == 3 else 1  # Kuhn split: 2 triangles per square
+    expected = facets_per_face * (np.cos(phi) - 0.5)  # only the bottom exceeds tau = 0.5
+    np.testing.assert_allclose(energy(batch), [expected], rtol=1e-12)
+    normalised = OverhangEnergy(context, variant="count")
+    np.testing.assert_allclose(normalised(batch), [expected / len(context.rig.surface_faces)], rtol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("variant", ["count", "area", "prism", "smooth"])
+def test_cube_on_the_plate_gives_zero(dim, variant):
+    context, batch = tilted_cube_batch(dim, 0.0)
+    assert OverhangEnergy(context, variant=variant)(batch)[0] == 0.0
+
+
+def tee_batch(dim: int, upside_down: bool = False, direction=None, angles=None):
+    solid = tee(dim)
+    centre = np.zeros((1, dim))
+    context = make_context(solid, centre, weights=np.ones((len(solid.vertices), 1)), direction=direction)
+    if angles is None:
+        angles = ([np.pi, 0, 0] if dim == 3 else [np.pi]) if upside_down else ([0, 0, 0] if dim == 3 else [0])
+    x = rigid_parameters(centre, angles, np.zeros(dim))
+    return context, DeformationBatch(context, x)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_tee_cap_underside(dim):
+    """Cap underside outside the column: area 15 (length 3 in 2D) at height 2,
+    facing straight down; the column's foot is on the plate."""
+    context, batch = tee_batch(dim)
+    underside = 15.0 if dim == 3 else 3.0
+    tau = np.sin(np.radians(45.0))
+    area = OverhangEnergy(context, variant="area", normalize=False)
+    np.testing.assert_allclose(area.risky_area(batch), [underside], rtol=1e-12)
+    np.testing.assert_allclose(area(batch), [underside * (1 - tau)], rtol=1e-12)
+    prism = OverhangEnergy(context, variant="prism", normalize=False)
+    np.testing.assert_allclose(prism(batch), [2.0 * underside], rtol=1e-12)
+    # Normalised by the rest volume: 16 + 2 = 18 in 3D, 4 + 2 = 6 in 2D.
+    volume = 18.0 if dim == 3 else 6.0
+    np.testing.assert_allclose(OverhangEnergy(context, variant="prism")(batch), [2.0 * underside / volume], rtol=1e-12)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("variant", ["count", "area", "prism", "smooth"])
+def test_tee_upside_down_gives_zero(dim, variant):
+    context, batch = tee_batch(dim, upside_down=True)
+    assert OverhangEnergy(context, variant=variant)(batch)[0] == pytest.approx(0.0, abs=1e-12)
+
+
+def test_print_direction_is_configurable():
+    """The T turned so that its up is +x, printed along +x: same prism volume."""
+    context, batch = tee_batch(3, direction=(1.0, 0.0, 0.0), angles=[0.0, np.pi / 2, 0.0])
+    prism = OverhangEnergy(context, variant="prism", normalize=False)
+    np.testing.assert_allclose(prism(batch), [30.0], rtol=1e-12)
+
+
+def test_rejects_unknown_variant_and_angle():
+    context, _ = tee_batch(2)
+    with pytest.raises(ConfigError, match="variant"):
+        OverhangEnergy(context, variant="volume")
+    with pytest.raises(ConfigError, match="alpha_max"):
+        OverhangEnergy(context, alpha_max=90.0)
