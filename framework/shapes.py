@@ -10,7 +10,7 @@ user would grab it. Sizes are in millimetres.
 name                    shape
 ======================  ====================================================
 ``mushroom``            T: a 12 x 12 x 30 column under a 40 x 40 x 8 cap
-``cantilever``          L on its side: a 12 x 12 x 40 column with a 32 long
+``cantilever``          an upside-down L: a 12 x 12 x 40 column with a 32 long
                         8 thick arm sticking out at the top
 ``arch``                50 wide, 30 high, 12 deep; two 10 wide legs under a
                         span whose underside is a half ellipse (30 wide, 20 high)

@@ -394,6 +394,9 @@ BAD_INPUTS = {
     "MEDIT bad index": (lambda d: _bytes(d, "i.mesh", b"MeshVersionFormatted 1\nDimension 3\nVertices 3\n0 0 0 0\n1 0 0 0\n0 1 0 0\nTetrahedra 1\n1 2 3 9 0\nEnd\n"), r"outside 1\.\.3"),
     "MEDIT flat tets": (lambda d: _bytes(d, "f.mesh", b"MeshVersionFormatted 1\nDimension 3\nVertices 4\n0 0 0 0\n1 0 0 0\n0 1 0 0\n1 1 0 0\nTetrahedra 1\n1 2 3 4 0\nEnd\n"), "every tetrahedron is flat"),
     "MEDIT dimension 4": (lambda d: _bytes(d, "d.mesh", b"MeshVersionFormatted 1\nDimension 4\nVertices 0\nEnd\n"), "Dimension 4 is not supported"),
+    "truncated binary STL": (lambda d: _bytes(d, "cut.stl", trimesh.creation.box().export(file_type="stl")[:300]), "size does not match its facet count"),
+    "vertical plane": (lambda d: _bytes(d, "wall.obj", b"v 0 0 0\nv 1 0 0\nv 1 0 1\nv 0 0 1\nf 1 2 3\nf 1 3 4\n"), "has no volume"),
+    "MEDIT fractional index": (lambda d: _bytes(d, "r.mesh", b"MeshVersionFormatted 1\nDimension 3\nVertices 4\n0 0 0 0\n1 0 0 0\n0 1 0 0\n0 0 1 0\nTetrahedra 1\n1 2 3.5 4 0\nEnd\n"), "not integers"),
     "unknown builtin": (lambda d: "builtin:teacup", r"unknown built-in shape 'teacup'.*arch, cantilever, figure, mushroom"),
 }
 
