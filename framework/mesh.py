@@ -255,8 +255,9 @@ def _obj_geometry_only(text: str) -> str:
     trimesh would split a vertex into one copy per distinct UV or normal and
     try to load referenced textures (which needs Pillow); geometry is all we use.
     """
-    text = _OBJ_MATERIAL_LINE.sub("", text)
-    return _OBJ_FACE_EXTRA.sub("", text)
+    if "mtllib" in text or "usemtl" in text:
+        text = _OBJ_MATERIAL_LINE.sub("", text)
+    return _OBJ_FACE_EXTRA.sub("", text) if "/" in text else text
 
 
 # ----------------------------------------------------------------------------- MEDIT
@@ -490,8 +491,9 @@ def orient_outward(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
     count = len(faces)
     directed = faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)  # (3f, 2), edge k of face k // 3
     owner = np.repeat(np.arange(count), 3)
-    key = np.sort(directed, axis=1)
-    _, edge_id, uses = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    # One integer per undirected edge (1D unique is much faster than unique rows).
+    key = directed.min(axis=1) * (int(faces.max()) + 1) + directed.max(axis=1)
+    _, edge_id, uses = np.unique(key, return_inverse=True, return_counts=True)
     edge_id = edge_id.ravel()
     order = np.argsort(edge_id, kind="stable")
     manifold = uses[edge_id[order]] == 2
