@@ -1,0 +1,53 @@
+# supportless: the default run (`make run`, `supportless run`).
+# Every key is checked against experiments/schema.py while composing: a typo
+# or a wrong type fails before any work starts. Override anything on the
+# command line, e.g.  supportless run mesh=arch optimizer=bobyqa budget=500
+defaults:
+  - supportless_schema
+  - mesh: mushroom
+  - handles: default
+  - energy: default
+  - optimizer: pso
+  - printer: default
+  - _self_
+
+seed: 0            # all randomness derives from it
+budget: 2000       # objective evaluations, the same unit for every optimizer
+max_seconds: null  # optional wall-clock limit per run
+resume: null       # a checkpoint.pkl (or the run directory holding it) to continue (pso)
+
+bounds:
+  max_angle_deg: 30.0    # handle rotations within +-30 degrees
+  max_translation: 0.1   # handle translations within +-0.1 x bounding-box diagonal
+
+volume:                  # fTetWild proxy volume mesh (3D surfaces)
+  edge_length: 0.06      # target tet edge, fraction of the bounding-box diagonal
+  max_input_facets: 4000 # denser surfaces are decimated first
+  epsilon: 0.001
+  coarsen: true
+  optimize_iterations: 20
+
+cache:
+  dir: null              # null: $SUPPORTLESS_CACHE_DIR or the user cache directory
+  enabled: true
+
+output:
+  meshes: true           # rest.stl, deformed.stl, deformed.obj
+  renders: true          # before.png, after.png, convergence.png
+  metrics: true          # outcome metrics (support volume, distortion, ...)
+  slicer: false          # also slice rest and deformed with PrusaSlicer (slow)
+  metrics_resolution: 256
+  history_every: 1       # history.jsonl line every N iterations
+  checkpoint_every: 10   # pso checkpoint.pkl every N iterations
+  snapshot_seconds: 5.0  # best-so-far result.json at most this often while running
+  progress: auto         # auto: a bar on a terminal, log lines otherwise | bar | log | off
+  log_seconds: 5.0       # progress log line at most this often
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,726 @@
+"""The Hydra app: one run is mesh -> problem -> optimisation -> files.
+
+``supportless run [overrides]`` (or ``python -m experiments.run``) runs it once;
+``supportless run -m [sweeps]`` runs a sweep through Hydra's launcher. Each run
+writes into its Hydra output directory (all atomically):
+
+================  ==============================================================
+result.json       objective, every term and the outcome metrics before and after,
+                  x, seed, evaluations, seconds, status, package versions, config
+history.jsonl     one line of scalars per iteration
+rest.stl          the input at full resolution, on the plate
+deformed.stl/obj  the result at full resolution, on the plate
+handles.json      the handles used (framework.handles format)
+before.png        the rest shape, risky facets red; after.png the result
+convergence.png   objective and terms against evaluations
+checkpoint.pkl    (pso) resume with ``resume=<this run's directory>``
+error.json        only when the run failed: the error, so a report lists it
+================  ==============================================================
+
+While optimising, result.json holds the best point so far (status ``running``),
+so even a run killed with SIGKILL leaves its best-so-far x. Ctrl-C and SIGTERM
+end the optimisation early and still write every file (status ``interrupted``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import inspect
+import logging
+import math
+import os
+import platform
+import signal
+import sys
+import threading
+import time
+import traceback
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+from typing import Any, Iterator
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+
+from experiments import schema
+from experiments.outputs import write_json, write_obj, write_stl
+from framework.errors import ConfigError, HandleError, MeshError, SupportlessError
+
+log = logging.getLogger("supportless")
+
+RESULT_FORMAT = 1
+VERSIONED_PACKAGES = (
+    "supportless",
+    "numpy",
+    "scipy",
+    "nlopt",
+    "libigl",
+    "trimesh",
+    "pytetwild",
+    "numba",
+    "hydra-core",
+    "omegaconf",
+    "matplotlib",
+)
+
+schema.register_configs()
+
+
+# --------------------------------------------------------------------------- validation
+
+
+@dataclass
+class Settings:
+    """A validated configuration, as the framework's own objects."""
+
+    mesh_spec: str
+    mesh_name: str
+    handles: Any  # framework.pipeline.HandleSpec
+    volume: Any  # framework.volume.VolumeOptions
+    cache: Any  # framework.cache.Cache
+    terms: list  # [framework.pipeline.TermSpec]
+    energy_label: str
+    optimizer: Any  # optimizers.base.Optimizer
+    optimizer_name: str
+    optimizer_label: str
+    termination: Any  # optimizers.base.Termination
+    direction: tuple[float, ...] | None
+    alpha_max: float
+    max_angle_deg: float
+    max_translation: float
+    seed: int
+    resume: Path | None
+
+
+def _number(value: Any, name: str, *, low: float | None = None, high: float | None = None, open_low=False, open_high=False, fix: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ConfigError(f"{name} = {value!r} is not a finite number", fix)
+    value = float(value)
+    bad_low = low is not None and (value <= low if open_low else value < low)
+    bad_high = high is not None and (value >= high if open_high else value > high)
+    if bad_low or bad_high:
+        lo = "-inf" if low is None else f"{low:g}"
+        hi = "inf" if high is None else f"{high:g}"
+        interval = f"{'(' if open_low or low is None else '['}{lo}, {hi}{')' if open_high or high is None else ']'}"
+        raise ConfigError(f"{name} = {value:g} is outside {interval}", fix)
+    return value
+
+
+def _integer(value: Any, name: str, low: int, fix: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int) or value < low:
+        raise ConfigError(f"{name} = {value!r} is not an integer >= {low}", fix)
+    return int(value)
+
+
+def _absolute(path: str) -> Path:
+    try:
+        from hydra.utils import to_absolute_path
+
+        return Path(to_absolute_path(str(path)))
+    except ValueError:  # no Hydra context (called from Python)
+        return Path(path).expanduser().resolve()
+
+
+def _check_energy_params(name: str, factory: Any, params: dict) -> None:
+    """Unknown parameter names fail now, not after the tetrahedralization."""
+    try:
+        signature = inspect.signature(factory)
+    except (TypeError, ValueError):
+        return
+    parameters = list(signature.parameters.values())[1:]  # the first is the EnergyContext
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in parameters):
+        return
+    valid = [p.name for p in parameters if p.kind in (inspect.Parameter.POSITIONAL_OR_KEYWORD, inspect.Parameter.KEYWORD_ONLY)]
+    unknown = sorted(set(params) - set(valid))
+    if unknown:
+        raise ConfigError(
+            f"unknown parameter(s) {', '.join(unknown)} for energy {name!r}; valid parameters: {', '.join(valid) or 'none'}",
+            f"remove or rename them under energy.terms.{name}.params",
+        )
+
+
+def validate(cfg: DictConfig) -> Settings:
+    """Check every value of a composed config; raise one-line errors before any work.
+
+    Composition already checked names and types against :mod:`experiments.schema`;
+    this checks ranges, registered names, files and optimizer options.
+
+    Raises
+    ------
+    SupportlessError
+        (ConfigError, MeshError, HandleError) naming the key and the fix.
+    """
+    from framework.cache import Cache
+    from framework.energy import Printer
+    from framework.mesh import parse_builtin_spec
+    from framework.pipeline import HandleSpec, TermSpec
+    from framework.registry import ENERGIES, OPTIMIZERS
+    from framework.shapes import builtin_names
+    from framework.volume import VolumeOptions
+    from optimizers.base import Termination
+
+    # Resolving every interpolation now makes a missing value (mesh.path=???) fail here.
+    container = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
+
+    budget = _integer(cfg.budget, "budget", 1, "set budget to the number of objective evaluations, e.g. budget=2000")
+    seed = _integer(cfg.seed, "seed", 0, "set seed to a non-negative integer")
+    max_seconds = None
+    if cfg.max_seconds is not None:
+        max_seconds = _number(cfg.max_seconds, "max_seconds", low=0, open_low=True, fix="set max_seconds > 0 or null")
+
+    # Mesh
+    mesh_spec = str(cfg.mesh.spec)
+    builtin = parse_builtin_spec(mesh_spec)
+    if builtin is not None:
+        if builtin[0] not in builtin_names():
+            raise MeshError(
+                f"unknown built-in shape {mesh_spec!r}",
+                f"use one of {', '.join(builtin_names())} (mesh=NAME, or mesh.spec=builtin:NAME2d in 2D)",
+            )
+    else:
+        path = _absolute(mesh_spec)
+        if not path.is_file():
+            raise MeshError(f"mesh file {path} does not exist", "check mesh.path, or pick a built-in shape (mesh=mushroom)")
+        mesh_spec = str(path)
+    mesh_name = cfg.mesh.name or (builtin[0] + ("2d" if builtin[1] == 2 else "") if builtin else Path(mesh_spec).stem)
+
+    # Handles
+    count = _integer(cfg.handles.count, "handles.count", 1, "ask for at least one handle")
+    source = str(cfg.handles.source)
+    if source not in ("default", "auto"):
+        path = _absolute(source)
+        if not path.is_file():
+            raise HandleError(f"handles file {path} does not exist", "check handles.path, or use handles=auto")
+        if path.suffix.lower() not in (".json", ".tgf"):
+            raise HandleError(f"handles file {path.name} is neither .json nor .tgf", "give a libigl .tgf or a handles.json")
+        source = str(path)
+    handles = HandleSpec(source=source, count=count)
+
+    # Energy
+    terms = []
+    for name, term in cfg.energy.terms.items():
+        if not term.enabled:
+            continue
+        factory = ENERGIES.get(str(name))  # unknown names fail here, listing the known ones
+        weight = _number(term.weight, f"energy.terms.{name}.weight", low=0, fix="use a finite weight >= 0")
+        params = dict(container["energy"]["terms"][name]["params"])
+        _check_energy_params(str(name), factory, params)
+        terms.append(TermSpec(str(name), weight, params))
+    if not terms:
+        raise ConfigError("every energy term is disabled", "enable at least one of: " + ", ".join(ENERGIES.names()))
+
+    # Optimizer
+    options = dict(container["optimizer"]["options"])
+    try:
+        optimizer = OPTIMIZERS.create(str(cfg.optimizer.name), **options)
+    except TypeError as err:
+        raise ConfigError(
+            f"optimizer {cfg.optimizer.name!r} rejected its options ({err})", "check the names under optimizer.options"
+        ) from None
+    termination = Termination(max_evaluations=budget, max_seconds=max_seconds)
+
+    # Printer and bounds
+    alpha_max = _number(
+        cfg.printer.alpha_max, "printer.alpha_max", low=0, high=90, open_low=True, open_high=True,
+        fix="set printer.alpha_max between 0 and 90 degrees (45 is common)",
+    )
+    direction = None
+    if cfg.printer.direction is not None:
+        direction = Printer(tuple(float(v) for v in cfg.printer.direction), alpha_max).direction
+    max_angle = _number(cfg.bounds.max_angle_deg, "bounds.max_angle_deg", low=0, high=180, fix="use an angle in [0, 180] degrees")
+    max_translation = _number(
+        cfg.bounds.max_translation, "bounds.max_translation", low=0, fix="use a fraction of the bounding-box diagonal >= 0, e.g. 0.1"
+    )
+    if max_angle == 0 and max_translation == 0:
+        raise ConfigError("bounds allow no motion (angle and translation both 0)", "give bounds.max_angle_deg or bounds.max_translation > 0")
+
+    # Volume mesh, cache, outputs, resume
+    volume = VolumeOptions(**container["volume"])
+    output = cfg.output
+    _integer(output.metrics_resolution, "output.metrics_resolution", 8, "use at least 8 columns")
+    _integer(output.history_every, "output.history_every", 1, "write history at least every iteration count >= 1")
+    _integer(output.checkpoint_every, "output.checkpoint_every", 1, "checkpoint every N >= 1 iterations")
+    _number(output.snapshot_seconds, "output.snapshot_seconds", low=0, fix="use seconds >= 0")
+    _number(output.log_seconds, "output.log_seconds", low=0, fix="use seconds >= 0")
+    cache = Cache(_absolute(cfg.cache.dir) if cfg.cache.dir else None, enabled=bool(cfg.cache.enabled))
+
+    resume = None
+    if cfg.resume is not None:
+        resume = _absolute(str(cfg.resume))
+        if resume.is_dir():
+            resume = resume / "checkpoint.pkl"
+        if not resume.is_file():
+            raise ConfigError(f"resume checkpoint {resume} does not exist", "give a checkpoint.pkl or the run directory that holds one")
+        if not optimizer.supports_resume:
+            raise ConfigError(f"optimizer {cfg.optimizer.name!r} cannot resume from a checkpoint", "resume a pso run, or set resume=null")
+
+    return Settings(
+        mesh_spec=mesh_spec,
+        mesh_name=str(mesh_name),
+        handles=handles,
+        volume=volume,
+        cache=cache,
+        terms=terms,
+        energy_label=str(cfg.energy.label or "+".join(t.name for t in terms)),
+        optimizer=optimizer,
+        optimizer_name=str(cfg.optimizer.name),
+        optimizer_label=str(cfg.optimizer.label or cfg.optimizer.name),
+        termination=termination,
+        direction=direction,
+        alpha_max=alpha_max,
+        max_angle_deg=max_angle,
+        max_translation=max_translation,
+        seed=seed,
+        resume=resume,
+    )
+
+
+# --------------------------------------------------------------------------- signals
+
+
+def _main_thread() -> bool:
+    return threading.current_thread() is threading.main_thread()
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (``kill``, a cluster's preemption) raises KeyboardInterrupt, like Ctrl-C.
+
+    The optimizers turn KeyboardInterrupt into an "interrupted" result with the
+    best point so far, so a killed run still writes its files.
+    """
+    if not _main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(f"signal {signum}")
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+@contextlib.contextmanager
+def deferred_interrupts() -> Iterator[list[int]]:
+    """Hold Ctrl-C and SIGTERM while the final files are written; yield the held signals."""
+    pending: list[int] = []
+    if not _main_thread():
+        yield pending
+        return
+
+    def handler(signum, frame):
+        pending.append(signum)
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield pending
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+# --------------------------------------------------------------------------- progress
+
+
+class ProgressReporter:
+    """Callback: a tqdm bar (iteration, best value, evaluations/s) on a terminal,
+    a log line every few seconds otherwise, nothing when ``mode == "off"``."""
+
+    def __init__(self, total: int, mode: str, log_seconds: float, label: str):
+        if mode == "auto":
+            mode = "bar" if sys.stderr.isatty() else "log"
+        self.mode = mode
+        self.total = total
+        self.log_seconds = log_seconds
+        self.label = label
+        self._bar = None
+        self._last_nfev = 0
+        self._last_log = -math.inf
+        if mode == "bar":
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, unit="eval", desc=label, dynamic_ncols=True, file=sys.stderr, leave=True)
+
+    def __call__(self, info) -> None:
+        if self.mode == "off":
+            return None
+        if self._bar is not None:
+            self._bar.update(info.nfev - self._last_nfev)
+            self._bar.set_postfix(it=info.iteration, best=f"{info.best:.5g}", refresh=False)
+        elif info.seconds - self._last_log >= self.log_seconds:
+            self._last_log = info.seconds
+            rate = info.nfev / info.seconds if info.seconds > 0 else float("nan")
+            log.info(
+                "%s: iteration %d, %d/%d evaluations, best %.6g, %.0f evaluations/s",
+                self.label, info.iteration, info.nfev, self.total, info.best, rate,
+            )
+        self._last_nfev = info.nfev
+        return None
+
+    def close(self, result=None) -> None:
+        if self._bar is not None:
+            if result is not None:
+                self._bar.update(max(0, result.nfev - self._last_nfev))
+            self._bar.close()
+            self._bar = None
+        elif self.mode == "log" and result is not None:
+            log.info("%s: %s after %d evaluations, best %.6g", self.label, result.status, result.nfev, result.fun)
+
+
+class Snapshot:
+    """Callback: rewrite result.json with the best point so far, at most every few seconds."""
+
+    def __init__(self, record: "RunRecord", every_seconds: float):
+        self.record = record
+        self.every_seconds = every_seconds
+        self._last = -math.inf
+
+    def __call__(self, info) -> None:
+        if info.seconds - self._last < self.every_seconds:
+            return None
+        self._last = info.seconds
+        self.record.write_partial(info)
+        return None
+
+
+# --------------------------------------------------------------------------- records
+
+
+def package_versions() -> dict[str, str | None]:
+    versions: dict[str, str | None] = {"python": platform.python_version(), "platform": platform.platform()}
+    for name in VERSIONED_PACKAGES:
+        try:
+            versions[name] = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            versions[name] = None
+    return versions
+
+
+def _hydra_overrides() -> list[str]:
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return list(HydraConfig.get().overrides.task)
+    except ValueError:
+        return []
+
+
+class RunRecord:
+    """What result.json and error.json hold, built up as the run goes."""
+
+    def __init__(self, out_dir: Path, cfg: DictConfig):
+        self.out_dir = out_dir
+        self.started = time.time()
+        try:
+            self.config = OmegaConf.to_container(cfg, resolve=True)
+        except Exception:  # an unresolvable config is itself the error being recorded
+            self.config = OmegaConf.to_container(cfg, resolve=False)
+        self.overrides = _hydra_overrides()
+        self.base: dict[str, Any] = {
+            "format": RESULT_FORMAT,
+            "overrides": self.overrides,
+            "versions": package_versions(),
+            "config": self.config,
+        }
+
+    def update(self, **fields: Any) -> None:
+        self.base.update(fields)
+
+    def write_partial(self, info) -> None:
+        data = dict(self.base)
+        data.update(
+            status="running",
+            message=f"best so far after {info.nfev} evaluations (the run is still going, or was killed)",
+            success=False,
+            x=np.asarray(info.best_x, float),
+            evaluations=info.nfev,
+            iterations=info.iteration,
+            seconds=info.seconds,
+        )
+        data["objective"] = {**self.base.get("objective", {}), "after": info.best}
+        data["terms"] = {**self.base.get("terms", {}), "after": dict(info.best_terms)}
+        write_json(self.out_dir / "result.json", data)
+
+    def write_result(self, **fields: Any) -> None:
+        data = dict(self.base)
+        data.update(fields)
+        data["total_seconds"] = time.time() - self.started
+        write_json(self.out_dir / "result.json", data)
+
+    def write_error(self, error: BaseException) -> None:
+        interrupted = isinstance(error, KeyboardInterrupt)
+        data = {
+            "format": RESULT_FORMAT,
+            "status": "interrupted" if interrupted else "failed",
+            "error": "interrupted (Ctrl-C or SIGTERM)" if interrupted else " ".join(str(error).split()) or type(error).__name__,
+            "type": type(error).__name__,
+            "traceback": None if isinstance(error, (SupportlessError, KeyboardInterrupt)) else traceback.format_exc(),
+            "seconds": time.time() - self.started,
+            "overrides": self.overrides,
+            "config": self.config,
+            "versions": self.base.get("versions"),
+        }
+        write_json(self.out_dir / "error.json", data)
+
+
+# --------------------------------------------------------------------------- the run
+
+
+def _split_metrics(flat: dict[str, float]) -> dict[str, dict[str, float]]:
+    """outcome_metrics' flat dict -> {"before": rest values, "after": deformed values}."""
+    before = {k[len("rest_"):]: v for k, v in flat.items() if k.startswith("rest_")}
+    after = {k: v for k, v in flat.items() if not k.startswith("rest_")}
+    return {"before": before, "after": after}
+
+
+def measure(problem, x: np.ndarray, alpha_max: float, resolution: int) -> dict[str, dict[str, float]]:
+    """Outcome metrics of the rest shape and of the result (experiments.metrics)."""
+    from experiments.metrics import outcome_metrics
+    from framework.registry import ENERGIES
+    from framework.solid import boundary_facets
+
+    rest_V, faces = problem.rest()
+    deformed_V, _ = problem.deform(x)
+    facets = faces if problem.dim == 3 else boundary_facets(faces)
+    overlap = None
+    if "intersection" in ENERGIES:
+        # The deformed proxy surface's self-overlap, unnormalised (a volume), also
+        # when the intersection term is not part of the objective.
+        meter = ENERGIES.create("intersection", problem.context, normalize=False)
+        overlap = float(meter(problem.batch(np.asarray(x)[None]))[0])
+    solid = problem.rig.solid
+    flat = outcome_metrics(
+        rest_V,
+        deformed_V,
+        facets,
+        problem.printer.up,
+        alpha_max,
+        elements=solid.elements,
+        rest_volume_vertices=solid.vertices,
+        deformed_volume_vertices=problem.deform_volume(x),
+        self_intersection=overlap,
+        resolution=resolution,
+    )
+    return _split_metrics(flat)
+
+
+def slicer_metrics(out_dir: Path) -> dict[str, Any]:
+    """PrusaSlicer support filament of rest.stl and deformed.stl (experiments.slicer)."""
+    from experiments import slicer
+
+    measure_mesh = getattr(slicer, "support_filament", None) or getattr(slicer, "slicer_metrics")
+    return {"before": measure_mesh(out_dir / "rest.stl"), "after": measure_mesh(out_dir / "deformed.stl")}
+
+
+def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
+    """Run one configuration and write its files into ``out_dir``."""
+    from framework.energy import Printer
+    from framework.handles import write_handles
+    from framework.pipeline import build_problem, prepare
+    from optimizers.base import CheckpointWriter, HistoryWriter, Status
+
+    out_dir.mkdir(parents=True, exist_ok=True)
+    record = RunRecord(out_dir, cfg)
+    try:
+        settings = validate(cfg)
+        started = time.perf_counter()
+        prepared = prepare(settings.mesh_spec, handles=settings.handles, volume=settings.volume, cache=settings.cache)
+        for notice in prepared.notices:
+            log.warning("%s: %s", settings.mesh_name, notice)
+        dim = prepared.rig.dim
+        printer = (
+            Printer(settings.direction, settings.alpha_max)
+            if settings.direction is not None
+            else Printer.default(dim, settings.alpha_max)
+        )
+        problem = build_problem(
+            prepared,
+            printer=printer,
+            terms=settings.terms,
+            max_angle_deg=settings.max_angle_deg,
+            max_translation=settings.max_translation,
+        )
+        prepare_seconds = time.perf_counter() - started
+        rig = problem.rig
+        log.info(
+            "%s: %dD, %d volume vertices, %d elements, %d handles, %d parameters; prepared in %.1f s",
+            settings.mesh_name, dim, len(rig.solid.vertices), len(rig.solid.elements), len(rig.handles),
+            problem.num_parameters, prepare_seconds,
+        )
+        rest_V, faces = problem.rest()
+        if cfg.output.meshes:
+            write_stl(out_dir / "rest.stl", rest_V, faces, header=f"supportless rest {settings.mesh_name}")
+        write_handles(out_dir / "handles.json", rig.handles)
+        x_rest = np.clip(np.zeros(problem.num_parameters), problem.lower, problem.upper)
+        total0, terms0 = problem.evaluate_terms(x_rest[None])
+        weights = {t.name: t.weight for t in settings.terms}
+        record.update(
+            mesh={
+                "spec": settings.mesh_spec,
+                "name": settings.mesh_name,
+                "dim": dim,
+                "output_vertices": len(rest_V),
+                "output_faces": len(faces),
+                "volume_vertices": len(rig.solid.vertices),
+                "volume_elements": len(rig.solid.elements),
+                "handles": len(rig.handles),
+            },
+            printer={"direction": list(printer.direction), "alpha_max": printer.alpha_max},
+            optimizer={"name": settings.optimizer_name, "label": settings.optimizer_label, "description": settings.optimizer.describe()},
+            energy={"label": settings.energy_label, "weights": weights},
+            seed=settings.seed,
+            budget=settings.termination.max_evaluations,
+            prepare_seconds=prepare_seconds,
+            objective={"before": float(total0[0])},
+            terms={"before": {k: float(v[0]) for k, v in terms0.items()}},
+            notices=list(prepared.notices),
+        )
+
+        label = f"{settings.mesh_name}/{settings.optimizer_label}/seed {settings.seed}"
+        progress = ProgressReporter(settings.termination.max_evaluations, cfg.output.progress.value if hasattr(cfg.output.progress, "value") else str(cfg.output.progress), cfg.output.log_seconds, label)
+        history: list[dict] = []
+
+        def remember(info) -> None:
+            if info.iteration % cfg.output.history_every == 0:
+                history.append({"nfev": info.nfev, "best": info.best, "mean": info.mean, "terms": dict(info.best_terms)})
+
+        callbacks = [
+            HistoryWriter(out_dir / "history.jsonl", every=cfg.output.history_every),
+            remember,
+            Snapshot(record, cfg.output.snapshot_seconds),
+            progress,
+        ]
+        if settings.optimizer.supports_resume:
+            callbacks.insert(1, CheckpointWriter(out_dir / "checkpoint.pkl", every=cfg.output.checkpoint_every))
+        with sigterm_as_interrupt():
+            result = settings.optimizer.minimize(
+                problem,
+                problem.lower,
+                problem.upper,
+                termination=settings.termination,
+                seed=settings.seed,
+                callbacks=callbacks,
+                resume=settings.resume,
+            )
+
+        with deferred_interrupts() as pending:
+            outcome = _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V)
+        if result.status == Status.INTERRUPTED or pending:
+            raise KeyboardInterrupt(f"interrupted; the best result so far is in {out_dir}")
+        if result.status == Status.ERROR and result.exception is not None:
+            raise result.exception
+        return outcome
+    except BaseException as error:
+        record.write_error(error)
+        raise
+
+
+def _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V) -> dict[str, Any]:
+    """Evaluate, measure, draw and write everything about the result."""
+    from experiments import render
+
+    x = np.asarray(result.x, float)
+    total, terms = problem.evaluate_terms(x[None])
+    deformed_V, faces = problem.deform(x)
+    files = ["result.json", "history.jsonl", "handles.json"]
+    if cfg.output.meshes:
+        write_stl(out_dir / "deformed.stl", deformed_V, faces, header=f"supportless deformed {settings.mesh_name}")
+        write_obj(out_dir / "deformed.obj", deformed_V, faces, comment=f"supportless deformed {settings.mesh_name}")
+        files += ["rest.stl", "deformed.stl", "deformed.obj"]
+    metrics, metrics_error = None, None
+    if cfg.output.metrics:
+        try:
+            metrics = measure(problem, x, settings.alpha_max, cfg.output.metrics_resolution)
+        except ImportError as err:  # the metrics module is optional for a run
+            metrics_error = f"metrics unavailable: {err}"
+            log.warning(metrics_error)
+    slicer = None
+    if cfg.output.slicer and cfg.output.meshes:
+        try:
+            slicer = slicer_metrics(out_dir)
+        except SupportlessError as err:
+            slicer = {"error": str(err)}
+            log.warning("slicer: %s", err)
+    if cfg.output.renders:
+        up = problem.printer.up
+        title = f"{settings.mesh_name}"
+        render.render_shape(out_dir / "before.png", rest_V, faces, up, settings.alpha_max, f"{title}: rest")
+        render.render_shape(
+            out_dir / "after.png", deformed_V, faces, up, settings.alpha_max,
+            f"{title}: {settings.optimizer_label}, seed {settings.seed}, {result.nfev} evaluations",
+        )
+        render.plot_convergence(out_dir / "convergence.png", history, f"{settings.mesh_name}: {settings.optimizer_label}, seed {settings.seed}", weights)
+        files += ["before.png", "after.png", "convergence.png"]
+    if (out_dir / "checkpoint.pkl").exists():
+        files.append("checkpoint.pkl")
+    record.write_result(
+        status=str(result.status),
+        message=result.message,
+        success=bool(result.success),
+        x=x,
+        evaluations=result.nfev,
+        iterations=result.nit,
+        seconds=result.seconds,
+        objective={**record.base["objective"], "after": float(total[0])},
+        terms={**record.base["terms"], "after": {k: float(v[0]) for k, v in terms.items()}},
+        metrics=metrics,
+        metrics_error=metrics_error,
+        slicer=slicer,
+        files=files,
+    )
+    summary = _summary_line(settings, record.base["objective"]["before"], float(total[0]), metrics, result)
+    print(summary, flush=True)
+    print(f"outputs: {out_dir}", flush=True)
+    return {"status": str(result.status), "objective": float(total[0]), "dir": str(out_dir)}
+
+
+def _summary_line(settings, before: float, after: float, metrics, result) -> str:
+    text = (
+        f"{settings.mesh_name} / {settings.optimizer_label} / seed {settings.seed}: objective {before:.5g} -> {after:.5g}, "
+        f"{result.nfev} evaluations in {result.seconds:.1f} s ({result.status})"
+    )
+    if metrics:
+        b, a = metrics["before"], metrics["after"]
+        text += (
+            f"; support volume {b.get('support_volume', float('nan')):.4g} -> {a.get('support_volume', float('nan')):.4g}"
+            f" ({-100 * a.get('support_reduction', float('nan')):+.1f}%), distortion (Hausdorff) "
+            f"{100 * a.get('hausdorff_rel', float('nan')):.2f}% of the diagonal"
+        )
+    return text
+
+
+def output_dir() -> Path:
+    """This job's output directory (Hydra's runtime.output_dir; the cwd outside Hydra)."""
+    try:
+        from hydra.core.hydra_config import HydraConfig
+
+        return Path(HydraConfig.get().runtime.output_dir)
+    except ValueError:
+        return Path.cwd()
+
+
+@hydra.main(version_base="1.3", config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> dict[str, Any]:
+    """The Hydra task: one run."""
+    out_dir = output_dir()
+    try:
+        return execute(cfg, out_dir)
+    except SupportlessError as err:
+        from hydra.core.hydra_config import HydraConfig
+        from hydra.types import RunMode
+
+        if HydraConfig.get().mode == RunMode.MULTIRUN:
+            # In a sweep the other runs go on; say which one failed and why.
+            log.error("error: %s (run %s; see error.json)", err, out_dir)
+        raise
+
+
+if __name__ == "__main__":
+    from experiments.cli import main as cli_main
+
+    sys.exit(cli_main(["run", *sys.argv[1:]]))

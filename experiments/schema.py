@@ -1,0 +1,170 @@
+"""The schema of the Hydra app: structured-config dataclasses in a ConfigStore.
+
+Every YAML file under ``experiments/conf`` is merged onto :class:`Config`, so
+OmegaConf checks names (struct mode: a typo is an error) and types (``budget=abc``
+is an error) while composing, before the app runs. Ranges and names that need
+the registries (a weight below zero, ``alpha_max`` outside (0, 90), an unknown
+energy or optimizer) are checked by :func:`experiments.run.validate`, which also
+runs before any work starts.
+
+The schema is stored under the name ``supportless_schema``; ``config.yaml``
+lists it first in its defaults list.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Any, Dict, List, Optional
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING
+
+SCHEMA_NAME = "supportless_schema"
+
+
+@dataclass
+class MeshConf:
+    """What to deform.
+
+    spec : ``builtin:NAME`` (``builtin:NAME2d`` in 2D) or a mesh file path.
+    name : a short label for reports (defaults to the spec).
+    path : only for ``mesh=file``; ``spec`` interpolates it.
+    """
+
+    spec: str = MISSING
+    name: Optional[str] = None
+    path: Optional[str] = None
+
+
+@dataclass
+class HandlesConf:
+    """Where the skinning handles come from.
+
+    source : ``default`` (the built-in shape's own handles; ``auto`` for files),
+        ``auto`` (farthest-point sampling inside the solid) or a .json/.tgf path.
+    count : number of automatic handles.
+    path : only for ``handles=file``; ``source`` interpolates it.
+    """
+
+    source: str = "default"
+    count: int = 10
+    path: Optional[str] = None
+
+
+@dataclass
+class TermConf:
+    """One energy term: its weight, whether it is on, and its parameters.
+
+    The term's key in ``energy.terms`` is its registered name (``arap``,
+    ``overhang``, ``intersection`` or a plugin's).
+    """
+
+    weight: float = 1.0
+    enabled: bool = True
+    params: Dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class EnergyConf:
+    """The objective: a weighted sum of registered terms."""
+
+    label: Optional[str] = None
+    terms: Dict[str, TermConf] = field(default_factory=dict)
+
+
+@dataclass
+class OptimizerConf:
+    """A registered optimizer and its constructor options."""
+
+    name: str = MISSING
+    label: Optional[str] = None
+    options: Dict[str, Any] = field(default_factory=dict)
+
+
+@dataclass
+class PrinterConf:
+    """Build direction (null: +z in 3D, +y in 2D) and the overhang angle in degrees."""
+
+    direction: Optional[List[float]] = None
+    alpha_max: float = 45.0
+
+
+@dataclass
+class BoundsConf:
+    """The search box: rotation angles within +-max_angle_deg, translations within
+    +-max_translation times the bounding-box diagonal."""
+
+    max_angle_deg: float = 30.0
+    max_translation: float = 0.1
+
+
+@dataclass
+class VolumeConf:
+    """fTetWild options (see :class:`framework.volume.VolumeOptions`)."""
+
+    edge_length: float = 0.06
+    max_input_facets: int = 4000
+    epsilon: float = 1e-3
+    coarsen: bool = True
+    optimize_iterations: int = 20
+
+
+@dataclass
+class CacheConf:
+    """The preprocessing cache; ``dir`` null means $SUPPORTLESS_CACHE_DIR or the user cache."""
+
+    dir: Optional[str] = None
+    enabled: bool = True
+
+
+class Progress(str, enum.Enum):
+    """How a run reports progress: a bar on a terminal and log lines otherwise (auto)."""
+
+    auto = "auto"
+    bar = "bar"
+    log = "log"
+    off = "off"
+
+
+@dataclass
+class OutputConf:
+    """What each run writes besides result.json and history.jsonl."""
+
+    meshes: bool = True
+    renders: bool = True
+    metrics: bool = True
+    slicer: bool = False
+    metrics_resolution: int = 256
+    history_every: int = 1
+    checkpoint_every: int = 10
+    snapshot_seconds: float = 5.0
+    progress: Progress = Progress.auto
+    log_seconds: float = 5.0
+
+
+@dataclass
+class Config:
+    """The whole configuration of one run."""
+
+    mesh: MeshConf = field(default_factory=MeshConf)
+    handles: HandlesConf = field(default_factory=HandlesConf)
+    energy: EnergyConf = field(default_factory=EnergyConf)
+    optimizer: OptimizerConf = field(default_factory=OptimizerConf)
+    printer: PrinterConf = field(default_factory=PrinterConf)
+    bounds: BoundsConf = field(default_factory=BoundsConf)
+    volume: VolumeConf = field(default_factory=VolumeConf)
+    cache: CacheConf = field(default_factory=CacheConf)
+    output: OutputConf = field(default_factory=OutputConf)
+    seed: int = 0
+    budget: int = 2000
+    max_seconds: Optional[float] = None
+    resume: Optional[str] = None
+
+
+def register_configs() -> None:
+    """Store the schema (idempotent: storing the same node again replaces it)."""
+    ConfigStore.instance().store(name=SCHEMA_NAME, node=Config)
+
+
+register_configs()
