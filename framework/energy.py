@@ -19,6 +19,7 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 
 import numpy as np
+from numba import njit, prange
 
 from . import skinning
 
@@ -129,13 +130,11 @@ class DeformationBatch:
         V = self.surface_vertices
         F = self.rig.surface_faces
         if self.rig.dim == 3:
-            a, b, c = V[:, F[:, 0]], V[:, F[:, 1]], V[:, F[:, 2]]
-            scaled = 0.5 * np.cross(b - a, c - a)
-        else:
-            edge = V[:, F[:, 1]] - V[:, F[:, 0]]
-            # Boundary edges run counter-clockwise: outward is the edge turned right.
-            scaled = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
-        return scaled, np.linalg.norm(scaled, axis=-1)
+            return _facet_frame_3d(np.ascontiguousarray(V), np.ascontiguousarray(F))
+        edge = V[:, F[:, 1]] - V[:, F[:, 0]]
+        # Boundary edges run counter-clockwise: outward is the edge turned right.
+        scaled = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
+        return scaled, np.sqrt(np.einsum("pfi,pfi->pf", scaled, scaled))
 
     @cached_property
     def facet_areas(self) -> np.ndarray:
@@ -171,6 +170,36 @@ class DeformationBatch:
     def up_dot_normals(self) -> np.ndarray:
         """(P, f) n_f . d_p."""
         return self.facet_normals @ self.printer.up
+
+
+@njit(parallel=True, cache=True)
+def _facet_frame_3d(V, F):
+    """Area-scaled normals (P, f, 3) and areas (P, f) of triangles, one pass.
+
+    NumPy needs a dozen (P, f, 3) temporaries for the same thing; this is the
+    hottest shared quantity of a batch. ``prange`` is a compiled parallel loop.
+    """
+    P = V.shape[0]
+    nf = F.shape[0]
+    scaled = np.empty((P, nf, 3))
+    area = np.empty((P, nf))
+    for p in prange(P):
+        for f in range(nf):
+            a, b, c = F[f, 0], F[f, 1], F[f, 2]
+            ux = V[p, b, 0] - V[p, a, 0]
+            uy = V[p, b, 1] - V[p, a, 1]
+            uz = V[p, b, 2] - V[p, a, 2]
+            wx = V[p, c, 0] - V[p, a, 0]
+            wy = V[p, c, 1] - V[p, a, 1]
+            wz = V[p, c, 2] - V[p, a, 2]
+            nx = 0.5 * (uy * wz - uz * wy)
+            ny = 0.5 * (uz * wx - ux * wz)
+            nz = 0.5 * (ux * wy - uy * wx)
+            scaled[p, f, 0] = nx
+            scaled[p, f, 1] = ny
+            scaled[p, f, 2] = nz
+            area[p, f] = np.sqrt(nx * nx + ny * ny + nz * nz)
+    return scaled, area
 
 
 @runtime_checkable
