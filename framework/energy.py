@@ -126,15 +126,16 @@ class DeformationBatch:
 
     @cached_property
     def _facet_frame(self) -> tuple[np.ndarray, np.ndarray]:
-        """Unnormalised facet normals (length = area) and their lengths."""
+        """Unit outward normals (P, f, d) and areas (P, f)."""
         V = self.surface_vertices
         F = self.rig.surface_faces
         if self.rig.dim == 3:
-            return _facet_frame_3d(np.ascontiguousarray(V), np.ascontiguousarray(F))
+            return _facet_frame_3d(V, F)
         edge = V[:, F[:, 1]] - V[:, F[:, 0]]
         # Boundary edges run counter-clockwise: outward is the edge turned right.
         scaled = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
-        return scaled, np.sqrt(np.einsum("pfi,pfi->pf", scaled, scaled))
+        length = np.sqrt(np.einsum("pfi,pfi->pf", scaled, scaled))
+        return scaled / np.where(length > 0, length, 1.0)[..., None], length
 
     @cached_property
     def facet_areas(self) -> np.ndarray:
@@ -144,8 +145,7 @@ class DeformationBatch:
     @cached_property
     def facet_normals(self) -> np.ndarray:
         """(P, f, d) unit outward normals (zero for degenerate facets)."""
-        scaled, area = self._facet_frame
-        return scaled / np.where(area > 0, area, 1.0)[..., None]
+        return self._facet_frame[0]
 
     @cached_property
     def facet_centroids(self) -> np.ndarray:
@@ -164,7 +164,12 @@ class DeformationBatch:
     @cached_property
     def facet_heights(self) -> np.ndarray:
         """(P, f) height of each facet centroid above the plate."""
-        return self.vertex_heights[:, self.rig.surface_faces].mean(axis=2)
+        h, F = self.vertex_heights, self.rig.surface_faces
+        # Column gathers: (P, f, d) fancy indexing plus a mean is 3x slower.
+        total = h[:, F[:, 0]].copy()
+        for corner in range(1, F.shape[1]):
+            total += h[:, F[:, corner]]
+        return total / F.shape[1]
 
     @cached_property
     def up_dot_normals(self) -> np.ndarray:
@@ -174,14 +179,15 @@ class DeformationBatch:
 
 @njit(parallel=True, cache=True)
 def _facet_frame_3d(V, F):
-    """Area-scaled normals (P, f, 3) and areas (P, f) of triangles, one pass.
+    """Unit normals (P, f, 3) and areas (P, f) of triangles, in one pass.
 
-    NumPy needs a dozen (P, f, 3) temporaries for the same thing; this is the
-    hottest shared quantity of a batch. ``prange`` is a compiled parallel loop.
+    NumPy needs a dozen (P, f, 3) temporaries for the same thing, and this is
+    the hottest shared quantity of a batch. ``prange`` is a compiled parallel
+    loop over the batch, not a Python loop.
     """
     P = V.shape[0]
     nf = F.shape[0]
-    scaled = np.empty((P, nf, 3))
+    normals = np.empty((P, nf, 3))
     area = np.empty((P, nf))
     for p in prange(P):
         for f in range(nf):
@@ -192,14 +198,16 @@ def _facet_frame_3d(V, F):
             wx = V[p, c, 0] - V[p, a, 0]
             wy = V[p, c, 1] - V[p, a, 1]
             wz = V[p, c, 2] - V[p, a, 2]
-            nx = 0.5 * (uy * wz - uz * wy)
-            ny = 0.5 * (uz * wx - ux * wz)
-            nz = 0.5 * (ux * wy - uy * wx)
-            scaled[p, f, 0] = nx
-            scaled[p, f, 1] = ny
-            scaled[p, f, 2] = nz
-            area[p, f] = np.sqrt(nx * nx + ny * ny + nz * nz)
-    return scaled, area
+            nx = uy * wz - uz * wy
+            ny = uz * wx - ux * wz
+            nz = ux * wy - uy * wx
+            length = np.sqrt(nx * nx + ny * ny + nz * nz)
+            area[p, f] = 0.5 * length
+            inv = 1.0 / length if length > 0.0 else 0.0
+            normals[p, f, 0] = nx * inv
+            normals[p, f, 1] = ny * inv
+            normals[p, f, 2] = nz * inv
+    return normals, area
 
 
 @runtime_checkable

@@ -124,10 +124,10 @@ def deform(M: np.ndarray, T: np.ndarray) -> np.ndarray:
     -------
     V' : (P, n, d) array
     """
-    P, cols, dim = T.shape
-    # One GEMM for the whole batch: (n, cols) @ (cols, P*d).
-    flat = M @ np.moveaxis(T, 0, 1).reshape(cols, P * dim)
-    return np.moveaxis(flat.reshape(len(M), P, dim), 1, 0)
+    # Broadcast matmul returns a C-contiguous (P, n, d) array, which the
+    # compiled kernels downstream need; one GEMM on (cols, P*d) plus the
+    # transpose copy is twice as slow.
+    return np.matmul(M, T)
 
 
 def parameter_bounds(
