@@ -55,7 +55,8 @@ ALGORITHMS: dict[str, NloptAlgorithm] = {
     "GN_DIRECT_L": NloptAlgorithm(nlopt.GN_DIRECT_L, True, False, False, True, "locally biased DIRECT"),
     "GN_CRS2_LM": NloptAlgorithm(nlopt.GN_CRS2_LM, True, False, True, False, "controlled random search, local mutation"),
     "GN_ISRES": NloptAlgorithm(nlopt.GN_ISRES, True, False, True, False, "improved stochastic ranking evolution strategy"),
-    "G_MLSL_LDS": NloptAlgorithm(nlopt.G_MLSL_LDS, True, True, False, False, "multi-level single linkage, low-discrepancy starts"),
+    # The Sobol sequence of the LDS variant does not depend on nlopt.srand (checked in the tests).
+    "G_MLSL_LDS": NloptAlgorithm(nlopt.G_MLSL_LDS, True, True, False, True, "multi-level single linkage, low-discrepancy starts"),
     "G_MLSL": NloptAlgorithm(nlopt.G_MLSL, True, True, False, False, "multi-level single linkage, random starts"),
 }
 LOCAL_ALGORITHMS = tuple(name for name, a in ALGORITHMS.items() if not a.is_global)
@@ -177,7 +178,13 @@ class NloptOptimizer(Optimizer):
             if stopped:  # some algorithms evaluate once more after force_stop
                 return math.inf
             try:
-                point = np.clip(np.array(x, dtype=np.float64), lower, upper)[None, :]
+                point = np.array(x, dtype=np.float64)
+                if not np.isfinite(point).all():
+                    # COBYLA proposes NaN points once its steps underflow (seen
+                    # with nlopt 2.11 on a sphere): it has converged, and the
+                    # objective must never see such a point.
+                    raise StopRun(Status.CONVERGED, "nlopt proposed a non-finite point: converged to roundoff")
+                point = np.clip(point, lower, upper)[None, :]
                 value = float(run.evaluate(point)[0])
                 run.end_iteration(None, value)
                 return value

@@ -72,14 +72,19 @@ class Initialization(str, enum.Enum):
 class PSOOptions:
     """Options of :class:`ParticleSwarm` (see its docstring); validated on construction."""
 
-    swarm_size: int = 50
-    inertia: Inertia = Inertia.LINEAR
-    w: float = 0.7298
+    # Defaults chosen on shifted sphere / Rastrigin / Rosenbrock at k = 66 with
+    # 6k and 24k evaluations (benchmarks/bench_optimizers.py, docs/bench/optimizers.md):
+    # a small swarm with constant inertia and a tight velocity clamp converged
+    # best within such budgets; (w, c) = (0.6, 1.7) lies inside the region
+    # where the swarm converges (c1 + c2 < 24 (1 - w^2) / (7 - 5 w), Poli 2009).
+    swarm_size: int = 30
+    inertia: Inertia = Inertia.CONSTANT
+    w: float = 0.6
     w_start: float = 0.9
     w_end: float = 0.4
-    c1: float = 1.49618
-    c2: float = 1.49618
-    velocity_clamp: float | None = 0.2
+    c1: float = 1.7
+    c2: float = 1.7
+    velocity_clamp: float | None = 0.1
     initial_velocity: float = 0.0
     bounds: BoundsHandling = BoundsHandling.REFLECT
     topology: Topology = Topology.GLOBAL
@@ -296,9 +301,9 @@ class ParticleSwarm(AskTellOptimizer):
     Parameters (keyword only; see :class:`PSOOptions` for the defaults)
     ----------
     swarm_size : int
-        Particles P (>= 2). The default 50 suits budgets of 5k-25k evaluations in
+        Particles P (>= 2). The default 30 suits budgets of 5k-25k evaluations in
         20-70 dimensions (docs/bench/optimizers.md); the original paper used 200.
-    inertia : ``"linear"``, ``"constant"`` or ``"constriction"``
+    inertia : ``"constant"``, ``"linear"`` or ``"constriction"``
         Coefficient scheme (module docstring).
     w : float
         Inertia weight for ``"constant"``.
