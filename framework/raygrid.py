@@ -162,20 +162,28 @@ def _grow(rays, heights, facets, n):
 
 
 @njit(cache=True)
-def _edge(g, ia, ib, x, y):
-    """cross(b - a, p - a) evaluated in a canonical vertex order (bit-exact
-    antisymmetry between the two facets of a shared edge)."""
+def _edge_coefficients(g, ia, ib, orient):
+    """Edge function of a -> b as (A, B, C, top_left): A x + B y + C equals
+    cross(b - a, p - a) for p = (x, y), times ``orient`` (+1, or -1 for a
+    clockwise facet, so that inside is positive).
+
+    The coefficients are computed from the two vertices in a canonical order
+    (lower index first) and then negated, which is exact: the two facets of a
+    shared edge get bit-identical values of opposite sign at every grid point.
+    """
     if ia < ib:
-        return (g[ib, 0] - g[ia, 0]) * (y - g[ia, 1]) - (g[ib, 1] - g[ia, 1]) * (x - g[ia, 0])
-    return -((g[ia, 0] - g[ib, 0]) * (y - g[ib, 1]) - (g[ia, 1] - g[ib, 1]) * (x - g[ib, 0]))
-
-
-@njit(cache=True)
-def _top_left(g, ia, ib, orient):
-    """Top-left rule on the edge a -> b of a triangle made counter-clockwise."""
+        lo, hi, sign = ia, ib, orient
+    else:
+        lo, hi, sign = ib, ia, -orient
+    px, py = g[lo, 0], g[lo, 1]
+    qx, qy = g[hi, 0], g[hi, 1]
+    A = sign * (py - qy)
+    B = sign * (qx - px)
+    C = sign * (px * qy - py * qx)
+    # Top-left rule on the edge as traversed by the counter-clockwise facet.
     dx = orient * (g[ib, 0] - g[ia, 0])
     dy = orient * (g[ib, 1] - g[ia, 1])
-    return dy < 0.0 or (dy == 0.0 and dx < 0.0)
+    return A, B, C, dy < 0.0 or (dy == 0.0 and dx < 0.0)
 
 
 @njit(cache=True)
@@ -217,12 +225,6 @@ def _rasterise(g, h, faces, nu, nv):
         a = faces[f, 0]
         b = faces[f, 1]
         c = faces[f, 2]
-        area2 = _edge(g, a, b, g[c, 0], g[c, 1])
-        if area2 == 0.0:
-            continue
-        # The projected area has the sign of n . d_p (the frame is right-handed).
-        entering[f] = area2 < 0.0
-        orient = 1.0 if area2 > 0.0 else -1.0
         xmin = min(g[a, 0], g[b, 0], g[c, 0])
         xmax = max(g[a, 0], g[b, 0], g[c, 0])
         ymin = min(g[a, 1], g[b, 1], g[c, 1])
@@ -231,30 +233,46 @@ def _rasterise(g, h, faces, nu, nv):
         x1 = min(nu - 1, int(np.floor(xmax)))
         y0 = max(0, int(np.ceil(ymin)))
         y1 = min(nv - 1, int(np.floor(ymax)))
+        # Most facets of a fine surface cover no grid point at all.
         if x0 > x1 or y0 > y1:
             continue
-        tl_bc = _top_left(g, b, c, orient)
-        tl_ca = _top_left(g, c, a, orient)
-        tl_ab = _top_left(g, a, b, orient)
-        inv = 1.0 / area2
+        area2 = (g[b, 0] - g[a, 0]) * (g[c, 1] - g[a, 1]) - (g[b, 1] - g[a, 1]) * (g[c, 0] - g[a, 0])
+        if area2 == 0.0:
+            continue
+        # The projected area has the sign of n . d_p (the frame is right-handed).
+        entering[f] = area2 < 0.0
+        orient = 1.0 if area2 > 0.0 else -1.0
+        A0, B0, C0, t0 = _edge_coefficients(g, b, c, orient)  # opposite a
+        A1, B1, C1, t1 = _edge_coefficients(g, c, a, orient)  # opposite b
+        A2, B2, C2, t2 = _edge_coefficients(g, a, b, orient)  # opposite c
+        # Height as a linear function: barycentric weights are e_i / (2 area).
+        inv = 1.0 / (orient * area2)
+        hx = (A0 * h[a] + A1 * h[b] + A2 * h[c]) * inv
+        hy = (B0 * h[a] + B1 * h[b] + B2 * h[c]) * inv
+        hc = (C0 * h[a] + C1 * h[b] + C2 * h[c]) * inv
         for y in range(y0, y1 + 1):
+            r0 = B0 * y + C0
+            r1 = B1 * y + C1
+            r2 = B2 * y + C2
+            entered = False
             for x in range(x0, x1 + 1):
-                e_bc = _edge(g, b, c, x, y)
-                s_bc = orient * e_bc
-                if s_bc < 0.0 or (s_bc == 0.0 and not tl_bc):
+                e0 = A0 * x + r0
+                e1 = A1 * x + r1
+                e2 = A2 * x + r2
+                inside = (
+                    (e0 > 0.0 or (e0 == 0.0 and t0))
+                    and (e1 > 0.0 or (e1 == 0.0 and t1))
+                    and (e2 > 0.0 or (e2 == 0.0 and t2))
+                )
+                if not inside:
+                    if entered:
+                        break  # convex: the row's span is over
                     continue
-                e_ca = _edge(g, c, a, x, y)
-                s_ca = orient * e_ca
-                if s_ca < 0.0 or (s_ca == 0.0 and not tl_ca):
-                    continue
-                e_ab = _edge(g, a, b, x, y)
-                s_ab = orient * e_ab
-                if s_ab < 0.0 or (s_ab == 0.0 and not tl_ab):
-                    continue
+                entered = True
                 if n == rays.size:
                     rays, heights, facets = _grow(rays, heights, facets, n)
                 rays[n] = y * nu + x
-                heights[n] = (e_bc * h[a] + e_ca * h[b] + e_ab * h[c]) * inv
+                heights[n] = hx * x + hy * y + hc
                 facets[n] = f
                 n += 1
     return rays, heights, facets, n, entering
