@@ -95,11 +95,17 @@ def facet_normals_and_areas(vertices: np.ndarray, faces: np.ndarray) -> tuple[np
     return normals, areas
 
 
+PLATE_TOLERANCE = 1e-6
+"""Facets within this fraction of the bounding-box diagonal of the plate lie on it
+(the same rule as the overhang energy's default)."""
+
+
 def _on_plate(vertices: np.ndarray, faces: np.ndarray, up: np.ndarray) -> np.ndarray:
     """(f,) bool: facets whose corners all lie on the plate (supported by it)."""
     heights = vertices @ up
     plate = heights.min()
-    tolerance = 1e-9 * max(float(np.ptp(vertices, axis=0).max()), 1e-300)
+    used = vertices[np.unique(faces)]
+    tolerance = PLATE_TOLERANCE * float(np.linalg.norm(np.ptp(used, axis=0)))
     return np.all(heights[faces] - plate <= tolerance, axis=1)
 
 
@@ -247,7 +253,9 @@ def _column_hits_3d(
         gamma = (e1[:, 0] * rv - e1[:, 1] * ru) / det
         h = heights[faces[facet]]
         ray_ids.append(i * counts[1] + j)
-        hit_heights.append(h[:, 0] + beta * (h[:, 1] - h[:, 0]) + gamma * (h[:, 2] - h[:, 0]))
+        # Clipping guards steep, nearly vertical facets against round-off in beta, gamma.
+        z = h[:, 0] + beta * (h[:, 1] - h[:, 0]) + gamma * (h[:, 2] - h[:, 0])
+        hit_heights.append(np.clip(z, h.min(axis=1), h.max(axis=1)))
         facet_ids.append(facet)
     if not ray_ids:
         empty = np.zeros(0)
@@ -405,9 +413,10 @@ def _surface_samples(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     one-sided point-to-surface distance is sampled."""
     centroids = vertices[faces].mean(axis=1)
     if vertices.shape[1] == 2:
-        return np.vstack([vertices, centroids])
-    midpoints = 0.5 * (vertices[faces] + vertices[np.roll(faces, -1, axis=1)]).reshape(-1, 3)
-    return np.vstack([vertices, centroids, midpoints])
+        return np.vstack([vertices[np.unique(faces)], centroids])
+    edges = np.unique(np.sort(np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2), axis=1), axis=0)
+    midpoints = 0.5 * (vertices[edges[:, 0]] + vertices[edges[:, 1]])
+    return np.vstack([vertices[np.unique(faces)], centroids, midpoints])
 
 
 def hausdorff_after_alignment(

@@ -272,3 +272,25 @@ def test_outcome_metrics_volume_change_from_elements():
     assert out["volume_change_rel"] == pytest.approx(1.0)
     assert out["inverted_elements"] == 0.0
     assert out["rest_volume"] == pytest.approx(1 / 6)
+
+
+def test_chunking_does_not_change_the_result():
+    vertices, faces = t_shape()
+    whole = support_volume(vertices, faces, UP, 45.0, resolution=128)
+    assert support_volume(vertices, faces, UP, 45.0, resolution=128, chunk=500) == whole
+
+
+def test_column_casting_agrees_with_the_energies_ray_grid():
+    """Two independent column casters (this module's, and the compiled one the
+    self-intersection energy uses) on a real mesh, each on its own grid."""
+    raygrid = pytest.importorskip("framework.raygrid", reason="framework/raygrid.py is not there yet")
+    from conftest import shared_mesh
+
+    mesh = trimesh.load(shared_mesh("cow.obj"), force="mesh")
+    vertices, faces = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    up = np.array([-0.2, 0.5, 0.84])
+    up /= np.linalg.norm(up)
+    risky = risky_facets(vertices, faces, up, 45.0)
+    theirs = raygrid.RayGrid(up, 400).support(vertices[None], faces, risky[None])[0]
+    ours = support_volume(vertices, faces, up, 45.0, resolution=400)
+    assert ours == pytest.approx(theirs, rel=0.01)

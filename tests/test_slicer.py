@@ -118,6 +118,8 @@ def test_t_needs_support_and_a_cube_does_not(tmp_path):
     # One common scale: the largest extent of all three (the cube's 40) becomes 30 mm.
     assert [r.scale for r in results] == pytest.approx([0.75] * 3)
     assert t.support_cm3 == pytest.approx(t.support_mm * math.pi * 0.875**2 / 1000)
+    # Printing the upright T towards -z is printing it upside down.
+    assert slicer_metrics(vertices, vertices, faces, (0, 0, -1), 45.0, settings=SMALL)["slicer_support_mm"] == 0.0
     # The parser's total agrees with PrusaSlicer's own count in the G-code footer.
     footer = re.search(r"; filament used \[mm\] = ([\d.]+)", (tmp_path / "T.gcode").read_text())
     assert t.total_mm == pytest.approx(float(footer.group(1)), abs=0.01)
