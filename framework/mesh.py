@@ -26,6 +26,8 @@ fix; no trimesh or numpy traceback reaches the user.
 
 from __future__ import annotations
 
+import dataclasses
+
 import io
 import os
 import re
@@ -185,6 +187,18 @@ def load_mesh(path_or_spec: str | Path, *, dim: int | None = None) -> InputMesh:
         if tets is not None and len(tets):
             return _volume_mesh(vertices, tets, label, dim)
         return _surface_mesh(vertices, triangles, label, dim)
+
+    if suffix == ".obj":
+        from .outline import is_obj_outline, read_obj_outline, triangulate_outline
+
+        text = _decode_text(data, label, "OBJ")
+        if is_obj_outline(text):
+            points, segments = read_obj_outline(text, label)
+            if np.ptp(points[:, 2]) > 1e-9 * max(float(np.ptp(points[:, :2], axis=0).max()), 1e-300):
+                raise MeshError(f"{label} is an outline that is not planar", "give a 2D outline with all z equal")
+            vertices2, triangles = triangulate_outline(points[:, :2], segments)
+            mesh = _surface_mesh(np.column_stack([vertices2, np.zeros(len(vertices2))]), triangles, label, dim)
+            return dataclasses.replace(mesh, repairs=(f"triangulated a 2D outline of {len(segments)} segments into {len(triangles)} triangles",) + mesh.repairs)
 
     vertices, faces = _read_surface(data, suffix, label)
     # STL stores three corners per facet, never shared vertices: merging them is reading, not repairing.

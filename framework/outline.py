@@ -1,0 +1,78 @@
+"""2D outlines (closed polylines) triangulated into a planar solid.
+
+Uses Shewchuk's Triangle (the ``triangle`` package): a constrained, quality
+Delaunay triangulation with interior vertices, which the bounded biharmonic
+weights need (a fan of slivers from the outline alone would have none).
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+
+from .errors import MeshError
+
+_OBJ_VERTEX = re.compile(r"^[ \t]*v[ \t]+(\S+)[ \t]+(\S+)(?:[ \t]+(\S+))?", re.MULTILINE)
+_OBJ_LINE = re.compile(r"^[ \t]*l[ \t]+(.+)$", re.MULTILINE)
+_OBJ_FACE = re.compile(r"^[ \t]*f[ \t]", re.MULTILINE)
+
+
+def is_obj_outline(text: str) -> bool:
+    """An OBJ with polyline (``l``) elements and no facets."""
+    return _OBJ_LINE.search(text) is not None and _OBJ_FACE.search(text) is None
+
+
+def read_obj_outline(text: str, label: str) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices (n, 3) and segments (s, 2) of an OBJ made of ``l`` polylines."""
+    try:
+        vertices = np.array(
+            [[float(a), float(b), float(c or 0.0)] for a, b, c in _OBJ_VERTEX.findall(text)], dtype=float
+        )
+        segments = []
+        for line in _OBJ_LINE.findall(text):
+            ids = [int(tok.split("/")[0]) for tok in line.split()]
+            ids = [i - 1 if i > 0 else len(vertices) + i for i in ids]
+            segments += list(zip(ids[:-1], ids[1:]))
+    except ValueError:
+        raise MeshError(f"{label} has an outline line that is not numbers", "write 'v x y 0' and 'l i j k ...' lines") from None
+    segments = np.array(segments, dtype=np.int64).reshape(-1, 2)
+    if len(vertices) < 3 or len(segments) < 3:
+        raise MeshError(f"{label} outline has fewer than 3 segments", "give a closed polyline around the shape")
+    if segments.min() < 0 or segments.max() >= len(vertices):
+        raise MeshError(f"{label} outline refers to a vertex that does not exist", "check the 'l' line indices")
+    return vertices, segments
+
+
+def triangulate_outline(points: np.ndarray, segments: np.ndarray, *, max_area_fraction: float = 2e-3) -> tuple[np.ndarray, np.ndarray]:
+    """Quality triangulation of the region bounded by closed polylines.
+
+    Parameters
+    ----------
+    points : (n, 2) array
+    segments : (s, 2) int array, the outline edges (every vertex used twice: closed)
+    max_area_fraction : float
+        Largest triangle area as a fraction of the outline's bounding-box area.
+
+    Returns
+    -------
+    vertices : (q, 2), triangles : (t, 3) counter-clockwise
+    """
+    import triangle
+
+    points = np.asarray(points, dtype=float)[:, :2]
+    degree = np.bincount(segments.ravel(), minlength=len(points))
+    if (degree[np.unique(segments)] != 2).any():
+        raise MeshError("the 2D outline is not closed (a vertex is not used by exactly two segments)", "close every polyline loop")
+    extent = points.max(0) - points.min(0)
+    if extent.min() <= 0:
+        raise MeshError("the 2D outline has no area", "give a closed polyline that encloses a region")
+    max_area = max_area_fraction * float(extent[0] * extent[1])
+    result = triangle.triangulate({"vertices": points, "segments": segments}, f"pq30a{max_area:.12g}")
+    V, F = np.asarray(result["vertices"], dtype=float), np.asarray(result["triangles"], dtype=np.int64)
+    if len(F) == 0:
+        raise MeshError("the 2D outline encloses no area", "give a closed polyline that encloses a region")
+    corners = V[F]
+    signed = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    F[signed < 0] = F[signed < 0][:, ::-1]
+    return V, F
