@@ -205,8 +205,9 @@ def methods(quick: bool) -> dict[str, Callable[[Shifted, float, int, int], float
     try:
         import pymoo  # noqa: F401
 
+        # Only its default swarm: at P = 200 pymoo takes ~14 s per 24k-evaluation run
+        # here and did worse than at P = 25 (docs/bench/optimizers.md).
         table["pymoo PSO P=25 (its default)"] = lambda f, h, b, s: run_pymoo(f, h, b, s, 25)
-        table["pymoo PSO P=200"] = lambda f, h, b, s: run_pymoo(f, h, b, s, 200)
     except Exception as exc:
         print(f"pymoo unavailable: {type(exc).__name__}: {exc}", file=sys.stderr)
     for algorithm in NLOPT_BASELINES if not quick else ("LN_BOBYQA",):
@@ -231,9 +232,9 @@ def compare(budget: int, seeds=SEEDS, quick: bool = False, only: set[str] | None
     return table
 
 
-def markdown(table: dict[str, dict[str, float]], budget: int) -> str:
+def markdown(table: dict[str, dict[str, float]], budget: int, seeds=SEEDS) -> str:
     lines = [
-        f"Budget {budget} evaluations, k = {DIM}, median of {len(SEEDS)} seeds (lower is better).",
+        f"Budget {budget} evaluations, k = {DIM}, median over seeds {list(seeds)} (lower is better).",
         "",
         "| method | sphere | Rastrigin | Rosenbrock | s/run |",
         "|---|---:|---:|---:|---:|",
@@ -251,6 +252,7 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("--only", choices=("overhead", "compare"), default=None)
     parser.add_argument("--budgets", type=int, nargs="*", default=None, help="evaluation budgets (default 6000 24000)")
     parser.add_argument("--methods", nargs="*", default=None, help="substrings of method names to run")
+    parser.add_argument("--seeds", type=int, nargs="*", default=None, help="seeds (default 0 1 2 3 4)")
     args = parser.parse_args(argv)
     if args.only in (None, "overhead"):
         rows = overhead(iterations=200 if args.quick else 2000)
@@ -260,9 +262,10 @@ def main(argv: list[str] | None = None) -> None:
     if args.only in (None, "compare"):
         budgets = args.budgets or ([2000] if args.quick else [6000, 24000])
         for budget in budgets:
-            table = compare(budget, seeds=SEEDS[:2] if args.quick else SEEDS, quick=args.quick, only=set(args.methods or ()))
+            seeds = tuple(args.seeds) if args.seeds else (SEEDS[:2] if args.quick else SEEDS)
+            table = compare(budget, seeds=seeds, quick=args.quick, only=set(args.methods or ()))
             print()
-            print(markdown(table, budget))
+            print(markdown(table, budget, seeds))
 
 
 if __name__ == "__main__":

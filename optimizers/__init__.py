@@ -22,6 +22,7 @@ from .base import (
     Termination,
     load_checkpoint,
     minimize,
+    resume,
     save_checkpoint,
 )
 from .nlopt_adapter import ALGORITHMS as NLOPT_ALGORITHMS
@@ -48,5 +49,6 @@ __all__ = [
     "Termination",
     "load_checkpoint",
     "minimize",
+    "resume",
     "save_checkpoint",
 ]

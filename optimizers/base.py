@@ -67,6 +67,7 @@ __all__ = [
     "Optimizer",
     "AskTellOptimizer",
     "minimize",
+    "resume",
     "resolve_seed",
     "choose",
 ]
@@ -180,7 +181,7 @@ class Bounds:
 # --------------------------------------------------------------------------- termination
 
 
-class Status(str, enum.Enum):
+class Status(enum.StrEnum):
     """Why a run stopped. Compares equal to its string value (``status == "target"``)."""
 
     MAX_EVALUATIONS = "max_evaluations"
@@ -192,9 +193,6 @@ class Status(str, enum.Enum):
     CALLBACK = "callback"
     INTERRUPTED = "interrupted"
     ERROR = "error"
-
-    def __str__(self) -> str:
-        return self.value
 
     @property
     def success(self) -> bool:
@@ -548,6 +546,7 @@ class Checkpoint:
     best_fun: float
     best_terms: dict[str, float]
     stall: _StallTracker
+    termination: "Termination | None" = None
     format: int = CHECKPOINT_FORMAT
 
 
@@ -598,12 +597,15 @@ class HistoryWriter:
         The file, truncated when the run starts; parent folders are created.
     every : int
         Write every ``every``-th iteration (useful for nlopt, where an iteration is one evaluation).
+    append : bool
+        Append to an existing file instead of truncating it (to continue a resumed run's history).
     """
 
-    def __init__(self, path: str | os.PathLike, every: int = 1):
+    def __init__(self, path: str | os.PathLike, every: int = 1, append: bool = False):
         _check_positive_int("every", every, allow_none=False)
         self.path = Path(path)
         self.every = int(every)
+        self.append = bool(append)
         self._stream = None
 
     def __call__(self, info: IterationInfo) -> None:
@@ -611,7 +613,7 @@ class HistoryWriter:
             return None
         if self._stream is None:
             self.path.parent.mkdir(parents=True, exist_ok=True)
-            self._stream = self.path.open("w", encoding="utf-8")
+            self._stream = self.path.open("a" if self.append else "w", encoding="utf-8")
         record = {
             "iteration": info.iteration,
             "nfev": info.nfev,
@@ -783,6 +785,7 @@ class Run:
             best_fun=best_fun,
             best_terms=best_terms,
             stall=stall,
+            termination=self.termination,
         )
 
     def result(self, status: Status, message: str, exception: BaseException | None = None) -> OptimizeResult:
@@ -918,6 +921,29 @@ class Optimizer(abc.ABC):
                 close(result)
         return result
 
+    def resume(
+        self,
+        objective: Callable[[np.ndarray], np.ndarray],
+        checkpoint: Checkpoint | str | os.PathLike,
+        *,
+        termination: Termination | None = None,
+        callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
+    ) -> OptimizeResult:
+        """Continue the run saved in ``checkpoint`` (bounds, seed and by default termination from it).
+
+        With the original termination, the result is bit-identical to the run
+        that was never interrupted; pass a larger budget to extend a finished run.
+        """
+        checkpoint = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
+        return self.minimize(
+            objective,
+            checkpoint.lower,
+            checkpoint.upper,
+            termination=termination if termination is not None else checkpoint.termination,
+            callbacks=callbacks,
+            resume=checkpoint,
+        )
+
     def _checkpoint_for(self, resume: Any, bounds: Bounds) -> Checkpoint | None:
         if resume is None:
             return None
@@ -999,6 +1025,25 @@ def minimize(
     return optimizer.minimize(
         objective, lower, upper, termination=termination, seed=seed, callbacks=callbacks, resume=resume
     )
+
+
+def resume(
+    objective: Callable[[np.ndarray], np.ndarray],
+    checkpoint: Checkpoint | str | os.PathLike,
+    *,
+    termination: Termination | None = None,
+    callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
+) -> OptimizeResult:
+    """Continue a checkpointed run with the optimizer (and options) that wrote it.
+
+    Example: ``resume(f, "outputs/swarm.pkl")`` after Ctrl-C, or
+    ``resume(f, path, termination=Termination(max_evaluations=48_000))`` to extend it.
+    """
+    from framework.registry import OPTIMIZERS
+
+    checkpoint = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
+    optimizer = OPTIMIZERS.create(checkpoint.optimizer, **checkpoint.options)
+    return optimizer.resume(objective, checkpoint, termination=termination, callbacks=callbacks)
 
 
 def build_options(options_type: type, registry_name: str, given: dict[str, Any]) -> Any:

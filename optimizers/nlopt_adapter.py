@@ -110,7 +110,9 @@ class _ForcedStop(Exception):
 class NloptOptimizer(Optimizer):
     """A derivative-free nlopt algorithm chosen by name (registered as ``"nlopt"``).
 
-    Parameters (keyword only)
+    All options are keyword-only.
+
+    Parameters
     ----------
     algorithm : str
         One of LN_BOBYQA (default), LN_COBYLA, LN_NELDERMEAD, LN_SBPLX (local,

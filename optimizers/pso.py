@@ -43,27 +43,28 @@ __all__ = [
     "constriction_factor",
     "initial_positions",
     "neighbourhood_best",
+    "ring_neighbours",
 ]
 
 
-class Inertia(str, enum.Enum):
+class Inertia(enum.StrEnum):
     CONSTANT = "constant"
     LINEAR = "linear"
     CONSTRICTION = "constriction"
 
 
-class BoundsHandling(str, enum.Enum):
+class BoundsHandling(enum.StrEnum):
     REFLECT = "reflect"
     CLIP = "clip"
     RANDOM = "random"
 
 
-class Topology(str, enum.Enum):
+class Topology(enum.StrEnum):
     GLOBAL = "global"
     RING = "ring"
 
 
-class Initialization(str, enum.Enum):
+class Initialization(enum.StrEnum):
     UNIFORM = "uniform"
     LHS = "lhs"
 
@@ -275,18 +276,29 @@ def initial_positions(
     return bounds.lower + unit * bounds.width
 
 
+def ring_neighbours(count: int, ring_radius: int) -> np.ndarray:
+    """(P, 2r + 1) int array: row i lists particles i - r .. i + r (modulo P)."""
+    offsets = np.arange(-ring_radius, ring_radius + 1)
+    return (np.arange(count)[:, None] + offsets[None, :]) % count
+
+
 def neighbourhood_best(
-    best_positions: np.ndarray, best_values: np.ndarray, topology: Topology, ring_radius: int = 1
+    best_positions: np.ndarray,
+    best_values: np.ndarray,
+    topology: Topology,
+    ring_radius: int = 1,
+    neighbours: np.ndarray | None = None,
 ) -> np.ndarray:
     """Best personal best each particle sees: (1, k) for the global topology, (P, k) for a ring.
 
-    On a ring, particle i sees particles i - r .. i + r (indices modulo P).
+    On a ring, particle i sees particles i - r .. i + r (indices modulo P);
+    ``neighbours`` is :func:`ring_neighbours` precomputed (optional).
     """
     if topology is Topology.GLOBAL:
         return best_positions[int(np.argmin(best_values))][None, :]
     count = best_values.shape[0]
-    offsets = np.arange(-ring_radius, ring_radius + 1)
-    neighbours = (np.arange(count)[:, None] + offsets[None, :]) % count
+    if neighbours is None:
+        neighbours = ring_neighbours(count, ring_radius)
     winner = neighbours[np.arange(count), np.argmin(best_values[neighbours], axis=1)]
     return best_positions[winner]
 
@@ -298,7 +310,9 @@ def neighbourhood_best(
 class ParticleSwarm(AskTellOptimizer):
     """Particle swarm optimisation (registered as ``"pso"``).
 
-    Parameters (keyword only; see :class:`PSOOptions` for the defaults)
+    All options are keyword-only; :class:`PSOOptions` holds the defaults.
+
+    Parameters
     ----------
     swarm_size : int
         Particles P (>= 2). The default 30 suits budgets of 5k-25k evaluations in
@@ -339,6 +353,7 @@ class ParticleSwarm(AskTellOptimizer):
         # building a fresh one per iteration reads OS entropy.
         self._bit_generator = np.random.PCG64(0)
         self._generator = np.random.Generator(self._bit_generator)
+        self._ring: np.ndarray | None = None  # ring_neighbours, built on first use
 
     def inertia_weight(self, progress: float) -> float:
         """w for the fraction ``progress`` in [0, 1] of the budget used."""
@@ -380,7 +395,9 @@ class ParticleSwarm(AskTellOptimizer):
         improved = values < state.best_values
         best_values = np.where(improved, values, state.best_values)
         best_positions = np.where(improved[:, None], X, state.best_positions)
-        neighbours = neighbourhood_best(best_positions, best_values, o.topology, o.ring_radius)
+        if o.topology is Topology.RING and (self._ring is None or self._ring.shape[0] != X.shape[0]):
+            self._ring = ring_neighbours(X.shape[0], o.ring_radius)
+        neighbours = neighbourhood_best(best_positions, best_values, o.topology, o.ring_radius, self._ring)
         rng = self._rng(state.rng_state)
         r1, r2 = rng.random((2,) + X.shape)
         v_max = None if o.velocity_clamp is None else o.velocity_clamp * bounds.width

@@ -27,6 +27,7 @@ from optimizers import (
     Termination,
     load_checkpoint,
     minimize,
+    resume,
     save_checkpoint,
 )
 from optimizers.pso import (
@@ -413,8 +414,21 @@ def test_checkpoint_resume_is_bit_identical(options, tmp_path):
     resumed_from_seven = ParticleSwarm(swarm_size=30, **options).minimize(
         TwoTerms(), lower, upper, termination=termination, resume=tmp_path / "seven.pkl"
     )
-    for resumed in (resumed_from_memory, resumed_from_file, resumed_from_seven):
+    # The module-level resume takes optimizer, options, bounds, seed and termination from the file.
+    resumed_by_name = resume(TwoTerms(), path)
+    for resumed in (resumed_from_memory, resumed_from_file, resumed_from_seven, resumed_by_name):
         _assert_same_run(reference, resumed)
+
+
+def test_extending_a_finished_run_equals_a_longer_run():
+    # Constant inertia and whole iterations: nothing depends on the budget but when to stop.
+    pso = ParticleSwarm(swarm_size=30, inertia="constant")
+    lower, upper = -2.0 * np.ones(DIM), 2.0 * np.ones(DIM)
+    short = pso.minimize(shifted_rosenbrock, lower, upper, termination=Termination(max_evaluations=600), seed=4)
+    extended = pso.resume(shifted_rosenbrock, short.checkpoint, termination=Termination(max_evaluations=1200))
+    longer = pso.minimize(shifted_rosenbrock, lower, upper, termination=Termination(max_evaluations=1200), seed=4)
+    assert short.nit == 20 and extended.nit == 40
+    _assert_same_run(longer, extended)
 
 
 def test_swarm_state_pickles_and_resume_checks_options(tmp_path):
