@@ -17,6 +17,11 @@ measurement:
 * :func:`enclosed_volume`, :func:`inverted_elements`;
 * :func:`outcome_metrics` -- all of them in one JSON-able dict.
 
+What a run writes to ``result.json`` is meant to be
+``{**outcome_metrics(...), **experiments.slicer.slicer_metrics(...)}`` (the
+slicer part is slow and optional) plus the energy terms (E_arap) that the
+problem reports itself.
+
 2D shapes (vertices (n, 2), boundary edges (f, 2), counter-clockwise so that
 the outward normal is the edge turned right) get the 2D analogue of each
 metric: a row of rays instead of a grid, areas instead of volumes, lengths

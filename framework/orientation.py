@@ -44,6 +44,7 @@ __all__ = [
     "best_orientation",
     "apply_orientation",
     "rigid_rig",
+    "rotate_rig",
     "rotation_to_angles",
     "rotations_taking",
     "fibonacci_sphere",
@@ -209,6 +210,25 @@ def rigid_rig(vertices: np.ndarray, faces: np.ndarray, elements: np.ndarray | No
     return Rig(solid, Handles.from_points(center[None]), np.ones((len(vertices), 1)))
 
 
+def rotate_rig(rig: Rig, result: "OrientationResult") -> Rig:
+    """The same rig turned by an orientation ("orient, then deform").
+
+    Vertices and handles are rotated about ``result.center``; the weights are
+    kept (bounded biharmonic weights do not change under a rigid motion), so
+    nothing is recomputed. The LBS matrices of the returned rig are built from
+    the turned vertices.
+
+    Parameters
+    ----------
+    rig : Rig (any number of handles)
+    result : OrientationResult of :func:`best_orientation` on this rig's shape
+    """
+    solid = rig.solid
+    turned = Solid(result.apply(solid.vertices), solid.elements, solid.boundary)
+    handles = Handles(result.apply(rig.handles.starts), result.apply(rig.handles.ends))
+    return Rig(turned, handles, rig.weights)
+
+
 def _hull_down_directions(vertices: np.ndarray, count: int) -> np.ndarray:
     """Outward normals of the largest convex-hull facets (coplanar ones merged), (k, d).
 
@@ -276,6 +296,14 @@ def best_orientation(
     Returns
     -------
     OrientationResult
+
+    Examples
+    --------
+    On a prepared rig's own volume mesh, then "orient, then deform"::
+
+        solid = rig.solid
+        result = best_orientation(solid.vertices, solid.boundary, printer, elements=solid.elements)
+        oriented = rotate_rig(rig, result)   # optimise the deformation on this one
     """
     rig = rigid_rig(vertices, faces, elements)
     dim = rig.dim

@@ -142,3 +142,25 @@ def test_refinement_improves_on_sampling_alone():
     refined = best_orientation(vertices, faces, printer, samples=24, hull_candidates=0, refine=3)
     assert 0 < refined.energy_after < coarse.energy_after < coarse.energy_before
     assert refined.evaluations > coarse.evaluations
+
+
+def test_rotate_rig_turns_solid_and_handles_and_keeps_weights():
+    from framework.handles import Handles
+    from framework.orientation import rotate_rig
+    from framework.rig import Rig
+
+    vertices, faces = t_standing_on_its_column()
+    base = rigid_rig(vertices, faces)
+    # A two-handle rig on the same solid: column and cap.
+    handles = Handles.from_points(np.array([[15.0, 15.0, 5.0], [15.0, 15.0, 25.0]]))
+    weights = np.clip(base.solid.vertices[:, 2:3] / 30.0, 0, 1)
+    rig = Rig(base.solid, handles, np.hstack([1 - weights, weights]))
+    result = best_orientation(vertices, faces, Printer((0, 0, 1), 30.0), samples=16)
+    turned = rotate_rig(rig, result)
+    np.testing.assert_allclose(turned.solid.vertices, result.apply(rig.solid.vertices))
+    np.testing.assert_allclose(turned.handles.centroids, result.apply(handles.centroids))
+    assert turned.weights is rig.weights
+    # Its rest pose is the turned T: no overhang left.
+    energy = ENERGIES.create("overhang", EnergyContext(turned, Printer((0, 0, 1), 30.0)), variant="area")
+    rest = DeformationBatch(EnergyContext(turned, Printer((0, 0, 1), 30.0)), np.zeros((1, turned.num_parameters)))
+    assert energy(rest)[0] == pytest.approx(0.0, abs=1e-12)
