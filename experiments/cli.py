@@ -75,6 +75,9 @@ def run_command(args: Sequence[str]) -> int:
         from experiments import run as app
 
         app.main()
+        failure = app.take_failure()
+        if failure is not None:
+            raise failure
         return 0
     except SupportlessError as err:
         print(f"error: {err}", file=sys.stderr)

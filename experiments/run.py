@@ -161,7 +161,12 @@ def validate(cfg: DictConfig) -> Settings:
     from framework.volume import VolumeOptions
     from optimizers.base import Termination
 
-    # Resolving every interpolation now makes a missing value (mesh.path=???) fail here.
+    missing = sorted(OmegaConf.missing_keys(cfg))
+    if missing:
+        raise ConfigError(
+            f"{', '.join(missing)} must be given (the chosen config leaves {'them' if len(missing) > 1 else 'it'} open)",
+            f"add {' '.join(k + '=VALUE' for k in missing)} on the command line, e.g. mesh=file mesh.path=part.stl",
+        )
     container = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
 
     budget = _integer(cfg.budget, "budget", 1, "set budget to the number of objective evaluations, e.g. budget=2000")
@@ -171,6 +176,8 @@ def validate(cfg: DictConfig) -> Settings:
         max_seconds = _number(cfg.max_seconds, "max_seconds", low=0, open_low=True, fix="set max_seconds > 0 or null")
 
     # Mesh
+    if cfg.mesh.spec is None:
+        raise MeshError("no mesh is given (mesh.path is not set)", "add mesh.path=/path/to/part.stl, or pick a built-in shape: mesh=mushroom")
     mesh_spec = str(cfg.mesh.spec)
     builtin = parse_builtin_spec(mesh_spec)
     if builtin is not None:
@@ -188,6 +195,8 @@ def validate(cfg: DictConfig) -> Settings:
 
     # Handles
     count = _integer(cfg.handles.count, "handles.count", 1, "ask for at least one handle")
+    if cfg.handles.source is None:
+        raise HandleError("no handles file is given (handles.path is not set)", "add handles.path=/path/to/rig.tgf, or use handles=auto")
     source = str(cfg.handles.source)
     if source not in ("default", "auto"):
         path = _absolute(source)
@@ -509,12 +518,17 @@ def measure(problem, x: np.ndarray, alpha_max: float, resolution: int) -> dict[s
     return _split_metrics(flat)
 
 
-def slicer_metrics(out_dir: Path) -> dict[str, Any]:
-    """PrusaSlicer support filament of rest.stl and deformed.stl (experiments.slicer)."""
-    from experiments import slicer
+def slicer_metrics(problem, x: np.ndarray, alpha_max: float) -> dict[str, dict[str, Any]]:
+    """PrusaSlicer's support filament for the rest shape and the result, at one scale
+    (experiments.slicer); NaN values and a message when the slicer is missing."""
+    from experiments.slicer import slicer_metrics as measure_slicer
 
-    measure_mesh = getattr(slicer, "support_filament", None) or getattr(slicer, "slicer_metrics")
-    return {"before": measure_mesh(out_dir / "rest.stl"), "after": measure_mesh(out_dir / "deformed.stl")}
+    rest_V, faces = problem.rest()
+    deformed_V, _ = problem.deform(x)
+    flat = measure_slicer(rest_V, deformed_V, faces, problem.printer.up, alpha_max)
+    split = _split_metrics({k: v for k, v in flat.items() if k != "slicer_message"})
+    split["message"] = flat.get("slicer_message")
+    return split
 
 
 def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
@@ -640,12 +654,10 @@ def _finish(cfg, out_dir, record, settings, problem, result, history, weights, r
             metrics_error = f"metrics unavailable: {err}"
             log.warning(metrics_error)
     slicer = None
-    if cfg.output.slicer and cfg.output.meshes:
-        try:
-            slicer = slicer_metrics(out_dir)
-        except SupportlessError as err:
-            slicer = {"error": str(err)}
-            log.warning("slicer: %s", err)
+    if cfg.output.slicer:
+        slicer = slicer_metrics(problem, x, settings.alpha_max)
+        if slicer.get("message"):
+            log.warning("slicer: %s", slicer["message"])
     if cfg.output.renders:
         up = problem.printer.up
         title = f"{settings.mesh_name}"
@@ -704,20 +716,45 @@ def output_dir() -> Path:
         return Path.cwd()
 
 
+_failure: list[BaseException] = []
+
+
+def take_failure() -> BaseException | None:
+    """The input error of the last single run, if it failed (see :func:`main`)."""
+    return _failure.pop() if _failure else None
+
+
+def _multirun() -> bool:
+    from hydra.core.hydra_config import HydraConfig
+    from hydra.types import RunMode
+
+    try:
+        return HydraConfig.get().mode == RunMode.MULTIRUN
+    except ValueError:
+        return False
+
+
 @hydra.main(version_base="1.3", config_path="conf", config_name="config")
-def main(cfg: DictConfig) -> dict[str, Any]:
-    """The Hydra task: one run."""
+def main(cfg: DictConfig) -> dict[str, Any] | None:
+    """The Hydra task: one run.
+
+    Bad input in a single run is handed to the command line (:func:`take_failure`)
+    instead of raised, so that Hydra adds no report of its own and the user sees
+    one line. In a sweep it is raised: the launcher marks the job failed, the
+    other jobs go on, and the sweep exits with the error at the end.
+    """
+    from omegaconf.errors import OmegaConfBaseException
+
+    _failure.clear()
     out_dir = output_dir()
     try:
         return execute(cfg, out_dir)
-    except SupportlessError as err:
-        from hydra.core.hydra_config import HydraConfig
-        from hydra.types import RunMode
-
-        if HydraConfig.get().mode == RunMode.MULTIRUN:
-            # In a sweep the other runs go on; say which one failed and why.
-            log.error("error: %s (run %s; see error.json)", err, out_dir)
-        raise
+    except (SupportlessError, OmegaConfBaseException) as err:
+        if _multirun():
+            log.error("error: %s (run %s; see error.json)", " ".join(str(err).split()), out_dir)
+            raise
+        _failure.append(err)
+        return None
 
 
 if __name__ == "__main__":

@@ -29,10 +29,11 @@ class MeshConf:
 
     spec : ``builtin:NAME`` (``builtin:NAME2d`` in 2D) or a mesh file path.
     name : a short label for reports (defaults to the spec).
-    path : only for ``mesh=file``; ``spec`` interpolates it.
+    path : only for ``mesh=file``; ``spec`` interpolates it (null there is an
+        error reported by the app: a YAML ``???`` would not override the schema).
     """
 
-    spec: str = MISSING
+    spec: Optional[str] = MISSING
     name: Optional[str] = None
     path: Optional[str] = None
 
@@ -47,7 +48,7 @@ class HandlesConf:
     path : only for ``handles=file``; ``source`` interpolates it.
     """
 
-    source: str = "default"
+    source: Optional[str] = "default"
     count: int = 10
     path: Optional[str] = None
 

@@ -1,0 +1,1 @@
+"""Hydra configs of the plugin, found through hydra_plugins.supportless_plugin_example."""

@@ -1,0 +1,227 @@
+"""Every config and preset of the Hydra app composes and validates; bad configs fail early.
+
+Composition uses Hydra's compose API (no run). The bad-config cases go
+through the real command line in-process, with the geometry pipeline
+replaced by a function that fails the test: each must exit with status 2 and
+one line, before any tetrahedralization.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from hydra import compose, initialize_config_module
+from hydra.core.override_parser.overrides_parser import OverridesParser
+
+import experiments.schema  # noqa: F401  (stores the schema)
+from experiments import cli
+from experiments.run import validate
+
+CONF = Path(__file__).resolve().parents[1] / "experiments" / "conf"
+GROUPS = ("mesh", "handles", "energy", "optimizer", "printer")
+
+
+def options(group: str) -> list[str]:
+    return sorted(p.stem for p in (CONF / group).glob("*.yaml"))
+
+
+@pytest.fixture
+def required_files(tmp_path) -> dict[str, str]:
+    """Files that mesh=file and handles=file point at (validation checks that they exist)."""
+    mesh = tmp_path / "part.stl"
+    mesh.write_bytes(b"\0" * 84)
+    handles = tmp_path / "rig.json"
+    handles.write_text(json.dumps({"handles": [{"point": [0, 0, 0]}]}))
+    return {"mesh": f"mesh.path={mesh}", "handles": f"handles.path={handles}"}
+
+
+def compose_app(overrides: list[str], hydra: bool = False):
+    with initialize_config_module("experiments.conf", version_base="1.3"):
+        return compose("config", overrides=overrides, return_hydra_config=hydra)
+
+
+def test_groups_have_the_documented_options():
+    from framework.shapes import builtin_names
+
+    meshes = set(options("mesh"))
+    assert {*builtin_names(), *(n + "2d" for n in builtin_names()), "file"} <= meshes
+    assert {"default", "auto", "file"} <= set(options("handles"))
+    assert {"default", "no_arap", "no_overhang", "no_intersection"} <= set(options("energy"))
+    assert {"pso", "bobyqa", "cobyla", "neldermead", "sbplx", "direct_l", "crs2_lm", "isres", "mlsl"} <= set(options("optimizer"))
+    assert {"default", "y_up"} <= set(options("printer"))
+    assert {"ablation_terms", "optimizers", "alpha_sweep", "weights"} <= set(options("experiment"))
+
+
+@pytest.mark.parametrize("group,name", [(g, n) for g in GROUPS for n in options(g)])
+def test_every_group_option_composes_and_validates(group, name, required_files):
+    extra = [required_files[group]] if name == "file" and group in required_files else []
+    cfg = compose_app([f"{group}={name}", *extra])
+    settings = validate(cfg)
+    if group == "mesh" and name != "file":
+        assert settings.mesh_spec == f"builtin:{name}"
+    if group == "optimizer":
+        assert settings.optimizer.registry_name == cfg.optimizer.name
+        assert settings.optimizer_label == name
+    if group == "energy" and name.startswith("no_"):
+        dropped = name[len("no_"):]
+        assert dropped not in [t.name for t in settings.terms]
+        assert len(settings.terms) == 2
+
+
+def test_nlopt_configs_name_their_algorithm():
+    from optimizers import NLOPT_ALGORITHMS
+
+    expected = {
+        "bobyqa": "LN_BOBYQA", "cobyla": "LN_COBYLA", "neldermead": "LN_NELDERMEAD", "sbplx": "LN_SBPLX",
+        "direct_l": "GN_DIRECT_L", "crs2_lm": "GN_CRS2_LM", "isres": "GN_ISRES", "mlsl": "G_MLSL_LDS",
+    }
+    for name, algorithm in expected.items():
+        cfg = compose_app([f"optimizer={name}"])
+        assert cfg.optimizer.name == "nlopt"
+        assert cfg.optimizer.options.algorithm == algorithm
+        assert algorithm in NLOPT_ALGORITHMS
+
+
+def test_default_config_is_the_make_run_config():
+    cfg = compose_app([])
+    settings = validate(cfg)
+    assert settings.mesh_spec.startswith("builtin:")
+    assert [t.name for t in settings.terms] == ["arap", "overhang", "intersection"]
+    assert settings.optimizer.registry_name == "pso"
+    assert settings.termination.max_evaluations == cfg.budget == 2000
+
+
+@pytest.mark.parametrize("launcher,target", [
+    ("joblib", "JoblibLauncher"),
+    ("slurm", "SlurmLauncher"),
+    ("local", "LocalLauncher"),
+    ("submitit_local", "LocalLauncher"),
+])
+def test_launchers_compose(launcher, target):
+    cfg = compose_app([f"hydra/launcher={launcher}"], hydra=True)
+    assert cfg.hydra.launcher._target_.endswith(target)
+    if launcher == "slurm":
+        launcher_cfg = cfg.hydra.launcher
+        assert launcher_cfg.timeout_min == 60 and launcher_cfg.cpus_per_task == 2
+        assert "partition" in launcher_cfg and launcher_cfg.partition is None
+
+
+def sweep_values(key: str, value: str) -> list[str]:
+    override = OverridesParser.create().parse_override(f"{key}={value}")
+    return list(override.sweep_string_iterator()) if override.is_sweep_override() else [str(override.value())]
+
+
+@pytest.mark.parametrize("preset", options("experiment"))
+def test_every_preset_composes_and_each_sweep_value_validates(preset):
+    cfg = compose_app([f"+experiment={preset}"], hydra=True)
+    params = cfg.hydra.sweeper.params
+    assert params, f"preset {preset} sweeps nothing"
+    assert "seed" in params, "presets repeat over seeds, so a report can show the spread"
+    for key, value in params.items():
+        values = sweep_values(key, str(value))
+        assert len(values) >= 2, f"{preset}: {key} takes a single value"
+        for v in values:
+            validate(compose_app([f"+experiment={preset}", f"{key}={v}"]))
+
+
+def test_ablation_drops_every_default_term_in_turn():
+    cfg = compose_app(["+experiment=ablation_terms"], hydra=True)
+    energies = sweep_values("energy", cfg.hydra.sweeper.params.energy)
+    terms = list(compose_app([]).energy.terms)
+    assert sorted(energies) == sorted(["default", *(f"no_{t}" for t in terms)])
+
+
+def test_optimizers_preset_covers_every_optimizer_config_at_one_budget():
+    cfg = compose_app(["+experiment=optimizers"], hydra=True)
+    assert sorted(sweep_values("optimizer", cfg.hydra.sweeper.params.optimizer)) == options("optimizer")
+    assert "budget" not in cfg.hydra.sweeper.params  # the same budget for every optimizer
+    assert len(sweep_values("seed", cfg.hydra.sweeper.params.seed)) >= 3
+
+
+def test_alpha_sweep_spans_30_to_60_degrees():
+    cfg = compose_app(["+experiment=alpha_sweep"], hydra=True)
+    angles = [float(v) for v in sweep_values("printer.alpha_max", cfg.hydra.sweeper.params["printer.alpha_max"])]
+    assert min(angles) == 30 and max(angles) == 60
+
+
+# --------------------------------------------------------------------------- bad configs
+
+
+@pytest.fixture
+def no_work(monkeypatch):
+    """Fail the test if the app gets as far as preparing the geometry."""
+    import framework.pipeline
+    import framework.volume
+
+    def forbidden(*args, **kwargs):
+        raise AssertionError("the geometry pipeline ran although the config is invalid")
+
+    monkeypatch.setattr(framework.pipeline, "prepare", forbidden)
+    monkeypatch.setattr(framework.volume, "tetrahedralize", forbidden)
+
+
+@pytest.fixture
+def bogus_energy_dir(tmp_path) -> Path:
+    """A user's config folder with a misspelt energy name in an energy YAML."""
+    folder = tmp_path / "user_conf" / "energy"
+    folder.mkdir(parents=True)
+    (folder / "typo.yaml").write_text("defaults:\n  - default\n  - _self_\nterms:\n  overhangg:\n    weight: 1.0\n")
+    return folder.parent
+
+
+BAD_CONFIGS = [
+    (["budgett=3"], "budgett"),
+    (["budget=abc"], "budget"),
+    (["budget=0"], "budget = 0"),
+    (["budget=-5"], "budget = -5"),
+    (["energy.terms.arap.weight=-1"], "energy.terms.arap.weight = -1"),
+    (["printer.alpha_max=95"], "printer.alpha_max = 95 is outside (0, 90)"),
+    (["printer.alpha_max=0"], "printer.alpha_max = 0 is outside (0, 90)"),
+    (["printer.direction=[0,0,0]"], "print direction"),
+    (["optimizer.name=foo"], "unknown optimizer 'foo'; known optimizers: "),
+    (["optimizer=nope"], "optimizer/nope"),
+    (["optimizer.options.swarm_siz=3"], "swarm_siz"),
+    (["optimizer=bobyqa", "optimizer.options.algorithm=LN_FOO"], "unknown nlopt algorithm 'LN_FOO'"),
+    (["energy.terms.arap.params.clusterz=3"], "clusterz"),
+    (["mesh=file"], "mesh.path is not set"),
+    (["mesh=file", "mesh.path=/nonexistent/part.stl"], "does not exist"),
+    (["mesh.spec=builtin:blob"], "unknown built-in shape"),
+    (["handles=auto", "handles.count=0"], "handles.count = 0"),
+    (["seed=-1"], "seed = -1"),
+    (["bounds.max_angle_deg=-3"], "bounds.max_angle_deg = -3"),
+    (["volume.edge_length=2"], "edge_length"),
+    (["resume=/nonexistent/checkpoint.pkl"], "does not exist"),
+]
+
+
+@pytest.mark.parametrize("overrides,message", BAD_CONFIGS, ids=[" ".join(o) for o, _ in BAD_CONFIGS])
+def test_bad_config_fails_with_one_line_before_any_work(overrides, message, tmp_path, capsys, no_work):
+    status = cli.main(["run", *overrides, f"hydra.run.dir={tmp_path / 'run'}", "output.progress=off"])
+    captured = capsys.readouterr()
+    lines = captured.err.strip().splitlines()
+    assert status == 2
+    assert len(lines) == 1, captured.err
+    assert lines[0].startswith("error: ")
+    assert message in lines[0]
+    assert "Traceback" not in captured.err + captured.out
+
+
+def test_unknown_energy_name_lists_the_known_ones(tmp_path, capsys, no_work, bogus_energy_dir):
+    status = cli.main(["run", f"hydra.searchpath=[file://{bogus_energy_dir}]", "energy=typo", f"hydra.run.dir={tmp_path / 'run'}"])
+    line = capsys.readouterr().err.strip()
+    assert status == 2
+    assert line.startswith("error: unknown energy 'overhangg'")
+    for known in ("arap", "intersection", "overhang"):
+        assert known in line
+    # The failed run says why in its own folder, for reports.
+    error = json.loads((tmp_path / "run" / "error.json").read_text())
+    assert error["status"] == "failed" and "overhangg" in error["error"]
+
+
+def test_unknown_command_and_usage(capsys):
+    assert cli.main(["frobnicate"]) == 2
+    assert "unknown command" in capsys.readouterr().err
+    assert cli.main(["--help"]) == 0
+    assert "supportless run" in capsys.readouterr().out
