@@ -222,7 +222,8 @@ def test_end_to_end_deformed_t_needs_less_slicer_support(tmp_path):
         pipeline.TermSpec("intersection", 10.0),
     )
     problem = pipeline.build_problem(prepared, terms=terms, max_angle_deg=30.0, max_translation=0.1)
-    result = OPTIMIZERS.create("pso").minimize(
+    swarm = OPTIMIZERS.create("pso", swarm_size=30, inertia="constant", w=0.6, c1=1.7, c2=1.7)
+    result = swarm.minimize(
         problem.evaluate, problem.lower, problem.upper, termination=Termination(max_evaluations=2000), seed=0
     )
     rest, faces = problem.rest()
