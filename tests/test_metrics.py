@@ -294,3 +294,15 @@ def test_column_casting_agrees_with_the_energies_ray_grid():
     theirs = raygrid.RayGrid(up, 400).support(vertices[None], faces, risky[None])[0]
     ours = support_volume(vertices, faces, up, 45.0, resolution=400)
     assert ours == pytest.approx(theirs, rel=0.01)
+
+
+def test_outcome_metrics_in_2d():
+    points, edges = t_profile_2d()
+    out = outcome_metrics(points, points, edges, [0.0, 1.0], 45.0, resolution=1000)
+    assert out["rest_support_volume"] == pytest.approx(400.0, rel=0.01)
+    assert out["rest_risky_area"] == pytest.approx(20.0)  # two 10-long cap undersides
+    assert out["hausdorff"] == 0.0 and out["volume_change_rel"] == 0.0
+    turned = points @ np.array([[-1.0, 0.0], [0.0, -1.0]]).T  # half turn: cap on the plate
+    out = outcome_metrics(points, turned, edges, [0.0, 1.0], 45.0, resolution=1000)
+    assert out["support_volume"] == 0.0 and out["support_reduction"] == 1.0
+    assert out["hausdorff_rel"] < 1e-12

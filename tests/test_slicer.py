@@ -232,3 +232,11 @@ def test_end_to_end_deformed_t_needs_less_slicer_support(tmp_path):
                          settings=SlicerSettings(size_mm=60.0))
     assert out["slicer_message"] is None
     assert out["slicer_support_mm"] < out["rest_slicer_support_mm"]
+
+
+@needs_slicer
+def test_a_slicer_timeout_is_reported_not_raised():
+    vertices, faces = t_shape()
+    result = slice_meshes([(vertices, faces)], settings=SlicerSettings(size_mm=30.0, timeout_s=0.001))[0]
+    assert not result.ok and "longer than" in result.message
+    assert math.isnan(result.support_mm)
