@@ -1,0 +1,240 @@
+"""End to end through the real command line: a sweep, its files, its report, interruption.
+
+A 2 optimizers x 2 seeds sweep on a built-in shape with a tiny budget (40
+evaluations, a coarse volume mesh) runs through ``supportless run -m``; a
+second sweep is forced to fail (a corrupt handles file, found only after the
+volume mesh is built). The tetrahedralization cache is shared by the whole
+test session, so it is computed once.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ["budget=40", "mesh=cantilever", "volume.edge_length=0.1", "output.metrics_resolution=64"]
+RUN_FILES = [
+    "result.json", "history.jsonl", "rest.stl", "deformed.stl", "deformed.obj", "handles.json",
+    "convergence.png", "before.png", "after.png",
+]
+
+
+def supportless_command() -> list[str]:
+    script = Path(sys.executable).with_name("supportless")
+    return [str(script)] if script.exists() else [sys.executable, "-m", "experiments.cli"]
+
+
+@pytest.fixture(scope="session")
+def app_env(tmp_path_factory) -> dict[str, str]:
+    """Environment for app subprocesses: one preprocessing cache for the session."""
+    cache = tmp_path_factory.getbasetemp() / "supportless-cache"
+    env = dict(os.environ, SUPPORTLESS_CACHE_DIR=str(cache), PYTHONUNBUFFERED="1")
+    env.pop("HYDRA_FULL_ERROR", None)
+    return env
+
+
+def run_app(args: list[str], env: dict[str, str], cwd: Path, timeout: float = 300) -> subprocess.CompletedProcess:
+    return subprocess.run([*supportless_command(), *args], env=env, cwd=cwd, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.fixture(scope="module")
+def sweeps(tmp_path_factory, app_env):
+    root = tmp_path_factory.mktemp("experiments")
+    ok = run_app(["run", "-m", "optimizer=pso,bobyqa", "seed=0,1", *TINY, f"hydra.sweep.dir={root / 'sweep'}"], app_env, root)
+    broken = root / "broken.json"
+    broken.write_text("{not json")
+    failing = run_app(
+        ["run", "-m", *TINY, "handles=file", f"handles.path={broken}", f"hydra.sweep.dir={root / 'failing'}"], app_env, root
+    )
+    return root, ok, failing
+
+
+def job_dirs(sweep: Path) -> list[Path]:
+    return sorted((p for p in sweep.iterdir() if p.is_dir() and p.name.isdigit()), key=lambda p: int(p.name))
+
+
+def test_sweep_runs_every_job_and_writes_every_file(sweeps):
+    root, ok, _ = sweeps
+    assert ok.returncode == 0, ok.stderr[-3000:]
+    jobs = job_dirs(root / "sweep")
+    assert len(jobs) == 4
+    for job in jobs:
+        for name in RUN_FILES:
+            assert (job / name).is_file() and (job / name).stat().st_size > 0, f"{job.name}/{name} missing"
+        result = json.loads((job / "result.json").read_text())
+        overrides = (job / ".hydra" / "overrides.yaml").read_text()
+        assert f"optimizer={result['optimizer']['label']}" in overrides
+        assert f"seed={result['seed']}" in overrides
+        # Checkpoints exist for the optimizer that can resume from them.
+        assert (job / "checkpoint.pkl").is_file() == (result["optimizer"]["name"] == "pso")
+        assert not (job / "error.json").exists()
+        assert "outputs: " + str(job) in ok.stdout
+
+
+def test_result_json_records_the_run(sweeps):
+    import numpy
+    import scipy
+
+    root, _, _ = sweeps
+    for job in job_dirs(root / "sweep"):
+        result = json.loads((job / "result.json").read_text())
+        assert result["status"] == "max_evaluations" and result["success"] is True
+        assert result["evaluations"] == 40 and result["budget"] == 40
+        assert result["seconds"] > 0 and result["total_seconds"] >= result["seconds"]
+        assert set(result["terms"]["before"]) == set(result["terms"]["after"]) == {"arap", "overhang", "intersection"}
+        # The rest pose is evaluated first by both optimizers, so the result is never worse.
+        assert result["objective"]["after"] <= result["objective"]["before"] + 1e-12
+        assert result["terms"]["before"]["arap"] == pytest.approx(0.0, abs=1e-9)
+        weights = result["energy"]["weights"]
+        total = sum(weights[k] * v for k, v in result["terms"]["after"].items())
+        assert total == pytest.approx(result["objective"]["after"], rel=1e-9, abs=1e-15)
+        for side in ("before", "after"):
+            assert result["metrics"][side]["support_volume"] > 0
+        assert result["metrics"]["after"]["support_reduction"] == pytest.approx(
+            1 - result["metrics"]["after"]["support_volume"] / result["metrics"]["before"]["support_volume"]
+        )
+        assert len(result["x"]) == 6 * result["mesh"]["handles"]
+        assert result["versions"]["numpy"] == numpy.__version__ and result["versions"]["scipy"] == scipy.__version__
+        assert result["config"]["budget"] == 40 and result["config"]["mesh"]["name"] == "cantilever"
+
+
+def test_history_is_the_best_so_far_up_to_the_budget(sweeps):
+    root, _, _ = sweeps
+    for job in job_dirs(root / "sweep"):
+        lines = [json.loads(line) for line in (job / "history.jsonl").read_text().splitlines()]
+        assert lines[-1]["nfev"] == 40
+        best = [line["best"] for line in lines]
+        assert all(b1 >= b2 for b1, b2 in zip(best, best[1:]))
+        result = json.loads((job / "result.json").read_text())
+        assert best[-1] == pytest.approx(result["objective"]["after"], rel=1e-9)
+
+
+def test_meshes_are_full_resolution_on_the_plate_and_match_x(sweeps, app_env):
+    """Read the files back with trimesh and compare with the deformation of the recorded x."""
+    import trimesh
+
+    from framework.pipeline import HandleSpec, build_problem, prepare
+    from framework.cache import Cache
+    from framework.volume import VolumeOptions
+
+    root, _, _ = sweeps
+    job = job_dirs(root / "sweep")[0]
+    result = json.loads((job / "result.json").read_text())
+    prepared = prepare(
+        "builtin:cantilever", handles=HandleSpec(), volume=VolumeOptions(edge_length=0.1),
+        cache=Cache(app_env["SUPPORTLESS_CACHE_DIR"]),
+    )
+    problem = build_problem(prepared)
+    expected_V, expected_F = problem.deform(np.array(result["x"]))
+    obj = trimesh.load(job / "deformed.obj", process=False, force="mesh")
+    assert obj.vertices.shape == expected_V.shape == (result["mesh"]["output_vertices"], 3)
+    np.testing.assert_allclose(obj.vertices, expected_V, atol=1e-6 * problem.diagonal)
+    np.testing.assert_array_equal(obj.faces, expected_F)
+    for name in ("deformed.stl", "rest.stl"):
+        stl = trimesh.load(job / name, force="mesh")
+        assert len(stl.faces) == result["mesh"]["output_faces"]
+        assert stl.bounds[0][2] == pytest.approx(0.0, abs=1e-6 * problem.diagonal)  # on the plate (up = +z)
+        assert stl.is_watertight
+    rest = trimesh.load(job / "rest.stl", force="mesh")
+    assert rest.volume == pytest.approx(40 * 12 * 12 + 32 * 12 * 8, rel=1e-4)  # the cantilever's column and arm
+
+    from framework.handles import read_handles
+
+    handles = read_handles(job / "handles.json", 3)
+    assert len(handles) == result["mesh"]["handles"]
+
+
+def test_forced_failure_is_reported_in_one_line_and_in_error_json(sweeps):
+    root, _, failing = sweeps
+    assert failing.returncode == 2
+    assert failing.stderr.strip().splitlines()[-1].startswith("error: ")
+    assert "Traceback" not in failing.stderr
+    (job,) = job_dirs(root / "failing")
+    error = json.loads((job / "error.json").read_text())
+    assert error["status"] == "failed" and "broken.json" in error["error"]
+    assert not (job / "result.json").exists()
+
+
+def test_report_lists_every_run_and_the_failed_one(sweeps, app_env):
+    root, _, _ = sweeps
+    out = root / "report"
+    done = run_app(["report", str(root), "--out", str(out)], app_env, root)
+    assert done.returncode == 0, done.stderr
+    assert "5 runs (1 failed)" in done.stdout
+    with open(out / "report.csv", newline="") as stream:
+        rows = list(csv.DictReader(stream))
+    assert len(rows) == 5
+    finished = [r for r in rows if r["status"] == "max_evaluations"]
+    failed = [r for r in rows if r["status"] == "failed"]
+    assert len(finished) == 4 and len(failed) == 1
+    assert sorted((r["optimizer"], r["seed"]) for r in finished) == [("bobyqa", "0"), ("bobyqa", "1"), ("pso", "0"), ("pso", "1")]
+    assert "broken.json" in failed[0]["error"]
+    for row in finished:
+        result = json.loads((root / row["run"] / "result.json").read_text())
+        assert float(row["objective"]) == pytest.approx(result["objective"]["after"])
+        assert float(row["support_reduction"]) == pytest.approx(result["metrics"]["after"]["support_reduction"])
+        assert int(float(row["evaluations"])) == 40
+    markdown = (out / "report.md").read_text()
+    assert "## Failed runs" in markdown and "broken.json" in markdown
+    # Group means over the seeds, recomputed here from the per-run rows.
+    pso = [float(r["objective"]) for r in finished if r["optimizer"] == "pso"]
+    mean = sum(pso) / len(pso)
+    assert f"{mean:.4g}" in markdown
+    html = (out / "report.html").read_text()
+    assert "broken.json" in html
+    for name in ("report_convergence.png", "report_pareto.png", "report_meshes.png"):
+        assert (out / name).is_file()
+
+
+def test_sigterm_keeps_the_best_so_far(tmp_path, app_env):
+    """A run killed with SIGTERM writes its files with status "interrupted" and exits 130."""
+    command = [*supportless_command(), "run", "mesh=cantilever2d", "budget=100000000", "output.snapshot_seconds=0",
+               "output.progress=log", f"hydra.run.dir={tmp_path / 'run'}"]
+    process = subprocess.Popen(command, env=app_env, cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    history = tmp_path / "run" / "history.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and process.poll() is None:
+        if history.exists() and len(history.read_text().splitlines()) >= 5:
+            break
+        time.sleep(0.2)
+    assert process.poll() is None, process.communicate()[1]
+    # While running, result.json already holds the best point so far (a SIGKILL would leave it).
+    running = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert running["status"] == "running" and len(running["x"]) > 0
+    process.send_signal(signal.SIGTERM)
+    _, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130, stderr
+    result = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert result["status"] == "interrupted" and result["success"] is False
+    assert 0 < result["evaluations"] < 100000000
+    assert (tmp_path / "run" / "deformed.stl").is_file() and (tmp_path / "run" / "after.png").is_file()
+
+
+def test_resume_continues_a_pso_run(tmp_path, app_env):
+    first = run_app(["run", *TINY, "budget=60", f"hydra.run.dir={tmp_path / 'a'}"], app_env, tmp_path)
+    assert first.returncode == 0, first.stderr
+    second = run_app(["run", *TINY, "budget=120", f"resume={tmp_path / 'a'}", f"hydra.run.dir={tmp_path / 'b'}"], app_env, tmp_path)
+    assert second.returncode == 0, second.stderr
+    a = json.loads((tmp_path / "a" / "result.json").read_text())
+    b = json.loads((tmp_path / "b" / "result.json").read_text())
+    assert a["evaluations"] == 60 and b["evaluations"] == 120
+    assert b["objective"]["after"] <= a["objective"]["after"]
+
+
+def test_python_dash_m_runs_the_app(tmp_path, app_env):
+    done = subprocess.run(
+        [sys.executable, "-m", "experiments.run", "mesh=mushroom2d", "budget=30", "output.renders=false", f"hydra.run.dir={tmp_path}"],
+        env=app_env, cwd=ROOT, capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr
+    assert json.loads((tmp_path / "result.json").read_text())["mesh"]["dim"] == 2
