@@ -335,7 +335,6 @@ def best_orientation(
         return values
 
     identity = np.eye(dim)[None]
-    before = float(evaluate(identity)[0])
     surface = rig.rest_surface - rig.handles.centroids[0]
     if dim == 3:
         from scipy.spatial.transform import Rotation
@@ -353,7 +352,7 @@ def best_orientation(
         snapped = skinning.rotation_matrices(theta[:, None], 2) if len(hull) else np.zeros((0, 2, 2))
     candidates = np.concatenate([identity, snapped, sampled])
     values = evaluate(candidates)
-    values[0] = before
+    before = float(values[0])  # the input orientation is candidate 0
     order = np.argsort(values, kind="stable")
     best_R, best_value = candidates[order[0]], float(values[order[0]])
 
