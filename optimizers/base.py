@@ -561,8 +561,9 @@ def save_checkpoint(checkpoint: Checkpoint, path: str | os.PathLike) -> Path:
     try:
         with os.fdopen(fd, "wb") as stream:
             pickle.dump(checkpoint, stream, protocol=pickle.HIGHEST_PROTOCOL)
-            stream.flush()
-            os.fsync(stream.fileno())
+        # No fsync: os.replace is atomic against a crash of this process (the case
+        # that matters: Ctrl-C, a killed job); an fsync cost ~5 ms per checkpoint
+        # on a busy disk, for protection against power loss only.
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -838,7 +839,10 @@ class Optimizer(abc.ABC):
         options = getattr(self, "options", None)
         if options is None:
             return {}
-        return {k: (v.value if isinstance(v, enum.Enum) else v) for k, v in dataclasses.asdict(options).items()}
+        # Options are frozen dataclasses of scalars: a shallow read is enough (and
+        # ~10x cheaper than dataclasses.asdict, which runs every iteration here).
+        values = {f.name: getattr(options, f.name) for f in dataclasses.fields(options)}
+        return {k: (v.value if isinstance(v, enum.Enum) else v) for k, v in values.items()}
 
     def describe(self) -> str:
         options = ", ".join(f"{k}={v!r}" for k, v in self.options_dict().items())

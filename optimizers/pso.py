@@ -239,27 +239,35 @@ def apply_bounds(
     """
     strategy = choose(BoundsHandling, strategy, "bounds")
     lower, upper = bounds.lower, bounds.upper
-    outside = (X < lower) | (X > upper)
+    outside = X < lower
+    outside |= X > upper
+    fresh = None
     if strategy is BoundsHandling.RANDOM:
         if rng is None:
             raise ValueError("bounds handling 'random' needs a generator")
-        fresh = lower + rng.random(X.shape) * (upper - lower)
-        if not outside.any():
-            return X, V
-        return np.where(outside, fresh, X), np.where(outside, 0.0, V)
-    if not outside.any():
+        fresh = rng.random(X.shape)
+    rows, cols = np.nonzero(outside)
+    if rows.size == 0:
         return X, V
-    if strategy is BoundsHandling.CLIP:
-        return np.clip(X, lower, upper), np.where(outside, 0.0, V)
-    # Reflection as a triangle wave of period 2 * width: exact for any overshoot.
-    width = upper - lower
-    safe_width = np.where(width > 0, width, 1.0)
-    phase = np.mod(X - lower, 2.0 * safe_width)
-    reflected = lower + safe_width - np.abs(phase - safe_width)
-    reflected = np.where(width > 0, reflected, lower)
-    # Roundoff in mod can land a hair outside; the box is a hard guarantee.
-    np.clip(reflected, lower, upper, out=reflected)
-    return np.where(outside, reflected, X), np.where(outside, -V, V)
+    # Work on the violating coordinates only: usually a small fraction of P x k.
+    lo, hi, x = lower[cols], upper[cols], X[rows, cols]
+    X_new, V_new = X.copy(), V.copy()
+    if strategy is BoundsHandling.RANDOM:
+        X_new[rows, cols] = lo + fresh[rows, cols] * (hi - lo)
+        V_new[rows, cols] = 0.0
+    elif strategy is BoundsHandling.CLIP:
+        X_new[rows, cols] = np.clip(x, lo, hi)
+        V_new[rows, cols] = 0.0
+    else:
+        # Reflection as a triangle wave of period 2 * width: exact for any overshoot.
+        width = hi - lo
+        safe_width = np.where(width > 0, width, 1.0)
+        phase = np.mod(x - lo, 2.0 * safe_width)
+        reflected = np.where(width > 0, lo + safe_width - np.abs(phase - safe_width), lo)
+        # Roundoff in mod can land a hair outside; the box is a hard guarantee.
+        X_new[rows, cols] = np.clip(reflected, lo, hi)
+        V_new[rows, cols] = -V[rows, cols]
+    return X_new, V_new
 
 
 def initial_positions(
@@ -393,8 +401,13 @@ class ParticleSwarm(AskTellOptimizer):
         o = self.options
         X = state.positions
         improved = values < state.best_values
-        best_values = np.where(improved, values, state.best_values)
-        best_positions = np.where(improved[:, None], X, state.best_positions)
+        if improved.any():
+            best_values = state.best_values.copy()
+            best_values[improved] = values[improved]
+            best_positions = state.best_positions.copy()
+            best_positions[improved] = X[improved]
+        else:  # states are never modified in place, so sharing the arrays is safe
+            best_values, best_positions = state.best_values, state.best_positions
         if o.topology is Topology.RING and (self._ring is None or self._ring.shape[0] != X.shape[0]):
             self._ring = ring_neighbours(X.shape[0], o.ring_radius)
         neighbours = neighbourhood_best(best_positions, best_values, o.topology, o.ring_radius, self._ring)
