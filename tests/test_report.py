@@ -1,0 +1,175 @@
+"""Reports from hand-made run folders: rows, groups, failures, Pareto front, self-contained HTML.
+
+The folders mimic what the app writes (result.json, history.jsonl,
+.hydra/overrides.yaml, error.json) with values chosen here, so every
+expected number is computed by hand, not by the report code.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import io
+import json
+import math
+import re
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from experiments import report
+
+
+def tiny_png(colour: str) -> bytes:
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    figure, axes = plt.subplots(figsize=(1.5, 1.0))
+    axes.add_patch(plt.Rectangle((0, 0), 1, 1, color=colour))
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=40)
+    plt.close(figure)
+    return buffer.getvalue()
+
+
+def make_run(path: Path, *, optimizer: str, seed: int, objective: float, reduction: float, hausdorff: float,
+             mesh: str = "arch", extra_overrides: tuple[str, ...] = (), seconds: float = 1.0) -> Path:
+    path.mkdir(parents=True)
+    (path / ".hydra").mkdir()
+    overrides = [f"optimizer={optimizer}", f"seed={seed}", "budget=100", *extra_overrides]
+    (path / ".hydra" / "overrides.yaml").write_text("".join(f"- {o}\n" for o in overrides))
+    result = {
+        "status": "max_evaluations", "success": True, "seed": seed, "evaluations": 100, "seconds": seconds,
+        "mesh": {"name": mesh}, "optimizer": {"name": optimizer, "label": optimizer}, "energy": {"label": "all_terms"},
+        "objective": {"before": 2 * objective, "after": objective},
+        "terms": {"after": {"arap": objective / 2, "overhang": objective / 2}},
+        "metrics": {
+            "before": {"support_volume": 100.0},
+            "after": {"support_volume": 100.0 * (1 - reduction), "support_reduction": reduction, "hausdorff_rel": hausdorff},
+        },
+        "config": {"mesh": {"name": mesh}},
+    }
+    (path / "result.json").write_text(json.dumps(result))
+    history = [{"iteration": i + 1, "nfev": 25 * (i + 1), "best": objective * (4 - i), "terms": {}} for i in range(4)]
+    (path / "history.jsonl").write_text("".join(json.dumps(h) + "\n" for h in history))
+    (path / "before.png").write_bytes(tiny_png("grey"))
+    (path / "after.png").write_bytes(tiny_png("red"))
+    return path
+
+
+@pytest.fixture
+def sweep(tmp_path) -> Path:
+    root = tmp_path / "multirun" / "sweep"
+    root.mkdir(parents=True)
+    (root / "multirun.yaml").write_text("hydra: {}\n")
+    make_run(root / "0", optimizer="pso", seed=0, objective=1.0, reduction=0.30, hausdorff=0.02)
+    make_run(root / "1", optimizer="pso", seed=1, objective=3.0, reduction=0.50, hausdorff=0.04)
+    make_run(root / "2", optimizer="bobyqa", seed=0, objective=5.0, reduction=0.10, hausdorff=0.01, seconds=2.0)
+    # A failed job (error.json), a crashed one (.hydra only) and a killed one (still "running").
+    failed = root / "3"
+    (failed / ".hydra").mkdir(parents=True)
+    (failed / ".hydra" / "overrides.yaml").write_text("- optimizer=cobyla\n- seed=0\n- budget=100\n")
+    (failed / "error.json").write_text(json.dumps({"status": "failed", "error": "mesh file x.stl is empty. Fix: export it again"}))
+    crashed = root / "4"
+    (crashed / ".hydra").mkdir(parents=True)
+    (crashed / ".hydra" / "overrides.yaml").write_text("- optimizer=isres\n- seed=0\n- budget=100\n")
+    killed = make_run(root / "5", optimizer="sbplx", seed=0, objective=9.0, reduction=0.0, hausdorff=0.0)
+    data = json.loads((killed / "result.json").read_text())
+    data["status"] = "running"
+    (killed / "result.json").write_text(json.dumps(data))
+    # Hidden folders (submitit's logs) are not runs.
+    (root / ".submitit" / "123").mkdir(parents=True)
+    (root / ".submitit" / "123" / "result.json").write_text("{}")
+    return root
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as stream:
+        return list(csv.DictReader(stream))
+
+
+def test_rows_statuses_and_errors(sweep, tmp_path):
+    written = report.write_report([sweep], tmp_path / "out")
+    rows = read_csv(written.files["csv"])
+    assert [r["run"] for r in rows] == ["0", "1", "2", "3", "4", "5"]
+    assert [r["status"] for r in rows] == ["max_evaluations"] * 3 + ["failed"] * 3
+    assert rows[3]["error"] == "mesh file x.stl is empty. Fix: export it again"
+    assert "no result.json" in rows[4]["error"]
+    assert "killed while running" in rows[5]["error"]
+    assert [r["optimizer"] for r in rows[:3]] == ["pso", "pso", "bobyqa"]
+    assert float(rows[1]["support_reduction"]) == 0.5 and float(rows[1]["term_arap"]) == 1.5
+    # Swept columns come from .hydra/overrides.yaml; the constant budget is kept in the CSV.
+    assert all(r["budget"] == "100" for r in rows)
+    assert len(written.failed) == 3
+
+
+def test_groups_average_over_seeds(sweep):
+    rows = [report.load_run(p) for p in report.find_runs([sweep])]
+    groups = {g.label: g for g in report.summarise(rows)}
+    assert set(groups) == {"optimizer=pso", "optimizer=bobyqa", "optimizer=cobyla", "optimizer=isres", "optimizer=sbplx"}
+    mean, spread, n = groups["optimizer=pso"].stats("objective")
+    assert (mean, n) == (2.0, 2)
+    assert spread == pytest.approx(math.sqrt(2.0))  # sample std of 1 and 3
+    mean, spread, n = groups["optimizer=pso"].stats("support_reduction")
+    assert mean == pytest.approx(0.4) and spread == pytest.approx(math.sqrt(0.02))
+    mean, spread, n = groups["optimizer=bobyqa"].stats("seconds")
+    assert (mean, n) == (2.0, 1) and math.isnan(spread)
+    assert groups["optimizer=cobyla"].stats("objective")[2] == 0
+
+
+def test_markdown_lists_failures_and_summaries(sweep, tmp_path):
+    written = report.write_report([sweep], tmp_path / "out")
+    markdown = written.files["md"].read_text()
+    assert "6 runs, 3 failed" in markdown
+    assert "- `3` (failed): mesh file x.stl is empty" in markdown
+    assert "| optimizer=pso | 2 | 0 | 2 ± 1.414 | 40.0% ± 14.1% | 3.0% ± 1.4% |" in markdown
+    for plot in ("report_convergence.png", "report_pareto.png", "report_meshes.png"):
+        assert f"]({plot})" in markdown and (tmp_path / "out" / plot).is_file()
+
+
+def test_pareto_front_by_hand():
+    distortion = np.array([0.10, 0.20, 0.30, 0.05, 0.30])
+    reduction = np.array([0.50, 0.40, 0.90, 0.10, 0.20])
+    # (0.2, 0.4) is dominated by (0.1, 0.5); (0.3, 0.2) by (0.3, 0.9).
+    assert report.pareto_front(distortion, reduction).tolist() == [3, 0, 2]
+
+
+def test_missing_folder_and_empty_folder_are_errors(tmp_path):
+    from framework.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="does not exist"):
+        report.write_report([tmp_path / "nope"])
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(ConfigError, match="no runs found"):
+        report.write_report([tmp_path / "empty"])
+
+
+def test_command_line(sweep, tmp_path, capsys):
+    from experiments import cli
+
+    assert cli.main(["report", str(sweep), "--out", str(tmp_path / "cli")]) == 0
+    assert "report of 6 runs (3 failed)" in capsys.readouterr().out
+    assert cli.main(["report", str(tmp_path / "nope")]) == 2
+    assert capsys.readouterr().err.startswith("error: report folder")
+
+
+def embedded_images(html: str) -> list[bytes]:
+    return [base64.b64decode(m) for m in re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)]
+
+
+def test_html_is_self_contained_and_every_image_decodes(sweep, tmp_path):
+    import matplotlib.image
+
+    written = report.write_report([sweep], tmp_path / "out")
+    html = written.files["html"].read_text()
+    # Nothing is fetched: every src is a data URI, no stylesheet or script links.
+    assert re.findall(r'src="(?!data:)', html) == []
+    assert "<link" not in html and "<script" not in html and "href=" not in html
+    images = embedded_images(html)
+    assert len(images) == 3 + 2  # three plots, the best run's before/after for the one mesh
+    for png in images:
+        pixels = matplotlib.image.imread(io.BytesIO(png), format="png")
+        assert pixels.ndim == 3 and pixels.shape[0] > 10 and pixels.shape[1] > 10
