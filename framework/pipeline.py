@@ -146,7 +146,7 @@ def prepare(
     output = OutputSurface(
         np.asarray(output_vertices, dtype=float),
         np.asarray(output_faces, dtype=np.int64),
-        skinning.lbs_matrix(output_vertices, arrays["output_weights"]),
+        arrays["output_weights"],
     )
     return Prepared(getattr(mesh, "name", str(mesh_spec)), rig, output, tuple(getattr(mesh, "repairs", ())))
 
@@ -187,3 +187,27 @@ def build_problem(
         diagonal=rig.solid.diagonal,
     )
     return Problem(context, energy, lower, upper, prepared.output)
+
+
+def orient(prepared: Prepared, printer: Printer | None = None, *, seed: int = 0, **options) -> tuple[Prepared, Any]:
+    """The prepared rig turned to its best orientation for the overhang energy.
+
+    The rotation is found on the volume mesh's boundary (the same surface the
+    energies see) by :func:`framework.orientation.best_orientation`; the
+    weights are kept (a rigid motion does not change them) and the
+    full-resolution output surface is turned with the rig.
+
+    Returns
+    -------
+    (Prepared, OrientationResult)
+    """
+    from .orientation import best_orientation, rotate_rig
+
+    rig = prepared.rig
+    printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
+    solid = rig.solid
+    result = best_orientation(solid.vertices, solid.boundary, printer, elements=solid.elements, seed=seed, **options)
+    turned = rotate_rig(rig, result)
+    output = OutputSurface(result.apply(prepared.output.vertices), prepared.output.faces, prepared.output.weights)
+    notice = f"oriented: overhang {result.energy_before:.4g} -> {result.energy_after:.4g}"
+    return Prepared(prepared.name, turned, output, prepared.notices + (notice,)), result

@@ -19,12 +19,17 @@ class OutputSurface:
     ----------
     vertices : (q, d) rest positions
     faces : (g, 3) triangles (the planar triangles in 2D)
-    lbs : (q, (d+1) m) its LBS matrix, from weights interpolated off the volume mesh
+    weights : (q, m) skinning weights, interpolated off the volume mesh
     """
 
     vertices: np.ndarray
     faces: np.ndarray
-    lbs: np.ndarray
+    weights: np.ndarray
+
+    @cached_property
+    def lbs(self) -> np.ndarray:
+        """Its LBS matrix, (q, (d+1) m)."""
+        return skinning.lbs_matrix(self.vertices, self.weights)
 
 
 class Problem:

@@ -70,3 +70,19 @@ def test_dense_scan_deforms_at_full_resolution():
     V, F = problem.deform(x)
     assert V.shape == prepared.output.vertices.shape
     assert np.isfinite(V).all()
+
+
+def test_orient_turns_rig_and_output_together():
+    from framework.pipeline import orient
+
+    prepared = prepare("builtin:mushroom", volume=VolumeOptions(edge_length=0.08))
+    turned, result = orient(prepared, samples=64, hull_candidates=16, refine=1)
+    assert result.energy_after < 1e-9 < result.energy_before  # the cap goes down on the plate
+    np.testing.assert_allclose(turned.output.vertices, result.apply(prepared.output.vertices))
+    np.testing.assert_array_equal(turned.rig.weights, prepared.rig.weights)
+    problem = build_problem(turned)
+    assert problem.terms(np.zeros((1, problem.num_parameters)))["overhang"][0] < 1e-9
+    # Deforming the turned rig at rest gives the turned full-resolution surface.
+    V, _ = problem.deform(np.zeros(problem.num_parameters))
+    R, _ = problem.rest()
+    np.testing.assert_allclose(V, R, atol=1e-9 * problem.diagonal)
