@@ -45,6 +45,7 @@ output:
 
 hydra:
   job:
+    name: supportless    # the log file is supportless.log; `supportless run --help` names the app
     chdir: false
   run:
     dir: outputs/${now:%Y-%m-%d}/${now:%H-%M-%S}
