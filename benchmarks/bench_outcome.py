@@ -1,0 +1,595 @@
+"""Results table of issue 6: rest, orientation only, deformation only, orient then deform.
+
+For every mesh and mode this measures what a user gets (METHOD section 9),
+independently of the energies that were optimised:
+
+* support volume by column casting (:func:`experiments.metrics.outcome_metrics`),
+* support filament measured by PrusaSlicer (:func:`experiments.slicer.slice_meshes`),
+  every shape of one mesh at ONE fixed scale (its rest shape's largest extent
+  in the print frame becomes ``--size-mm``), each result sliced once,
+* Hausdorff distance to the rest shape after the best rigid alignment, relative
+  to the bounding-box diagonal,
+* self-intersection volume (the registered ``intersection`` energy, unnormalised,
+  on the result), inverted elements,
+* time of the mode's optimisation (orientation search and/or PSO).
+
+Modes
+-----
+``rest``            x = 0 in the mesh's natural print direction;
+``orient``          :func:`framework.pipeline.orient`, then x = 0;
+``deform``          PSO on the rest orientation;
+``orient+deform``   PSO on the oriented rig.
+
+Several values for a setting (``--w-arap 0.1 0.3 1``) run every combination,
+which is how the trade-off between support reduction and Hausdorff distance is
+measured; rest and orientation are computed once per mesh.
+
+Usage::
+
+    python -m benchmarks.bench_outcome --quick
+    python -m benchmarks.bench_outcome --meshes bunny --modes deform --w-arap 0.1 0.3 1 --evaluations 6000
+    python -m benchmarks.bench_outcome --markdown docs/bench/results.md --json /tmp/results.json
+    python -m benchmarks.bench_outcome --from-json /tmp/results.json --markdown docs/bench/results.md
+
+Machine: whatever runs it; on the 2 shared cores of the development machine
+times vary 2-3x with the other engineers' load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import hashlib
+import itertools
+import json
+import math
+import sys
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from benchmarks.common import SHARED_MESHES, machine
+
+MODES = ("rest", "orient", "deform", "orient+deform")
+
+
+@dataclass(frozen=True)
+class MeshCase:
+    """One mesh of the table and the print direction it is printed in at rest.
+
+    Attributes
+    ----------
+    name : short label
+    spec : path or ``builtin:NAME[2d]``
+    direction : print direction d_p (3 or 2 numbers)
+    why : the reason for that direction
+    """
+
+    name: str
+    spec: str
+    direction: tuple[float, ...]
+    why: str
+
+
+def _shared(name: str) -> str:
+    return str(SHARED_MESHES / name)
+
+
+CASES: dict[str, MeshCase] = {
+    case.name: case
+    for case in [
+        MeshCase("mushroom", "builtin:mushroom", (0, 0, 1), "built with +z up (stem on the plate)"),
+        MeshCase("cantilever", "builtin:cantilever", (0, 0, 1), "built with +z up"),
+        MeshCase("arch", "builtin:arch", (0, 0, 1), "built with +z up (feet on the plate)"),
+        MeshCase("figure", "builtin:figure", (0, 0, 1), "built with +z up (standing on its feet)"),
+        MeshCase("mushroom2d", "builtin:mushroom2d", (0, 1), "built with +y up"),
+        MeshCase("cantilever2d", "builtin:cantilever2d", (0, 1), "built with +y up"),
+        MeshCase("arch2d", "builtin:arch2d", (0, 1), "built with +y up"),
+        MeshCase("figure2d", "builtin:figure2d", (0, 1), "built with +y up"),
+        MeshCase(
+            "cow", _shared("cow.obj"), (0, 1, 0),
+            "+y up as published: the hooves are the lowest points along y (-z/+z are the flanks)",
+        ),
+        MeshCase(
+            "fandisk", _shared("fandisk.obj"), (0, 0, -1),
+            "-z: its one large flat face (24 % of the area, normal +z, at z = 0) goes on the plate",
+        ),
+        MeshCase(
+            "bunny", _shared("stanford-bunny.obj"), (0, 1, 0),
+            "+y up as published: sitting on its flat base (as stored, +z would lay it on its back)",
+        ),
+        MeshCase("woody", _shared("woody.obj"), (0, 1), "+y up: the figure stands on its feet"),
+    ]
+}
+BUILTINS_3D = ("mushroom", "cantilever", "arch", "figure")
+BUILTINS_2D = ("mushroom2d", "cantilever2d", "arch2d", "figure2d")
+SHARED_3D = ("cow", "fandisk", "bunny")
+ALL = BUILTINS_3D + SHARED_3D + BUILTINS_2D + ("woody",)
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The deformation settings of one column of runs (every mode that optimises uses them).
+
+    Attributes
+    ----------
+    w_arap, w_overhang, w_intersection : energy weights
+    variant : overhang variant (count, area, prism, smooth)
+    max_angle_deg, max_translation : the box bounds of x (translation as a
+        fraction of the diagonal)
+    handles : None for each shape's default handle set, else that many automatic handles
+    evaluations : PSO budget (objective evaluations)
+    swarm_size : PSO particles
+    seed : PSO and orientation seed
+    alpha_max : degrees (the slicer threshold is 90 - alpha_max)
+    """
+
+    w_arap: float = 1.0
+    w_overhang: float = 1.0
+    w_intersection: float = 10.0
+    variant: str = "area"
+    max_angle_deg: float = 30.0
+    max_translation: float = 0.1
+    handles: int | None = None
+    evaluations: int = 6000
+    swarm_size: int = 30
+    seed: int = 0
+    alpha_max: float = 45.0
+
+    def label(self) -> str:
+        handles = "default" if self.handles is None else str(self.handles)
+        return (
+            f"{self.variant} w_arap={self.w_arap:g} w_oh={self.w_overhang:g} w_int={self.w_intersection:g} "
+            f"angle={self.max_angle_deg:g} t={self.max_translation:g} handles={handles} "
+            f"pso={self.swarm_size}x{self.evaluations}"
+        )
+
+
+# --------------------------------------------------------------------------- one mesh
+
+
+def _terms(settings: Settings):
+    from framework.pipeline import TermSpec
+
+    return (
+        TermSpec("arap", settings.w_arap),
+        TermSpec("overhang", settings.w_overhang, {"variant": settings.variant}),
+        TermSpec("intersection", settings.w_intersection),
+    )
+
+
+def _problem(prepared, printer, settings: Settings):
+    from framework.pipeline import build_problem
+
+    return build_problem(
+        prepared,
+        printer=printer,
+        terms=_terms(settings),
+        max_angle_deg=settings.max_angle_deg,
+        max_translation=settings.max_translation,
+    )
+
+
+def _optimise(problem, settings: Settings):
+    from optimizers.base import Termination, minimize
+
+    return minimize(
+        problem,
+        problem.lower,
+        problem.upper,
+        "pso",
+        termination=Termination(max_evaluations=settings.evaluations),
+        seed=settings.seed,
+        swarm_size=settings.swarm_size,
+    )
+
+
+def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
+    """Outcome metrics of ``problem`` at ``x`` against the rest shape of ``rest_problem``
+    (same vertices and faces; the oriented problem only turns them)."""
+    from experiments.metrics import outcome_metrics
+    from framework.registry import ENERGIES
+    from framework.solid import boundary_facets
+
+    rest_V, faces = rest_problem.rest()
+    V, _ = problem.deform(x)
+    facets = faces if problem.dim == 3 else boundary_facets(faces)
+    meter = ENERGIES.create("intersection", problem.context, normalize=False)
+    overlap = float(meter(problem.batch(np.asarray(x)[None]))[0])
+    solid = problem.rig.solid
+    metrics = outcome_metrics(
+        rest_V,
+        V,
+        facets,
+        problem.printer.up,
+        alpha_max,
+        elements=solid.elements,
+        rest_volume_vertices=rest_problem.rig.solid.vertices,
+        deformed_volume_vertices=problem.deform_volume(x),
+        self_intersection=overlap,
+    )
+    metrics["self_intersection_rel"] = overlap / abs(metrics["rest_volume"]) if metrics["rest_volume"] else math.nan
+    _, terms = problem.evaluate_terms(np.asarray(x)[None])
+    metrics.update({f"E_{k}": float(v[0]) for k, v in terms.items()})
+    return metrics, V, faces
+
+
+class SliceCache:
+    """Slicer results by mesh content and scale, kept in a JSON file so that each
+    shape is sliced once across runs of this script."""
+
+    def __init__(self, path: Path | None):
+        self.path = path
+        self.entries: dict[str, dict] = {}
+        if path is not None and path.exists():
+            self.entries = json.loads(path.read_text())
+
+    @staticmethod
+    def key(V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float) -> str:
+        digest = hashlib.sha1()
+        for array in (np.round(np.asarray(V, float), 10), np.asarray(F, np.int64), np.asarray(up, float)):
+            digest.update(np.ascontiguousarray(array).tobytes())
+        digest.update(f"{scale:.9g} {alpha_max:g}".encode())
+        return digest.hexdigest()
+
+    def slice(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float, name: str) -> dict:
+        """Support filament of (V, F) printed along ``up`` at ``scale`` mm per unit."""
+        from experiments.slicer import SlicerSettings, common_scale, slice_meshes
+
+        key = self.key(V, F, up, scale, alpha_max)
+        if key in self.entries:
+            return self.entries[key]
+        # slice_meshes scales the largest extent to size_mm; choose size_mm so
+        # that its scale is exactly ours (one fixed scale per mesh).
+        extent = 1.0 / common_scale([V], up, 1.0)
+        settings = SlicerSettings(size_mm=scale * extent, bed_mm=max(250.0, 1.05 * scale * extent))
+        started = time.perf_counter()
+        (result,) = slice_meshes([(V, F)], up, alpha_max, names=[name], settings=settings)
+        entry = {**result.as_dict(), "slice_seconds": time.perf_counter() - started}
+        if result.ok and not math.isclose(result.scale, scale, rel_tol=1e-6):
+            raise RuntimeError(f"slicer scale {result.scale} differs from the requested {scale}")
+        self.entries[key] = entry
+        if self.path is not None:
+            self.path.write_text(json.dumps(self.entries))
+        return entry
+
+
+@dataclass
+class Row:
+    """One mesh x mode x settings measurement."""
+
+    mesh: str
+    dim: int
+    mode: str
+    settings: str
+    metrics: dict[str, float]
+    slicer: dict[str, Any] | None
+    rest_slicer: dict[str, Any] | None
+    seconds: float
+    evaluations: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def run_mesh(
+    case: MeshCase,
+    settings_list: Sequence[Settings],
+    modes: Sequence[str],
+    *,
+    slicer: SliceCache | None,
+    size_mm: float = 100.0,
+    log=print,
+) -> list[Row]:
+    """Every requested mode of one mesh, for every settings (rest and orientation once).
+
+    Returns
+    -------
+    list of :class:`Row`; the rest row carries the reference values every other row is compared to
+    """
+    from experiments.slicer import common_scale
+    from framework.energy import Printer
+    from framework.pipeline import HandleSpec, orient, prepare
+
+    rows: list[Row] = []
+    prepared_by_handles: dict[int | None, Any] = {}
+    oriented_by_handles: dict[int | None, Any] = {}
+    base = settings_list[0]
+    printer = Printer(case.direction, base.alpha_max)
+    up = printer.up
+
+    def prepared_for(handles):
+        if handles not in prepared_by_handles:
+            spec = HandleSpec() if handles is None else HandleSpec(source="auto", count=handles)
+            prepared_by_handles[handles] = prepare(case.spec, handles=spec)
+        return prepared_by_handles[handles]
+
+    def oriented_for(handles):
+        if handles not in oriented_by_handles:
+            started = time.perf_counter()
+            turned, result = orient(prepared_for(handles), printer, seed=base.seed)
+            oriented_by_handles[handles] = (turned, result, time.perf_counter() - started)
+        return oriented_by_handles[handles]
+
+    rest_problem = _problem(prepared_for(base.handles), printer, base)
+    rest_V, faces = rest_problem.rest()
+    dim = rest_problem.dim
+    scale = common_scale([rest_V], up, size_mm) if dim == 3 else math.nan
+    rest_slice = slicer.slice(rest_V, faces, up, scale, base.alpha_max, f"{case.name}-rest") if (slicer and dim == 3) else None
+
+    def row(mode, settings, problem, x, seconds, evaluations, reference_problem, **extra):
+        metrics, V, F = _measure(reference_problem, problem, x, settings.alpha_max)
+        sliced = None
+        if slicer is not None and dim == 3:
+            sliced = rest_slice if mode == "rest" else slicer.slice(V, F, up, scale, settings.alpha_max, f"{case.name}-{mode}")
+        r = Row(case.name, dim, mode, settings.label() if mode in ("deform", "orient+deform") else "-", metrics, sliced, rest_slice, seconds, evaluations, extra)
+        rows.append(r)
+        log(_progress_line(r))
+        return r
+
+    zero = np.zeros(rest_problem.num_parameters)
+    if "rest" in modes:
+        row("rest", base, rest_problem, zero, 0.0, 0, rest_problem)
+    if "orient" in modes:
+        turned, result, seconds = oriented_for(base.handles)
+        problem = _problem(turned, printer, base)
+        row("orient", base, problem, zero, seconds, result.evaluations, rest_problem)
+    for settings in settings_list:
+        reference = _problem(prepared_for(settings.handles), printer, settings)
+        if "deform" in modes:
+            result = _optimise(reference, settings)
+            row("deform", settings, reference, np.asarray(result.x), result.seconds, result.nfev, reference)
+        if "orient+deform" in modes:
+            turned, oriented, orient_seconds = oriented_for(settings.handles)
+            problem = _problem(turned, printer, settings)
+            result = _optimise(problem, settings)
+            row(
+                "orient+deform", settings, problem, np.asarray(result.x), orient_seconds + result.seconds,
+                oriented.evaluations + result.nfev, reference,
+            )
+    return rows
+
+
+# --------------------------------------------------------------------------- reporting
+
+
+def _reduction(value: float, reference: float) -> float:
+    return 1.0 - value / reference if reference and reference > 0 and math.isfinite(value) else math.nan
+
+
+def slicer_reduction(row: Row) -> float:
+    if not row.slicer or not row.rest_slicer:
+        return math.nan
+    return _reduction(row.slicer["support_mm"], row.rest_slicer["support_mm"])
+
+
+def column_reduction(row: Row) -> float:
+    return _reduction(row.metrics["support_volume"], row.metrics["rest_support_volume"])
+
+
+HAUSDORFF_LIMIT = 0.05
+INTERSECTION_LIMIT = 0.0
+"""Allowed self-intersection volume relative to the rest volume: none at all
+(the registered energy's ray grid must find no doubly covered length)."""
+
+
+def valid(row: Row) -> bool:
+    """Hausdorff <= 5 % of the diagonal and no self-intersection (the goal's side conditions)."""
+    return row.metrics["hausdorff_rel"] <= HAUSDORFF_LIMIT and row.metrics["self_intersection_rel"] <= INTERSECTION_LIMIT
+
+
+def _progress_line(r: Row) -> str:
+    s = f"{slicer_reduction(r):+.1%}" if r.slicer else "n/a"
+    return (
+        f"{r.mesh:12s} {r.mode:14s} column {column_reduction(r):+7.1%}  slicer {s:>7s}  "
+        f"hausdorff {r.metrics['hausdorff_rel']:.2%}  overlap {r.metrics['self_intersection_rel']:.2e}  "
+        f"{r.seconds:6.1f} s  {r.settings}"
+    )
+
+
+def _pct(v: float) -> str:
+    return "" if not math.isfinite(v) else f"{100 * v:+.1f} %"
+
+
+def _num(v: float) -> str:
+    if v is None or not math.isfinite(v):
+        return ""
+    if v == 0:
+        return "0"
+    if abs(v) >= 1000:
+        return f"{v:,.0f}"
+    return f"{v:.4g}"
+
+
+def results_table(rows: Sequence[Row]) -> str:
+    header = [
+        "mesh", "mode", "column support", "change", "slicer support mm (cm3)", "change",
+        "Hausdorff / diag", "self-intersection (vol. fraction)", "inverted", "valid", "seconds",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        m = r.metrics
+        if r.slicer and r.slicer.get("message") is None:
+            slicer = f"{_num(r.slicer['support_mm'])} ({r.slicer['support_cm3']:.2f})"
+        elif r.slicer:
+            slicer = "failed: " + str(r.slicer["message"])[:40]
+        else:
+            slicer = ""
+        lines.append(
+            "| " + " | ".join([
+                r.mesh, r.mode, _num(m["support_volume"]), _pct(-column_reduction(r)), slicer,
+                _pct(-slicer_reduction(r)), f"{100 * m['hausdorff_rel']:.2f} %",
+                _num(m["self_intersection_rel"]), _num(m["inverted_elements"]),
+                "yes" if valid(r) else "**no**", f"{r.seconds:.1f}",
+            ]) + " |"
+        )
+    return "\n".join(lines)
+
+
+def _median(values: list[float]) -> float:
+    values = [v for v in values if math.isfinite(v)]
+    return float(np.median(values)) if values else math.nan
+
+
+def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
+    """Medians per mode and whether each goal of issue 6 holds.
+
+    Slicer medians are over the 3D meshes; a result that breaks a side
+    condition (Hausdorff > 5 %, self-intersection) counts as 0 % reduction in
+    the "valid" median: a user would print the rest shape instead.
+    """
+    lines = [
+        "| mode | meshes | median slicer change | median slicer change, invalid results as 0 | "
+        "median column change (3D) | median column change (2D) | valid results |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    summary: dict[str, Any] = {}
+    for mode in MODES[1:]:
+        chosen = [r for r in rows if r.mode == mode]
+        if not chosen:
+            continue
+        three = [r for r in chosen if r.dim == 3]
+        two = [r for r in chosen if r.dim == 2]
+        raw = _median([slicer_reduction(r) for r in three])
+        constrained = _median([slicer_reduction(r) if valid(r) else 0.0 for r in three if r.slicer])
+        col3 = _median([column_reduction(r) for r in three])
+        col2 = _median([column_reduction(r) for r in two])
+        ok = sum(valid(r) for r in chosen)
+        summary[mode] = {"slicer": raw, "slicer_valid": constrained, "column3d": col3, "column2d": col2, "valid": ok, "n": len(chosen)}
+        lines.append(
+            f"| {mode} | {len(chosen)} | {_pct(-raw)} | {_pct(-constrained)} | {_pct(-col3)} | {_pct(-col2)} | {ok} / {len(chosen)} |"
+        )
+    goals = []
+    for mode in ("deform", "orient+deform"):
+        if mode in summary:
+            value = summary[mode]["slicer_valid"]
+            holds = value >= 0.5
+            goals.append(
+                f"- Goal 1 (median slicer-measured support reduction >= 50 % with Hausdorff <= 5 % and no "
+                f"self-intersection), mode {mode}: median reduction {100 * value:.1f} % (invalid results "
+                f"counted as 0) -> **{'holds' if holds else 'NOT reached'}**."
+            )
+            summary[f"goal1 {mode}"] = holds
+    if "orient" in summary and "orient+deform" in summary:
+        gap = summary["orient+deform"]["slicer_valid"] - summary["orient"]["slicer_valid"]
+        holds = gap >= 0.15
+        goals.append(
+            f"- Goal 2 (orient+deform at least 15 points better than orientation alone): median reduction "
+            f"{100 * summary['orient+deform']['slicer_valid']:.1f} % vs {100 * summary['orient']['slicer_valid']:.1f} %, "
+            f"gap {100 * gap:+.1f} points -> **{'holds' if holds else 'NOT reached'}**."
+        )
+        summary["goal2"] = holds
+    return "\n".join(lines + [""] + goals), summary
+
+
+def pareto_table(rows: Sequence[Row], mesh: str) -> str:
+    """Support reduction against Hausdorff for every settings of one mesh's optimising modes."""
+    chosen = sorted((r for r in rows if r.mesh == mesh and r.mode in ("deform", "orient+deform")), key=lambda r: r.metrics["hausdorff_rel"])
+    lines = [
+        "| mode | settings | slicer change | column change | Hausdorff / diag | self-intersection | Pareto |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in chosen:
+        dominated = any(
+            o is not r and o.mode == r.mode and o.metrics["hausdorff_rel"] <= r.metrics["hausdorff_rel"]
+            and slicer_reduction(o) > slicer_reduction(r)
+            for o in chosen
+        )
+        lines.append(
+            f"| {r.mode} | {r.settings} | {_pct(-slicer_reduction(r))} | {_pct(-column_reduction(r))} | "
+            f"{100 * r.metrics['hausdorff_rel']:.2f} % | {_num(r.metrics['self_intersection_rel'])} | {'' if dominated else 'yes'} |"
+        )
+    return "\n".join(lines)
+
+
+def to_json(rows: Sequence[Row]) -> list[dict]:
+    return [asdict(r) for r in rows]
+
+
+def from_json(data: list[dict]) -> list[Row]:
+    return [Row(**d) for d in data]
+
+
+# --------------------------------------------------------------------------- command line
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m benchmarks.bench_outcome", description=__doc__.split("\n\n")[0])
+    p.add_argument("--meshes", nargs="+", default=list(ALL), help=f"from {', '.join(ALL)}; or builtins, shared, 2d")
+    p.add_argument("--modes", nargs="+", default=list(MODES), choices=MODES)
+    p.add_argument("--evaluations", type=int, nargs="+", default=[Settings.evaluations], help="PSO budget(s)")
+    p.add_argument("--swarm", type=int, nargs="+", default=[Settings.swarm_size], help="PSO swarm size(s)")
+    p.add_argument("--w-arap", type=float, nargs="+", default=[Settings.w_arap])
+    p.add_argument("--w-overhang", type=float, nargs="+", default=[Settings.w_overhang])
+    p.add_argument("--w-intersection", type=float, nargs="+", default=[Settings.w_intersection])
+    p.add_argument("--variant", nargs="+", default=[Settings.variant], choices=("count", "area", "prism", "smooth"))
+    p.add_argument("--max-angle", type=float, nargs="+", default=[Settings.max_angle_deg], help="degrees")
+    p.add_argument("--max-translation", type=float, nargs="+", default=[Settings.max_translation], help="fraction of the diagonal")
+    p.add_argument("--handles", type=int, nargs="+", default=[0], help="automatic handle count(s); 0 = each shape's default set")
+    p.add_argument("--seed", type=int, default=Settings.seed)
+    p.add_argument("--size-mm", type=float, default=100.0, help="the rest shape's largest extent on the slicer's bed")
+    p.add_argument("--no-slicer", action="store_true")
+    p.add_argument("--slice-cache", type=Path, default=None, help="JSON file of slicer results to reuse between runs")
+    p.add_argument("--quick", action="store_true", help="two built-in shapes (3D and 2D), 600 evaluations")
+    p.add_argument("--json", type=Path, default=None, help="write every row here")
+    p.add_argument("--from-json", type=Path, nargs="+", default=None, help="report rows written earlier instead of running")
+    p.add_argument("--markdown", type=Path, default=None, help="write the tables here")
+    p.add_argument("--pareto", nargs="*", default=["bunny"], help="meshes that get a trade-off table")
+    return p
+
+
+def _expand(names: Sequence[str]) -> list[str]:
+    groups = {"builtins": BUILTINS_3D + BUILTINS_2D, "shared": SHARED_3D + ("woody",), "2d": BUILTINS_2D + ("woody",), "all": ALL}
+    out: list[str] = []
+    for name in names:
+        for n in groups.get(name, (name,)):
+            if n not in CASES:
+                raise SystemExit(f"unknown mesh {n!r}: use one of {', '.join(ALL)} or builtins, shared, 2d, all")
+            if n not in out:
+                out.append(n)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
+    if args.quick:
+        args.meshes, args.evaluations, args.swarm = ["mushroom", "mushroom2d"], [600], [20]
+    if args.from_json:
+        rows = [r for path in args.from_json for r in from_json(json.loads(path.read_text()))]
+        meta = {"source": [str(p) for p in args.from_json]}
+    else:
+        settings_list = [
+            Settings(w_arap=a, w_overhang=o, w_intersection=i, variant=v, max_angle_deg=ang, max_translation=t,
+                     handles=h or None, evaluations=e, swarm_size=s, seed=args.seed)
+            for a, o, i, v, ang, t, h, e, s in itertools.product(
+                args.w_arap, args.w_overhang, args.w_intersection, args.variant, args.max_angle,
+                args.max_translation, args.handles, args.evaluations, args.swarm,
+            )
+        ]
+        from experiments.slicer import slicer_available
+
+        slicer = None if args.no_slicer or not slicer_available() else SliceCache(args.slice_cache)
+        if slicer is None and not args.no_slicer:
+            print("prusa-slicer is not installed: the slicer columns stay empty", file=sys.stderr)
+        rows = []
+        started = time.perf_counter()
+        for name in _expand(args.meshes):
+            rows += run_mesh(CASES[name], settings_list, args.modes, slicer=slicer, size_mm=args.size_mm)
+            if args.json:  # keep what is done if a later mesh fails
+                args.json.write_text(json.dumps(to_json(rows), indent=1))
+        meta = {"seconds": time.perf_counter() - started, "settings": [asdict(s) for s in settings_list]}
+    table = results_table(rows)
+    goals, summary = goal_summary(rows)
+    text = ["## Results", "", table, "", "## Medians and goals", "", goals]
+    for mesh in args.pareto or []:
+        if any(r.mesh == mesh and r.mode in ("deform", "orient+deform") for r in rows):
+            text += ["", f"## Trade-off on {mesh}", "", pareto_table(rows, mesh)]
+    report = "\n".join(text)
+    print(report)
+    if args.markdown:
+        args.markdown.write_text(f"<!-- generated by python -m benchmarks.bench_outcome on {machine()}; {json.dumps(meta)[:2000]} -->\n\n{report}\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
