@@ -158,7 +158,7 @@ class Config:
     cache: CacheConf = field(default_factory=CacheConf)
     output: OutputConf = field(default_factory=OutputConf)
     seed: int = 0
-    budget: int = 2000
+    budget: int = 6000
     max_seconds: Optional[float] = None
     resume: Optional[str] = None
 

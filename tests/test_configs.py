@@ -90,7 +90,7 @@ def test_default_config_is_the_make_run_config():
     assert settings.mesh_spec.startswith("builtin:")
     assert [t.name for t in settings.terms] == ["arap", "overhang", "intersection"]
     assert settings.optimizer.registry_name == "pso"
-    assert settings.termination.max_evaluations == cfg.budget == 2000
+    assert settings.termination.max_evaluations == cfg.budget == 6000
 
 
 @pytest.mark.parametrize("launcher,target", [

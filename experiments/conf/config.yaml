@@ -12,7 +12,7 @@ defaults:
   - _self_
 
 seed: 0            # all randomness derives from it
-budget: 2000       # objective evaluations, the same unit for every optimizer
+budget: 6000       # objective evaluations, the same unit for every optimizer
 max_seconds: null  # optional wall-clock limit per run
 resume: null       # a checkpoint.pkl (or the run directory holding it) to continue (pso)
 

@@ -2,7 +2,7 @@
 # Ablation of the objective: all terms, then each term dropped in turn, three seeds.
 #   supportless run -m +experiment=ablation_terms
 #   supportless run -m +experiment=ablation_terms mesh=arch,cantilever
-budget: 2000
+budget: 6000
 hydra:
   sweeper:
     params:

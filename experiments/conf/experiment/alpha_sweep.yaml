@@ -1,7 +1,7 @@
 # @package _global_
 # The overhang angle from 30 to 60 degrees (what the printer self-supports).
 #   supportless run -m +experiment=alpha_sweep
-budget: 2000
+budget: 6000
 hydra:
   sweeper:
     params:

@@ -2,7 +2,7 @@
 # PSO against every nlopt baseline at the same evaluation budget, three seeds
 # (deterministic baselines give the same result for every seed).
 #   supportless run -m +experiment=optimizers hydra/launcher=joblib
-budget: 2000
+budget: 6000
 hydra:
   sweeper:
     params:

@@ -2,7 +2,7 @@
 # A grid over the overhang / ARAP weight ratio (ARAP weight fixed at 1):
 # from "stay rigid" to "remove support at any cost" (the Pareto view in a report).
 #   supportless run -m +experiment=weights
-budget: 2000
+budget: 6000
 energy:
   terms:
     arap:

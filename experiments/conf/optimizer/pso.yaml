@@ -2,7 +2,7 @@
 # are its tuned defaults (docs/bench/optimizers.md), listed so that any of them
 # can be overridden, e.g. optimizer.options.swarm_size=100.
 # The budget (top-level `budget`, in evaluations) is shared by every optimizer:
-# with 30 particles a budget of 2000 is 67 swarm updates.
+# with 30 particles a budget of 6000 is 200 swarm updates.
 name: pso
 label: pso
 options:
