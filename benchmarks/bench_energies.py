@@ -68,14 +68,15 @@ def bunny_problem():
     return build_problem(prepared)
 
 
-def proxy_context(edge_length: float, handles: int = 11) -> EnergyContext:
-    """A bunny proxy of the given tet edge length with inverse-distance weights."""
+def proxy_context(edge_length: float, max_input_facets: int, handles: int = 11) -> EnergyContext:
+    """A bunny proxy (tet edge length, input decimated to ``max_input_facets``)
+    with inverse-distance weights."""
     from framework.cache import Cache
     from framework.mesh import load_mesh
     from framework.pipeline import HandleSpec, build_solid, choose_handles
     from framework.volume import VolumeOptions
 
-    solid, _ = build_solid(load_mesh(str(BUNNY)), VolumeOptions(edge_length=edge_length), Cache())
+    solid, _ = build_solid(load_mesh(str(BUNNY)), VolumeOptions(edge_length=edge_length, max_input_facets=max_input_facets), Cache())
     chosen = choose_handles(HandleSpec("auto", handles), solid, None)
     d2 = ((solid.vertices[:, None, :] - chosen.centroids[None]) ** 2).sum(-1)
     w = 1.0 / (d2 + (1e-2 * solid.diagonal) ** 2)
@@ -216,10 +217,11 @@ def main(argv=None) -> None:
     print(row("today: the same quantities via numpy", P, *timed(lambda: shared(context, X), repeats)))
 
     print("\n## scaling with the surface size (inverse-distance weights)\n")
-    print("| proxy edge length | tets | facets | " + " | ".join(f"{t} evals/s" for t in TERMS) + " | shared evals/s | full evals/s |")
+    print("| proxy (edge length, input facets) | tets | facets | " + " | ".join(f"{t} evals/s" for t in TERMS) + " | shared evals/s | full evals/s |")
     print("| --- | ---: | ---: |" + " ---: |" * (len(TERMS) + 2))
-    for edge in (0.1, 0.06) if args.quick else (0.1, 0.06, 0.04):
-        ctx = proxy_context(edge)
+    sizes = ((0.1, 1000), (0.06, 3000), (0.04, 10000), (0.03, 20000))
+    for edge, facets in sizes[:2] if args.quick else sizes:
+        ctx = proxy_context(edge, facets)
         Xs = random_parameters(ctx, P)
         terms = {name: ENERGIES.create(name, ctx) for name in TERMS}
         batch = shared(ctx, Xs)
@@ -232,7 +234,7 @@ def main(argv=None) -> None:
 
         full_rate = P / timed(full, repeats)[0]
         print(
-            f"| {edge} | {len(ctx.rig.solid.elements)} | {len(ctx.rig.surface_faces)} | "
+            f"| {edge}, {facets} | {len(ctx.rig.solid.elements)} | {len(ctx.rig.surface_faces)} | "
             + " | ".join(f"{r:,.0f}" for r in rates)
             + f" | {shared_rate:,.0f} | {full_rate:,.0f} |"
         )

@@ -29,6 +29,8 @@ it is the volume-weighted mean of |F - R|^2 / d.
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import scipy.sparse as sp
 from numba import njit
@@ -69,7 +71,10 @@ def cluster_elements(weights: np.ndarray, elements: np.ndarray, clusters: int | 
     # Distinct feature rows cap k-means' useful k (else it warns about empty clusters).
     distinct = len(np.unique(np.round(features, 12), axis=0))
     k = max(1, min(int(clusters), distinct))
-    _, labels = kmeans2(features, k, seed=np.random.default_rng(seed), minit="++", missing="raise")
+    with warnings.catch_warnings():
+        # An emptied cluster is harmless: it is dropped by the relabelling below.
+        warnings.simplefilter("ignore")
+        _, labels = kmeans2(features, k, seed=np.random.default_rng(seed), minit="++", missing="warn")
     return np.unique(labels, return_inverse=True)[1].ravel()
 
 

@@ -14,8 +14,9 @@ Variants (``variant=``), each summed over the facets:
   the deformed shape's lowest point)
 * ``smooth``: A_f p_f^2 (squared hinge: continuous derivative at the threshold)
 
-Facets lying on the plate (every vertex within ``plate_tolerance`` x the rest
-bounding-box diagonal of it) are supported by it and never risky.
+Facets lying on the plate are supported by it and never risky: those whose
+centroid is within ``plate_tolerance`` x the rest bounding-box diagonal of the
+plate (heights are >= 0, so all their vertices are within 3 x that).
 
 Normalisation (``normalize=True``, the default): ``count`` is divided by the
 number of facets, ``area`` and ``smooth`` by the rest surface area, ``prism``
@@ -46,7 +47,7 @@ class OverhangEnergy:
     alpha_max : float, optional
         Overrides the printer's largest self-supported angle (degrees).
     plate_tolerance : float
-        Facets whose vertices all lie within this fraction of the rest
+        Facets whose centroid lies within this fraction of the rest
         bounding-box diagonal above the plate are never risky.
     normalize : bool
         Divide by the rest size (see the module docstring).
@@ -93,8 +94,9 @@ class OverhangEnergy:
         self.scale = scale
 
     def on_plate(self, batch: DeformationBatch) -> np.ndarray:
-        """(P, f) bool: facets with every vertex on the plate."""
-        return (batch.vertex_heights[:, self.faces] <= self.plate_tolerance).all(axis=2)
+        """(P, f) bool: facets lying on the plate (centroid height within the
+        tolerance; read from the batch's shared facet heights)."""
+        return batch.facet_heights <= self.plate_tolerance
 
     def penalties(self, batch: DeformationBatch) -> np.ndarray:
         """(P, f) hinge p_f, zero on the plate."""

@@ -150,18 +150,6 @@ def _grid_setup(plane, counts):
 
 
 @njit(cache=True)
-def _grow(rays, heights, facets, n):
-    size = 2 * rays.size
-    new_rays = np.empty(size, np.int64)
-    new_heights = np.empty(size)
-    new_facets = np.empty(size, np.int64)
-    new_rays[:n] = rays[:n]
-    new_heights[:n] = heights[:n]
-    new_facets[:n] = facets[:n]
-    return new_rays, new_heights, new_facets
-
-
-@njit(cache=True)
 def _edge_coefficients(g, ia, ib, orient):
     """Edge function of a -> b as (A, B, C, top_left): A x + B y + C equals
     cross(b - a, p - a) for p = (x, y), times ``orient`` (+1, or -1 for a
@@ -186,6 +174,51 @@ def _edge_coefficients(g, ia, ib, orient):
     return A, B, C, dy < 0.0 or (dy == 0.0 and dx < 0.0)
 
 
+# Row-span bounds (grid units): edges with |dy| below _MIN_SLOPE give none;
+# the round-off of a bound is below 1e-12 / _MIN_SLOPE, far inside _SLACK.
+_MIN_SLOPE = 1e-3
+_SLACK = 1e-6
+
+
+@njit(cache=True)
+def _candidate_boxes(g, faces, nu, nv):
+    """Per facet, the grid points its projection may cover: (f, 4) int array
+    of (x0, x1, y0, y1), empty when x0 > x1 or y0 > y1, and their total count
+    (an upper bound on the hits, so the hit buffers are allocated once)."""
+    f_count, corners = faces.shape
+    boxes = np.empty((f_count, 4), np.int64)
+    total = 0
+    for f in range(f_count):
+        xmin = np.inf
+        xmax = -np.inf
+        ymin = np.inf
+        ymax = -np.inf
+        for k in range(corners):
+            v = faces[f, k]
+            xmin = min(xmin, g[v, 0])
+            xmax = max(xmax, g[v, 0])
+            if corners == 3:
+                ymin = min(ymin, g[v, 1])
+                ymax = max(ymax, g[v, 1])
+        x0 = max(0, int(np.ceil(xmin)))
+        if corners == 2:
+            # Half-open [min u, max u): a vertex shared by two edges is hit once.
+            x1 = min(nu - 1, int(np.ceil(xmax)) - 1)
+            y0 = 0
+            y1 = 0
+        else:
+            x1 = min(nu - 1, int(np.floor(xmax)))
+            y0 = max(0, int(np.ceil(ymin)))
+            y1 = min(nv - 1, int(np.floor(ymax)))
+        boxes[f, 0] = x0
+        boxes[f, 1] = x1
+        boxes[f, 2] = y0
+        boxes[f, 3] = y1
+        if x0 <= x1 and y0 <= y1:
+            total += (x1 - x0 + 1) * (y1 - y0 + 1)
+    return boxes, total
+
+
 @njit(cache=True)
 def _rasterise(g, h, faces, nu, nv):
     """All hits of one shape: (rays, heights, facets, n, entering_per_facet).
@@ -193,49 +226,38 @@ def _rasterise(g, h, faces, nu, nv):
     g : (s, d-1) grid coordinates, h : (s,) heights, faces : (f, d).
     """
     f_count, corners = faces.shape
-    capacity = 4 * nu * nv + 64
-    rays = np.empty(capacity, np.int64)
+    boxes, capacity = _candidate_boxes(g, faces, nu, nv)
+    rays = np.empty(capacity, np.int32)
     heights = np.empty(capacity)
-    facets = np.empty(capacity, np.int64)
+    facets = np.empty(capacity, np.int32)
     entering = np.zeros(f_count, np.bool_)
     n = 0
     if corners == 2:
         for f in range(f_count):
+            x0, x1 = boxes[f, 0], boxes[f, 1]
+            if x0 > x1:
+                continue
             a = faces[f, 0]
             b = faces[f, 1]
             ga = g[a, 0]
             gb = g[b, 0]
-            if ga == gb:
-                continue
             # An edge running in +u has its outward normal pointing down.
             entering[f] = gb > ga
-            lo = min(ga, gb)
-            hi = max(ga, gb)
-            i0 = max(0, int(np.ceil(lo)))
-            i1 = min(nu - 1, int(np.ceil(hi)) - 1)
-            for i in range(i0, i1 + 1):
-                if n == rays.size:
-                    rays, heights, facets = _grow(rays, heights, facets, n)
+            slope = (h[b] - h[a]) / (gb - ga)
+            for i in range(x0, x1 + 1):
                 rays[n] = i
-                heights[n] = h[a] + (h[b] - h[a]) * ((i - ga) / (gb - ga))
+                heights[n] = h[a] + slope * (i - ga)
                 facets[n] = f
                 n += 1
         return rays, heights, facets, n, entering
     for f in range(f_count):
-        a = faces[f, 0]
-        b = faces[f, 1]
-        c = faces[f, 2]
-        xmin = min(g[a, 0], g[b, 0], g[c, 0])
-        xmax = max(g[a, 0], g[b, 0], g[c, 0])
-        ymin = min(g[a, 1], g[b, 1], g[c, 1])
-        ymax = max(g[a, 1], g[b, 1], g[c, 1])
-        x0 = max(0, int(np.ceil(xmin)))
-        x1 = min(nu - 1, int(np.floor(xmax)))
-        y0 = max(0, int(np.ceil(ymin)))
-        y1 = min(nv - 1, int(np.floor(ymax)))
+        x0, x1, y0, y1 = boxes[f, 0], boxes[f, 1], boxes[f, 2], boxes[f, 3]
         # Most facets of a fine surface cover no grid point at all.
         if x0 > x1 or y0 > y1:
             continue
+        a = faces[f, 0]
+        b = faces[f, 1]
+        c = faces[f, 2]
         area2 = (g[b, 0] - g[a, 0]) * (g[c, 1] - g[a, 1]) - (g[b, 1] - g[a, 1]) * (g[c, 0] - g[a, 0])
         if area2 == 0.0:
             continue
@@ -250,27 +272,43 @@ def _rasterise(g, h, faces, nu, nv):
         hx = (A0 * h[a] + A1 * h[b] + A2 * h[c]) * inv
         hy = (B0 * h[a] + B1 * h[b] + B2 * h[c]) * inv
         hc = (C0 * h[a] + C1 * h[b] + C2 * h[c]) * inv
+        # Row spans: the bounds -r / A of the three edge functions, used
+        # only to skip points well outside; every point within _SLACK of a
+        # bound still gets the exact test. Nearly horizontal edges (|A| tiny)
+        # give no bound, so a rounded bound can never drop a point.
+        i0 = 1.0 / A0 if abs(A0) > _MIN_SLOPE else 0.0
+        i1 = 1.0 / A1 if abs(A1) > _MIN_SLOPE else 0.0
+        i2 = 1.0 / A2 if abs(A2) > _MIN_SLOPE else 0.0
         for y in range(y0, y1 + 1):
             r0 = B0 * y + C0
             r1 = B1 * y + C1
             r2 = B2 * y + C2
-            entered = False
-            for x in range(x0, x1 + 1):
+            low = float(x0)
+            high = float(x1)
+            if i0 > 0.0:
+                low = max(low, -r0 * i0 - _SLACK)
+            elif i0 < 0.0:
+                high = min(high, -r0 * i0 + _SLACK)
+            if i1 > 0.0:
+                low = max(low, -r1 * i1 - _SLACK)
+            elif i1 < 0.0:
+                high = min(high, -r1 * i1 + _SLACK)
+            if i2 > 0.0:
+                low = max(low, -r2 * i2 - _SLACK)
+            elif i2 < 0.0:
+                high = min(high, -r2 * i2 + _SLACK)
+            if low > high:
+                continue
+            for x in range(int(np.ceil(low)), int(np.floor(high)) + 1):
                 e0 = A0 * x + r0
                 e1 = A1 * x + r1
                 e2 = A2 * x + r2
-                inside = (
+                if not (
                     (e0 > 0.0 or (e0 == 0.0 and t0))
                     and (e1 > 0.0 or (e1 == 0.0 and t1))
                     and (e2 > 0.0 or (e2 == 0.0 and t2))
-                )
-                if not inside:
-                    if entered:
-                        break  # convex: the row's span is over
+                ):
                     continue
-                entered = True
-                if n == rays.size:
-                    rays, heights, facets = _grow(rays, heights, facets, n)
                 rays[n] = y * nu + x
                 heights[n] = hx * x + hy * y + hc
                 facets[n] = f
@@ -279,8 +317,9 @@ def _rasterise(g, h, faces, nu, nv):
 
 
 @njit(cache=True)
-def _sort_by_ray(rays, heights, facets, n, ray_count):
-    """Counting sort by ray, then insertion sort by height within each ray."""
+def _sort_by_ray(rays, heights, facets, n, ray_count, min_sorted):
+    """Counting sort by ray, then insertion sort by height within each ray
+    that has at least ``min_sorted`` hits (the others keep their order)."""
     offsets = np.zeros(ray_count + 1, np.int64)
     for k in range(n):
         offsets[rays[k] + 1] += 1
@@ -288,7 +327,7 @@ def _sort_by_ray(rays, heights, facets, n, ray_count):
         offsets[r + 1] += offsets[r]
     cursor = offsets[:-1].copy()
     sorted_heights = np.empty(n)
-    sorted_facets = np.empty(n, np.int64)
+    sorted_facets = np.empty(n, np.int32)
     for k in range(n):
         r = rays[k]
         j = cursor[r]
@@ -298,6 +337,8 @@ def _sort_by_ray(rays, heights, facets, n, ray_count):
     for r in range(ray_count):
         start = offsets[r]
         stop = offsets[r + 1]
+        if stop - start < min_sorted:
+            continue
         # Rays cross a closed surface a handful of times: insertion sort wins.
         for j in range(start + 1, stop):
             hj = sorted_heights[j]
@@ -313,23 +354,26 @@ def _sort_by_ray(rays, heights, facets, n, ray_count):
 
 
 @njit(cache=True)
-def _cast_one(plane, h, faces, counts):
+def _cast_one(plane, h, faces, counts, min_sorted):
     g, lo, step, cell_area = _grid_setup(plane, counts)
     nu = counts[0]
     nv = counts[1] if counts.size > 1 else 1
     if cell_area <= 0.0:
-        return (np.zeros(nu * nv + 1, np.int64), np.empty(0), np.empty(0, np.int64),
+        return (np.zeros(nu * nv + 1, np.int64), np.empty(0), np.empty(0, np.int32),
                 np.zeros(faces.shape[0], np.bool_), lo, step, 0.0)
     rays, heights, facets, n, entering = _rasterise(g, h, faces, nu, nv)
-    offsets, sorted_heights, sorted_facets = _sort_by_ray(rays, heights, facets, n, nu * nv)
+    offsets, sorted_heights, sorted_facets = _sort_by_ray(rays, heights, facets, n, nu * nv, min_sorted)
     return offsets, sorted_heights, sorted_facets, entering, lo, step, cell_area
 
 
 @njit(cache=True)
 def _overlap_sweep(offsets, heights, facets, entering):
-    """Sum over rays of the length where depth >= 2."""
+    """Sum over rays of the length where depth >= 2 (rays with fewer than 4
+    hits are skipped: they cannot reach depth 2 and may be unsorted)."""
     total = 0.0
     for r in range(offsets.size - 1):
+        if offsets[r + 1] - offsets[r] < 4:
+            continue
         depth = 0
         previous = 0.0
         for k in range(offsets[r], offsets[r + 1]):
@@ -359,7 +403,9 @@ def _overlap_batch(plane, heights, faces, counts):
     P = plane.shape[0]
     out = np.zeros(P)
     for p in prange(P):
-        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane[p], heights[p], faces, counts)
+        # Depth 2 needs two entries before two exits: rays with fewer than
+        # 4 hits add nothing, so they need no sorting.
+        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane[p], heights[p], faces, counts, 4)
         if cell_area > 0.0:
             out[p] = cell_area * _overlap_sweep(offsets, hs, fs, entering)
     return out
@@ -370,7 +416,7 @@ def _support_batch(plane, heights, faces, counts, risky):
     P = plane.shape[0]
     out = np.zeros(P)
     for p in prange(P):
-        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane[p], heights[p], faces, counts)
+        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane[p], heights[p], faces, counts, 0)
         if cell_area > 0.0:
             out[p] = cell_area * _support_sweep(offsets, hs, fs, risky[p])
     return out
@@ -482,7 +528,7 @@ class RayGrid:
         """
         plane, heights = self._coordinates(vertices, heights)
         faces = np.ascontiguousarray(faces, dtype=np.int64)
-        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, heights, faces, self.counts)
+        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, heights, faces, self.counts, 0)
         axes = [lo[a] + (np.arange(self.counts[a]) + 0.5) * step[a] for a in range(self.dim - 1)]
         origins = np.stack([c.ravel() for c in np.meshgrid(*axes, indexing="xy")], axis=-1)
         return RayHits(offsets, hs, fs, entering[fs], origins, float(cell_area))

@@ -150,3 +150,37 @@ def test_rejects_a_bad_resolution():
     context, _ = rest_batch(tee(3))
     with pytest.raises(ConfigError, match="resolution"):
         IntersectionEnergy(context, resolution=(64, 0))
+
+
+def test_hits_agree_with_embree_on_a_deformed_shape():
+    """Second library: the same rays cast by Embree (trimesh + embreex) find
+    the same hits at the same heights."""
+    pytest.importorskip("embreex")
+    from trimesh import Trimesh
+    from trimesh.ray.ray_pyembree import RayMeshIntersector
+
+    solid = box_union([((0, 0, 0), (3, 1, 1)), ((0, 0, 1), (1, 1, 3))], refine=0.5)
+    context = make_context(solid, [(2.5, 0.5, 0.5), (0.5, 0.5, 0.5), (0.5, 0.5, 2.5)])
+    x = np.random.default_rng(4).uniform(-0.4, 0.4, context.rig.num_parameters)
+    batch = DeformationBatch(context, x)
+    V = batch.surface_vertices[0]
+    faces = context.rig.surface_faces
+    grid = RayGrid((0.1, -0.2, 1.0), 48)
+    hits = grid.hits(V, faces)
+    low = (V @ grid.frame[-1]).min()
+    origins = hits.origins @ grid.frame[:-1] + (low - 1.0) * grid.frame[-1]
+    directions = np.tile(grid.frame[-1], (len(origins), 1))
+    locations, ray_ids, _ = RayMeshIntersector(Trimesh(V, faces, process=False)).intersects_location(
+        origins, directions, multiple_hits=True
+    )
+    embree_heights = locations @ grid.frame[-1] - low
+    counts = np.diff(hits.offsets)
+    embree_counts = np.bincount(ray_ids, minlength=len(origins))
+    same = counts == embree_counts
+    assert counts.sum() > 2 * len(origins) * 0.3  # the shape covers a good part of the grid
+    assert same.mean() > 0.99
+    order = np.lexsort((embree_heights, ray_ids))
+    embree_sorted = np.split(embree_heights[order], np.cumsum(embree_counts)[:-1])
+    for r in np.flatnonzero(same):
+        mine = hits.heights[hits.offsets[r] : hits.offsets[r + 1]]
+        np.testing.assert_allclose(mine, embree_sorted[r], atol=1e-5 * solid.diagonal)
