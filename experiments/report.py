@@ -311,41 +311,46 @@ def _png(figure) -> bytes:
 
 
 def plot_convergence(rows: Sequence[RunRow]) -> bytes | None:
-    """Best objective against evaluations, one colour per optimizer: thin lines per run,
-    the thick line is the median over that optimizer's runs."""
+    """Best objective against evaluations, one panel per mesh and one colour per optimizer:
+    thin lines per run, the thick line is the median over that optimizer's runs on that mesh."""
     with_history = [r for r in rows if r.history]
     if not with_history:
         return None
     plt = _pyplot()
-    figure, axes = plt.subplots(figsize=(7.5, 4.2))
-    optimizers: list[str] = []
-    for row in with_history:
-        if row.optimizer not in optimizers:
-            optimizers.append(row.optimizer)
-    positive = True
-    for i, name in enumerate(optimizers):
-        colour = f"C{i % 10}"
-        curves = []
-        for row in with_history:
-            if row.optimizer != name:
+    meshes = list(dict.fromkeys(r.mesh for r in with_history))
+    optimizers = list(dict.fromkeys(r.optimizer for r in with_history))
+    columns = min(3, len(meshes))
+    lines = math.ceil(len(meshes) / columns)
+    figure, grid = plt.subplots(lines, columns, figsize=(4.2 * columns + 1.0, 3.6 * lines), squeeze=False)
+    for axes in grid.ravel()[len(meshes):]:
+        axes.set_visible(False)
+    for axes, mesh in zip(grid.ravel(), meshes):
+        positive = True
+        for i, name in enumerate(optimizers):
+            colour = f"C{i % 10}"
+            curves = []
+            for row in with_history:
+                if row.optimizer != name or row.mesh != mesh:
+                    continue
+                nfev = np.array([h["nfev"] for h in row.history], float)
+                best = np.array([math.nan if h.get("best") is None else h["best"] for h in row.history], float)
+                axes.plot(nfev, best, color=colour, alpha=0.3, linewidth=0.8)
+                curves.append((nfev, best))
+                positive &= bool(np.all(best[np.isfinite(best)] > 0))
+            if not curves:
                 continue
-            nfev = np.array([h["nfev"] for h in row.history], float)
-            best = np.array([math.nan if h.get("best") is None else h["best"] for h in row.history], float)
-            axes.plot(nfev, best, color=colour, alpha=0.3, linewidth=0.8)
-            curves.append((nfev, best))
-            positive &= bool(np.all(best[np.isfinite(best)] > 0))
-        end = max(c[0].max() for c in curves)
-        grid = np.linspace(min(c[0].min() for c in curves), end, 200)
-        # Best-so-far is a step function: hold each value until the next record.
-        stacked = np.array([c[1][np.clip(np.searchsorted(c[0], grid, side="right") - 1, 0, len(c[0]) - 1)] for c in curves])
-        axes.plot(grid, np.nanmedian(stacked, axis=0), color=colour, linewidth=2.2, label=f"{name} (median of {len(curves)})")
-    if positive:
-        axes.set_yscale("log")
-    axes.set_xlabel("objective evaluations")
-    axes.set_ylabel("best objective so far")
-    axes.set_title("Convergence per optimizer")
-    axes.grid(alpha=0.3)
-    axes.legend(fontsize=8)
+            grid_x = np.linspace(min(c[0].min() for c in curves), max(c[0].max() for c in curves), 200)
+            # Best-so-far is a step function: hold each value until the next record.
+            stacked = np.array([c[1][np.clip(np.searchsorted(c[0], grid_x, side="right") - 1, 0, len(c[0]) - 1)] for c in curves])
+            axes.plot(grid_x, np.nanmedian(stacked, axis=0), color=colour, linewidth=2.2, label=f"{name} (median of {len(curves)})")
+        if positive:
+            axes.set_yscale("log")
+        axes.set_title(mesh, fontsize=10)
+        axes.set_xlabel("objective evaluations")
+        axes.set_ylabel("best objective so far")
+        axes.grid(alpha=0.3)
+        axes.legend(fontsize=7)
+    figure.suptitle("Convergence per optimizer")
     figure.tight_layout()
     return _png(figure)
 
