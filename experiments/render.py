@@ -78,7 +78,7 @@ def render_shape(
     up: np.ndarray,
     alpha_max: float,
     title: str = "",
-    max_facets: int = 40_000,
+    max_facets: int = 20_000,
 ) -> dict[str, float]:
     """Draw a shape with its risky facets in red and save a PNG.
 
@@ -89,8 +89,8 @@ def render_shape(
     faces : (f, 3) int array: outward triangles (3D) or the planar triangles (2D)
     up : (d,) build direction; alpha_max : degrees
     title : shown above the views
-    max_facets : above this many facets, every k-th is drawn (the picture, not
-        the counts, is approximate)
+    max_facets : above this many facets a decimated copy is drawn (the picture,
+        not the counts, is approximate)
 
     Returns
     -------
@@ -103,14 +103,20 @@ def render_shape(
     if V.shape[1] == 2:
         return _render_2d(plt, path, V, F, up, alpha_max, title)
     risky = risky_mask(V, F, up, alpha_max)
+    counts = {"facets": float(len(F)), "risky": float(risky.sum())}
+    if len(F) > max_facets:
+        # Draw a decimated copy (mplot3d slows down with the facet count); the
+        # counts in the title are those of the full mesh.
+        from framework.volume import decimate
+
+        V, F = decimate(V, F, max_facets)
+        risky = risky_mask(V, F, up, alpha_max)
     W = _to_z_up(V, up)
     W = W - np.array([W[:, 0].mean(), W[:, 1].mean(), W[:, 2].min()])
     corners = W[F]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-300)
     keep = np.arange(len(F))
-    if len(F) > max_facets:
-        keep = keep[:: int(math.ceil(len(F) / max_facets))]
     from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
     figure = plt.figure(figsize=(9.0, 4.4))
@@ -143,10 +149,13 @@ def render_shape(
         axes.set_box_aspect((1, 1, 1))
         axes.set_axis_off()
         axes.set_title(label, fontsize=9)
-    figure.suptitle(f"{title}\n{int(risky.sum())} of {len(F)} facets need support (red), alpha_max {alpha_max:g}°", fontsize=10)
+    figure.suptitle(
+        f"{title}\n{int(counts['risky'])} of {int(counts['facets'])} facets need support (red), alpha_max {alpha_max:g}°",
+        fontsize=10,
+    )
     figure.subplots_adjust(left=0, right=1, bottom=0, top=0.86, wspace=0)
     figure_to_png(figure, path)
-    return {"facets": float(len(F)), "risky": float(risky.sum())}
+    return counts
 
 
 def _render_2d(plt, path, V, F, up, alpha_max, title) -> dict[str, float]:

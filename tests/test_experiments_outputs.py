@@ -1,0 +1,73 @@
+"""The run writers (experiments.outputs) and pictures (experiments.render) on tiny inputs.
+
+Files are read back with trimesh, an independent reader; the tetrahedron's
+facet normals are known in closed form.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from experiments import outputs, render
+
+TET_V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # outward
+
+
+def test_stl_round_trip_with_closed_form_normals(tmp_path):
+    import trimesh
+
+    outputs.write_stl(tmp_path / "t.stl", TET_V, TET_F)
+    assert (tmp_path / "t.stl").stat().st_size == 84 + 50 * 4
+    mesh = trimesh.load(tmp_path / "t.stl", force="mesh")
+    assert mesh.is_watertight and mesh.volume == pytest.approx(1 / 6)
+    raw = np.frombuffer((tmp_path / "t.stl").read_bytes()[84:], dtype=outputs._STL_FACET)
+    s = 1 / math.sqrt(3)
+    np.testing.assert_allclose(raw["normal"], [[0, 0, -1], [0, -1, 0], [-1, 0, 0], [s, s, s]], atol=1e-6)
+
+
+def test_obj_keeps_vertex_order_and_2d_lies_in_z0(tmp_path):
+    import trimesh
+
+    outputs.write_obj(tmp_path / "t.obj", TET_V, TET_F)
+    mesh = trimesh.load(tmp_path / "t.obj", process=False, force="mesh")
+    np.testing.assert_allclose(mesh.vertices, TET_V)
+    np.testing.assert_array_equal(mesh.faces, TET_F)
+    square = np.array([[0.0, 0], [2, 0], [2, 1], [0, 1]])
+    outputs.write_obj(tmp_path / "s.obj", square, np.array([[0, 1, 2], [0, 2, 3]]))
+    flat = trimesh.load(tmp_path / "s.obj", process=False, force="mesh")
+    assert flat.area == pytest.approx(2.0) and np.all(flat.vertices[:, 2] == 0)
+
+
+def test_json_has_no_nan_and_no_temporary_files(tmp_path):
+    outputs.write_json(tmp_path / "r.json", {"a": float("nan"), "b": np.float32(1.5), "c": np.arange(3), "d": float("inf")})
+    assert json.loads((tmp_path / "r.json").read_text()) == {"a": None, "b": 1.5, "c": [0, 1, 2], "d": None}
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.json"]
+
+
+def test_renders_count_the_risky_facets(tmp_path):
+    from framework.shapes import builtin_shape
+
+    shape = builtin_shape("mushroom")
+    V, F = shape.mesh.vertices, shape.mesh.faces
+    counts = render.render_shape(tmp_path / "m.png", V, F, np.array([0.0, 0, 1]), 45.0, "mushroom")
+    # The cap's underside (40 x 40 minus the 12 x 12 column) is risky; on the 2 mm grid
+    # that is (400 - 36) squares of two triangles each.
+    assert counts == {"facets": float(len(F)), "risky": 2.0 * (400 - 36)}
+    flat = builtin_shape("mushroom", dim=2)
+    counts2d = render.render_shape(tmp_path / "m2.png", flat.mesh.vertices, flat.mesh.faces, np.array([0.0, 1]), 45.0, "2d")
+    # In 2D the underside is two 14 mm stretches (x in [-20, -6] and [6, 20]) of 2 mm edges.
+    assert counts2d["risky"] == 2 * (20 - 6) / 2.0
+    for name in ("m.png", "m2.png"):
+        assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_convergence_plot_with_and_without_history(tmp_path):
+    history = [{"nfev": 10 * i, "best": 1.0 / i, "mean": 2.0 / i, "terms": {"arap": 0.1 * i}} for i in range(1, 6)]
+    render.plot_convergence(tmp_path / "c.png", history, "t", {"arap": 1.0})
+    render.plot_convergence(tmp_path / "e.png", [], "empty")
+    assert (tmp_path / "c.png").stat().st_size > 1000 and (tmp_path / "e.png").stat().st_size > 1000
