@@ -21,7 +21,9 @@ median of several calls) and CPU milliseconds per batch:
 6. the ray-grid rasteriser against Embree (trimesh + embreex), the
    well-kept ray engine, on the same rays;
 7. ARAP against its cluster count;
-8. what a fused compiled kernel for the shared facet quantities would give
+8. the accuracy of the ray grid's overlap volume against the resolution, with
+   and without the grid twist, on 40 random pairs of overlapping boxes;
+9. what a fused compiled kernel for the shared facet quantities would give
    (a proposal for framework/energy.py, measured here, not used by the code).
 """
 
@@ -187,6 +189,44 @@ def embree_comparison(context, X, resolution: int, particles: int) -> list[str]:
     return lines
 
 
+_BOX_TRIANGLES = np.array(
+    # Corner b of the box has bit a set where it sits at hi along axis a.
+    [[0, 2, 1], [1, 2, 3], [4, 5, 6], [5, 7, 6], [0, 1, 4], [1, 5, 4],
+     [2, 6, 3], [3, 6, 7], [0, 4, 2], [2, 4, 6], [1, 3, 5], [3, 7, 5]]
+)
+
+
+def _box_surface(lo, hi):
+    corners = np.array([[hi[a] if (b >> a) & 1 else lo[a] for a in range(3)] for b in range(8)])
+    return corners, _BOX_TRIANGLES
+
+
+def overlap_accuracy(pairs: int = 40, seed: int = 0) -> list[str]:
+    """Relative error of the two-box overlap volume (max and median over
+    random pairs), aligned grid (twist 0) against the default twist."""
+    from framework.raygrid import GRID_TWIST
+
+    rng = np.random.default_rng(seed)
+    shapes = []
+    for _ in range(pairs):
+        hi1 = rng.uniform(0.8, 1.5, 3)
+        lo2 = rng.uniform(0.2, 0.6, 3) * hi1
+        hi2 = lo2 + rng.uniform(0.8, 1.5, 3)
+        overlap = np.prod(np.minimum(hi1, hi2) - lo2)
+        v1, f1 = _box_surface(np.zeros(3), hi1)
+        v2, f2 = _box_surface(lo2, hi2)
+        shapes.append((np.vstack([v1, v2]), np.vstack([f1, f2 + 8]), overlap))
+    lines = []
+    for resolution in (32, 48, 64, 96, 128):
+        cells = []
+        for twist in (0.0, GRID_TWIST):
+            grid = RayGrid((0, 0, 1), resolution, twist=twist)
+            errors = np.array([abs(grid.overlap(V[None], F)[0] / ov - 1) for V, F, ov in shapes])
+            cells.append(f"{100 * errors.max():.2f} % / {100 * np.median(errors):.2f} %")
+        lines.append(f"| {resolution} x {resolution} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def main(argv=None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="fewer repeats, skip the largest proxy")
@@ -249,6 +289,11 @@ def main(argv=None) -> None:
     print("\n## rasteriser against Embree (default proxy)\n")
     print(header)
     for line in embree_comparison(context, X, 64, 10):
+        print(line)
+
+    print("\n## overlap volume error, 40 random box pairs (max / median)\n")
+    print("| rays | aligned grid | twisted grid (default) |\n| --- | ---: | ---: |")
+    for line in overlap_accuracy():
         print(line)
 
     print("\n## ARAP against the cluster count (default proxy)\n")

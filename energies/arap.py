@@ -33,7 +33,7 @@ import warnings
 
 import numpy as np
 import scipy.sparse as sp
-from numba import njit
+from numba import njit, prange
 
 import igl
 
@@ -78,15 +78,16 @@ def cluster_elements(weights: np.ndarray, elements: np.ndarray, clusters: int | 
     return np.unique(labels, return_inverse=True)[1].ravel()
 
 
-@njit(cache=True)
+@njit(parallel=True, cache=True)
 def _max_rotation_trace_3d(S):
     """max over rotations R of tr(R S) for each 3 x 3 block: the largest
     eigenvalue of Horn's symmetric 4 x 4 quaternion matrix (backward stable,
-    no SVD), found by Jacobi sweeps."""
+    no SVD), found by Jacobi sweeps. A compiled, multi-threaded loop (prange)
+    over the P k blocks, not a Python loop."""
     n = S.shape[0]
     out = np.empty(n)
-    N = np.empty((4, 4))
-    for t in range(n):
+    for t in prange(n):
+        N = np.empty((4, 4))
         sxx, sxy, sxz = S[t, 0, 0], S[t, 0, 1], S[t, 0, 2]
         syx, syy, syz = S[t, 1, 0], S[t, 1, 1], S[t, 1, 2]
         szx, szy, szz = S[t, 2, 0], S[t, 2, 1], S[t, 2, 2]
