@@ -646,28 +646,44 @@ def _finish(cfg, out_dir, record, settings, problem, result, history, weights, r
         write_stl(out_dir / "deformed.stl", deformed_V, faces, header=f"supportless deformed {settings.mesh_name}")
         write_obj(out_dir / "deformed.obj", deformed_V, faces, comment=f"supportless deformed {settings.mesh_name}")
         files += ["rest.stl", "deformed.stl", "deformed.obj"]
-    metrics, metrics_error = None, None
-    if cfg.output.metrics:
+    warnings: list[str] = []
+
+    def attempt(what: str, action):
+        # The optimisation result is already in hand: a failing measurement or
+        # picture is recorded as a warning instead of losing the run.
         try:
-            metrics = measure(problem, x, settings.alpha_max, cfg.output.metrics_resolution)
-        except ImportError as err:  # the metrics module is optional for a run
-            metrics_error = f"metrics unavailable: {err}"
-            log.warning(metrics_error)
+            return action()
+        except Exception as err:  # noqa: BLE001 - reported in result.json and the log
+            message = f"{what} failed: {type(err).__name__}: {' '.join(str(err).split())}"
+            log.warning(message)
+            warnings.append(message)
+            return None
+
+    metrics = None
+    if cfg.output.metrics:
+        metrics = attempt("outcome metrics", lambda: measure(problem, x, settings.alpha_max, cfg.output.metrics_resolution))
     slicer = None
     if cfg.output.slicer:
-        slicer = slicer_metrics(problem, x, settings.alpha_max)
-        if slicer.get("message"):
+        slicer = attempt("slicer", lambda: slicer_metrics(problem, x, settings.alpha_max))
+        if slicer and slicer.get("message"):
             log.warning("slicer: %s", slicer["message"])
     if cfg.output.renders:
         up = problem.printer.up
         title = f"{settings.mesh_name}"
-        render.render_shape(out_dir / "before.png", rest_V, faces, up, settings.alpha_max, f"{title}: rest")
-        render.render_shape(
-            out_dir / "after.png", deformed_V, faces, up, settings.alpha_max,
-            f"{title}: {settings.optimizer_label}, seed {settings.seed}, {result.nfev} evaluations",
-        )
-        render.plot_convergence(out_dir / "convergence.png", history, f"{settings.mesh_name}: {settings.optimizer_label}, seed {settings.seed}", weights)
-        files += ["before.png", "after.png", "convergence.png"]
+        pictures = {
+            "before.png": lambda: render.render_shape(out_dir / "before.png", rest_V, faces, up, settings.alpha_max, f"{title}: rest"),
+            "after.png": lambda: render.render_shape(
+                out_dir / "after.png", deformed_V, faces, up, settings.alpha_max,
+                f"{title}: {settings.optimizer_label}, seed {settings.seed}, {result.nfev} evaluations",
+            ),
+            "convergence.png": lambda: render.plot_convergence(
+                out_dir / "convergence.png", history, f"{title}: {settings.optimizer_label}, seed {settings.seed}", weights
+            ),
+        }
+        for name, draw in pictures.items():
+            attempt(name, draw)
+            if (out_dir / name).exists():
+                files.append(name)
     if (out_dir / "checkpoint.pkl").exists():
         files.append("checkpoint.pkl")
     record.write_result(
@@ -681,8 +697,8 @@ def _finish(cfg, out_dir, record, settings, problem, result, history, weights, r
         objective={**record.base["objective"], "after": float(total[0])},
         terms={**record.base["terms"], "after": {k: float(v[0]) for k, v in terms.items()}},
         metrics=metrics,
-        metrics_error=metrics_error,
         slicer=slicer,
+        warnings=warnings,
         files=files,
     )
     summary = _summary_line(settings, record.base["objective"]["before"], float(total[0]), metrics, result)
