@@ -238,3 +238,42 @@ def test_python_dash_m_runs_the_app(tmp_path, app_env):
     )
     assert done.returncode == 0, done.stderr
     assert json.loads((tmp_path / "result.json").read_text())["mesh"]["dim"] == 2
+
+
+def test_an_energy_that_raises_mid_run_keeps_the_best_so_far(tmp_path, monkeypatch, app_env):
+    """A bug in a term (here: it raises on its third batch) ends the run with status "error":
+    result.json holds the best point so far, error.json the traceback, and the error propagates."""
+    from framework.registry import ENERGIES
+
+    from experiments import cli
+
+    class Exploding:
+        name = "exploding"
+        calls = 0
+
+        def __init__(self, context):
+            self.faces = context.rig.surface_faces
+
+        def __call__(self, batch):
+            Exploding.calls += 1
+            if Exploding.calls == 3:
+                raise RuntimeError("boom in the third batch")
+            return np.zeros(len(batch))
+
+    ENERGIES.names()  # load the built-ins first, then add the test term
+    monkeypatch.setitem(ENERGIES._factories, "exploding", Exploding)
+    monkeypatch.setitem(ENERGIES._metadata, "exploding", {})
+    monkeypatch.setenv("SUPPORTLESS_CACHE_DIR", app_env["SUPPORTLESS_CACHE_DIR"])
+    conf = tmp_path / "conf" / "energy"
+    conf.mkdir(parents=True)
+    (conf / "exploding.yaml").write_text("defaults:\n  - default\n  - _self_\nterms:\n  exploding:\n    weight: 1.0\n")
+    run_dir = tmp_path / "run"
+    with pytest.raises(RuntimeError, match="boom in the third batch"):
+        cli.main(["run", f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "energy=exploding", "mesh=cantilever2d",
+                  "budget=1000", "output.progress=off", f"hydra.run.dir={run_dir}"])
+    result = json.loads((run_dir / "result.json").read_text())
+    error = json.loads((run_dir / "error.json").read_text())
+    assert result["status"] == "error" and result["success"] is False
+    assert result["evaluations"] == 30  # the first batch of the swarm was evaluated, the second raised
+    assert (run_dir / "deformed.stl").is_file()
+    assert error["type"] == "RuntimeError" and "Traceback" in error["traceback"]
