@@ -160,18 +160,27 @@ def embree_comparison(context, X, resolution: int, particles: int) -> list[str]:
     faces = context.rig.surface_faces
     grid = RayGrid(context.printer.up, resolution)
 
+    rays = []
+    for p in range(particles):  # ray origins and directions, outside the timing
+        plane = grid.hits(V[p], faces).origins @ grid.frame[:-1]
+        low = (V[p] @ grid.frame[-1]).min() - 1.0
+        rays.append((plane + low * grid.frame[-1], np.tile(grid.frame[-1], (len(plane), 1))))
+
     def embree():
         total = 0
         for p in range(particles):
-            hits = grid.hits(V[p], faces)  # only for the ray origins
-            plane = hits.origins @ grid.frame[:-1]
-            low = (V[p] @ grid.frame[-1]).min() - 1.0
-            origins = plane + low * grid.frame[-1]
-            directions = np.tile(grid.frame[-1], (len(origins), 1))
             mesh = trimesh.Trimesh(V[p], faces, process=False)
+            origins, directions = rays[p]
             locations, _, _ = RayMeshIntersector(mesh).intersects_location(origins, directions, multiple_hits=True)
             total += len(locations)
         return total
+
+    scenes = [RayMeshIntersector(trimesh.Trimesh(V[p], faces, process=False)) for p in range(particles)]
+
+    def embree_trace_only():
+        return sum(
+            len(scenes[p].intersects_location(*rays[p], multiple_hits=True)[0]) for p in range(particles)
+        )
 
     def rasteriser():
         return sum(len(grid.hits(V[p], faces).heights) for p in range(particles))
@@ -182,6 +191,7 @@ def embree_comparison(context, X, resolution: int, particles: int) -> list[str]:
     counts = (embree(), rasteriser())
     lines = [
         row(f"Embree all-hits, {resolution}^2 rays, Python loop over {particles} shapes", particles, *timed(embree, 2)),
+        row(f"Embree all-hits, scenes built outside the timing, {particles} shapes", particles, *timed(embree_trace_only, 2)),
         row(f"rasteriser hits, same rays, Python loop over {particles} shapes", particles, *timed(rasteriser, 3)),
         row(f"rasteriser + sweep, batched (overlap), {particles} shapes", particles, *timed(batched, 3)),
         f"| hits found: Embree {counts[0]}, rasteriser {counts[1]} | | | |",
