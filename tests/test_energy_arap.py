@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from energies.arap import ArapEnergy, max_rotation_trace
+from energies.arap import ArapEnergy, cluster_elements, max_rotation_trace
 from framework.energy import DeformationBatch
 from framework.errors import ConfigError
 from framework.skinning import deform, transforms
@@ -137,3 +137,17 @@ def test_rejects_bad_cluster_count():
     context = bar_context(2)
     with pytest.raises(ConfigError, match="clusters"):
         ArapEnergy(context, clusters=0)
+
+
+def test_clusters_are_deterministic_and_group_similar_weights():
+    context = bar_context(3)
+    W, elements = context.rig.weights, context.rig.solid.elements
+    labels = cluster_elements(W, elements, 8, seed=3)
+    np.testing.assert_array_equal(labels, cluster_elements(W, elements, 8, seed=3))
+    assert labels.shape == (len(elements),)
+    assert set(np.unique(labels)) == set(range(labels.max() + 1)) and labels.max() < 8
+    np.testing.assert_array_equal(cluster_elements(W, elements, None), np.arange(len(elements)))
+    # Elements of one cluster have closer mean weights than the whole mesh.
+    features = W[elements].mean(axis=1)
+    spread = np.mean([features[labels == g].std(axis=0).sum() for g in range(labels.max() + 1)])
+    assert spread < 0.5 * features.std(axis=0).sum()

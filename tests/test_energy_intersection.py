@@ -91,6 +91,17 @@ def test_support_sweep_under_the_tee_cap():
     assert grid.support(solid.vertices[None], solid.boundary, down)[0] == pytest.approx(30.0, rel=1e-12)
 
 
+def test_support_sweep_in_2d():
+    """2D T: the cap underside (length 3) is 2 above the plate: area 6."""
+    solid = tee(2)
+    corners = solid.vertices[solid.boundary]
+    edge = corners[:, 1] - corners[:, 0]
+    normal_y = -edge[:, 0] / np.linalg.norm(edge, axis=1)  # outward normal = edge turned right
+    risky = (normal_y < -np.sin(np.radians(45)))[None]
+    value = RayGrid((0, 1), 256).support(solid.vertices[None], solid.boundary, risky)[0]
+    assert value == pytest.approx(6.0, rel=1e-12)
+
+
 def test_support_sweep_stacked_overhangs():
     """Two shelves over each other: the upper one is supported down to the lower."""
     solid = box_union(
