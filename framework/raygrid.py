@@ -36,10 +36,12 @@ drops from 5.8 % (aligned grid) to 0.9 % (40 random pairs; median 1.6 % ->
 Rasterisation rule. A grid point exactly on an edge shared by two facets must
 hit exactly one of them, or the depth count breaks (that happens all the time
 with axis-aligned boxes and a regular grid). The rasteriser uses the top-left
-fill rule of GPU rasterisers, with every edge function evaluated in a canonical
-vertex order (lower vertex index first), so both facets of a shared edge see
-bit-identical values. In 2D a facet (an edge) covers the half-open interval
-[min u, max u).
+fill rule of GPU rasterisers, with the coefficients of every edge function
+computed in a canonical vertex order (lower vertex index first) and then
+negated where needed, so both facets of a shared edge see bit-identical values
+of opposite sign. Analytic row spans only skip points well outside a facet;
+points near its edges always get the exact test. In 2D a facet (an edge)
+covers the half-open interval [min u, max u).
 
 The kernels are compiled with numba (``cache=True``, so the compilation is
 paid once per machine). The batch kernels run ``prange`` over the shapes of the
