@@ -65,8 +65,14 @@ def run_command(args: Sequence[str]) -> int:
     """``supportless run``: the Hydra app, with one-line errors and exit status 2."""
     from framework.errors import SupportlessError
 
+    import logging
+
     saved_argv = sys.argv
     saved_full_error = os.environ.get("HYDRA_FULL_ERROR")
+    # Hydra configures the root logger for the job; called in-process (tests, a
+    # notebook), the caller's logging is put back afterwards.
+    root = logging.getLogger()
+    saved_logging = (root.handlers[:], root.level)
     # Hydra prints its own multi-line report and exits 1 unless this is set; we
     # want the exception, to print one line and exit 2.
     os.environ["HYDRA_FULL_ERROR"] = "1"
@@ -91,6 +97,14 @@ def run_command(args: Sequence[str]) -> int:
         return 130
     finally:
         sys.argv = saved_argv
+        for handler in root.handlers[:]:
+            if handler not in saved_logging[0]:
+                root.removeHandler(handler)
+                handler.close()
+        for handler in saved_logging[0]:
+            if handler not in root.handlers:
+                root.addHandler(handler)
+        root.setLevel(saved_logging[1])
         if saved_full_error is None:
             os.environ.pop("HYDRA_FULL_ERROR", None)
         else:

@@ -28,7 +28,6 @@ import contextlib
 import inspect
 import logging
 import math
-import os
 import platform
 import signal
 import sys
@@ -596,7 +595,8 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         )
 
         label = f"{settings.mesh_name}/{settings.optimizer_label}/seed {settings.seed}"
-        progress = ProgressReporter(settings.termination.max_evaluations, cfg.output.progress.value if hasattr(cfg.output.progress, "value") else str(cfg.output.progress), cfg.output.log_seconds, label)
+        mode = schema.Progress(cfg.output.progress).value
+        progress = ProgressReporter(settings.termination.max_evaluations, mode, cfg.output.log_seconds, label)
         history: list[dict] = []
 
         def remember(info) -> None:
