@@ -175,6 +175,14 @@ class ArapEnergy:
     seed : int, k-means seed
     normalize : bool, divide by the rest term (default True)
 
+    Attributes
+    ----------
+    laplacian : ((d+1) m, (d+1) m) array, L~ = M^T (D^T C D) M
+    covariance : (k d, (d+1) m) array, the stacked A_g (S_g = A_g T)
+    rest_term : float, 1/2 sum c_ij |v_i - v_j|^2 (= d * volume / 2)
+    labels : (e,) int array, each element's rotation cluster
+    num_clusters : int, k
+
     Calling it on a batch returns (P,) values >= 0.
     """
 
@@ -196,6 +204,9 @@ class ArapEnergy:
         count, corners = elements.shape
         local = _EDGES[corners]
         cot = igl.cotmatrix_entries(V if dim == 3 else np.hstack([V, np.zeros((len(V), 1))]), elements)
+        # A zero-volume element has infinite cotangents but contributes
+        # vol |F - R|^2 = 0: drop its weights rather than poison the sums.
+        cot = np.where(np.isfinite(cot), cot, 0.0)
         heads = elements[:, local[:, 0]].ravel()
         tails = elements[:, local[:, 1]].ravel()
         c = cot.ravel()  # (e * edges,)
