@@ -46,6 +46,13 @@ def test_overlap_does_not_depend_on_the_print_direction(direction):
     assert value == pytest.approx(overlap, rel=0.02)
 
 
+@pytest.mark.parametrize("direction", [(1.0, 0.0), (0.6, -0.8)])
+def test_overlap_area_does_not_depend_on_the_print_direction(direction):
+    solid, overlap = two_boxes(2)
+    value = RayGrid(direction, 256).overlap(solid.vertices[None], solid.boundary)[0]
+    assert value == pytest.approx(overlap, rel=0.02)
+
+
 def test_overlap_converges_with_resolution():
     solid, overlap = two_boxes(3)
     errors = [abs(RayGrid((0, 0, 1), r).overlap(solid.vertices[None], solid.boundary)[0] - overlap) for r in (16, 256)]
