@@ -51,6 +51,9 @@ METRIC_COLUMNS = (
     ("volume_change_rel", ("metrics", "after", "volume_change_rel"), "relative volume change"),
     ("inverted_elements", ("metrics", "after", "inverted_elements"), "inverted volume elements"),
     ("self_intersection", ("metrics", "after", "self_intersection_volume"), "self-intersection volume"),
+    ("slicer_support_before", ("slicer", "before", "slicer_support_mm"), "PrusaSlicer support filament (mm), rest"),
+    ("slicer_support_after", ("slicer", "after", "slicer_support_mm"), "PrusaSlicer support filament (mm), result"),
+    ("slicer_support_reduction", ("slicer", "after", "slicer_support_reduction"), "1 - after / before, slicer"),
 )
 SUMMARY_COLUMNS = ("objective", "support_reduction", "hausdorff_rel", "seconds")
 
@@ -567,7 +570,13 @@ def write_report(directories: Sequence[str | Path], out: str | Path | None = Non
             atomic_write_bytes(written[key], png)
     gallery = _gallery(rows)
     summary_header, summary_body = _summary_table(groups)
-    compact = [i for i, h in enumerate(compact_header) if not h.startswith("risky") and h != "objective_before"]
+    def known(i: int) -> bool:  # a column with no value in any run (e.g. no slicer) is left out
+        return any(not (isinstance(v[i], float) and math.isnan(v[i])) and v[i] != "" for v in compact_body)
+
+    compact = [
+        i for i, h in enumerate(compact_header)
+        if not h.startswith("risky") and h != "objective_before" and (known(i) or h in ("run", "status"))
+    ]
     compact_header = [compact_header[i] for i in compact]
     compact_body = [[v[i] for i in compact] for v in compact_body]
     title = f"supportless report: {len(rows)} runs, {len(failed)} failed"

@@ -173,3 +173,16 @@ def test_html_is_self_contained_and_every_image_decodes(sweep, tmp_path):
     for png in images:
         pixels = matplotlib.image.imread(io.BytesIO(png), format="png")
         assert pixels.ndim == 3 and pixels.shape[0] > 10 and pixels.shape[1] > 10
+
+
+def test_slicer_columns_appear_only_when_measured(sweep, tmp_path):
+    data = json.loads((sweep / "0" / "result.json").read_text())
+    data["slicer"] = {"before": {"slicer_support_mm": 200.0}, "after": {"slicer_support_mm": 150.0, "slicer_support_reduction": 0.25}}
+    (sweep / "0" / "result.json").write_text(json.dumps(data))
+    rows = read_csv(report.write_report([sweep], tmp_path / "out").files["csv"])
+    assert (rows[0]["slicer_support_before"], rows[0]["slicer_support_after"], rows[0]["slicer_support_reduction"]) == ("200.0", "150.0", "0.25")
+    assert rows[1]["slicer_support_reduction"] == ""  # not measured: empty, not zero
+    markdown = (tmp_path / "out" / "report.md").read_text()
+    assert "slicer_support_reduction" in markdown
+    (sweep / "0" / "result.json").write_text(json.dumps({**data, "slicer": None}))
+    assert "slicer_support" not in report.write_report([sweep], tmp_path / "out2").files["md"].read_text()
