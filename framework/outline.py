@@ -73,6 +73,7 @@ def triangulate_outline(points: np.ndarray, segments: np.ndarray, *, max_area_fr
     if len(F) == 0:
         raise MeshError("the 2D outline encloses no area", "give a closed polyline that encloses a region")
     corners = V[F]
-    signed = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    signed = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     F[signed < 0] = F[signed < 0][:, ::-1]
     return V, F

@@ -23,6 +23,14 @@ def box_solid():
 
 
 @pytest.fixture(scope="module")
+def grid_box():
+    """The same box as a structured tet grid: deterministic, unlike fTetWild."""
+    from solids import box_union
+
+    return box_union([((-2.0, -1.0, -0.5), (2.0, 1.0, 0.5))], refine=0.25)
+
+
+@pytest.fixture(scope="module")
 def square_solid():
     g = np.linspace(0.0, 1.0, 9)
     P = np.array([(x, y) for x in g for y in g])
@@ -47,7 +55,7 @@ def test_2d_boundary_runs_counter_clockwise(square_solid):
     np.testing.assert_allclose(area, 1.0)
 
 
-@pytest.mark.parametrize("which", ["box_solid", "square_solid"])
+@pytest.mark.parametrize("which", ["box_solid", "grid_box", "square_solid"])
 def test_bbw_weights_properties(which, request):
     solid = request.getfixturevalue(which)
     handles = farthest_point_handles(solid.vertices, 4)
@@ -58,7 +66,8 @@ def test_bbw_weights_properties(which, request):
         np.testing.assert_array_equal(W[ids, j], 1.0)
 
 
-def test_bone_constrains_vertices_along_segment(box_solid):
+def test_bone_constrains_vertices_along_segment(grid_box):
+    box_solid = grid_box
     bone = Handles(np.array([[-1.5, 0.0, 0.0], [1.5, 0.0, 0.0]]), np.array([[-0.5, 0.0, 0.0], [1.5, 0.0, 0.0]]))
     ids = handle_vertices(box_solid, bone)
     assert len(ids[0]) >= 3  # a row of vertices, not one point

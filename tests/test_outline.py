@@ -21,7 +21,8 @@ def test_l_shaped_outline_is_triangulated_with_its_area(tmp_path):
     mesh = load_mesh(tmp_path / "l.obj")
     assert mesh.dim == 2
     corners = mesh.vertices[mesh.faces]
-    signed = 0.5 * np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    signed = 0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
     assert (signed > 0).all()  # counter-clockwise
     np.testing.assert_allclose(signed.sum(), 7.0, rtol=1e-12)
     assert len(mesh.vertices) > len(points)  # interior vertices for the weights
