@@ -137,14 +137,17 @@ def render_shape(
         shade = 0.45 + 0.55 * (normals[facing] @ view)
         base = np.where(risky[facing, None], np.array(RISKY), np.array(SAFE))
         colours = np.clip(base * shade[:, None], 0, 1)
-        collection = Poly3DCollection(corners[facing], facecolors=colours, edgecolors="none", linewidths=0)
-        axes.add_collection3d(collection)
         half = 0.55 * span
         axes.set_xlim(-half, half)
         axes.set_ylim(-half, half)
         axes.set_zlim(0, 2 * half)
+        # The plate is always drawn behind the shape, so that the underside
+        # (where the support goes) stays visible in the view from below.
+        axes.computed_zorder = False
         plate = np.array([[-half, -half, 0], [half, -half, 0], [half, half, 0], [-half, half, 0]])
-        axes.add_collection3d(Poly3DCollection([plate], facecolors=[(*PLATE, 0.12)], edgecolors=[(*PLATE, 0.5)]))
+        axes.add_collection3d(Poly3DCollection([plate], facecolors=[(*PLATE, 0.12)], edgecolors=[(*PLATE, 0.5)], zorder=0))
+        collection = Poly3DCollection(corners[facing], facecolors=colours, edgecolors="none", linewidths=0, zorder=1)
+        axes.add_collection3d(collection)
         axes.view_init(elev=elev, azim=azim)
         axes.set_box_aspect((1, 1, 1))
         axes.set_axis_off()
