@@ -91,6 +91,16 @@ def run_command(args: Sequence[str]) -> int:
     except _config_errors() as err:
         print(f"error: {one_line(err)}", file=sys.stderr)
         return 2
+    except RuntimeError as err:
+        if "srun" not in str(err):
+            raise
+        # submitit's own check, raised before any job is submitted.
+        print(
+            "error: the slurm launcher found no SLURM here (no srun on PATH). "
+            "Fix: run the command on the cluster's login node, or try the same path locally with hydra/launcher=submitit_local",
+            file=sys.stderr,
+        )
+        return 2
     except KeyboardInterrupt as err:
         detail = str(err)
         print(f"interrupted{': ' + detail if detail and not detail.startswith('signal') else ''}", file=sys.stderr)

@@ -225,3 +225,14 @@ def test_unknown_command_and_usage(capsys):
     assert "unknown command" in capsys.readouterr().err
     assert cli.main(["--help"]) == 0
     assert "supportless run" in capsys.readouterr().out
+
+
+def test_slurm_launcher_without_slurm_says_so_in_one_line(tmp_path, capsys, no_work):
+    import shutil
+
+    if shutil.which("srun"):
+        pytest.skip("this machine has SLURM; the launcher would submit jobs")
+    status = cli.main(["run", "-m", "hydra/launcher=slurm", f"hydra.sweep.dir={tmp_path / 'sweep'}"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert status == 2
+    assert lines[-1].startswith("error: the slurm launcher found no SLURM here") and "submitit_local" in lines[-1]
