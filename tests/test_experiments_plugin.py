@@ -9,6 +9,7 @@ work with no other setup.
 from __future__ import annotations
 
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -24,11 +25,14 @@ EXAMPLE = Path(__file__).resolve().parents[1] / "examples" / "plugin_example"
 def plugin_path(tmp_path_factory) -> Path:
     """pip install the example into a private folder (offline first, then with build isolation)."""
     target = tmp_path_factory.mktemp("plugin")
+    # Build from a copy: setuptools writes build/ and *.egg-info beside the sources.
+    source = tmp_path_factory.mktemp("plugin-source") / "plugin_example"
+    shutil.copytree(EXAMPLE, source, ignore=shutil.ignore_patterns("build", "*.egg-info", "__pycache__"))
     attempts = []
     for isolation in (["--no-build-isolation"], []):
         done = subprocess.run(
             [sys.executable, "-m", "pip", "install", "--quiet", "--no-deps", "--no-input", *isolation,
-             "--target", str(target), str(EXAMPLE)],
+             "--target", str(target), str(source)],
             capture_output=True, text=True, timeout=300,
         )
         if done.returncode == 0:
