@@ -23,9 +23,11 @@ def machine() -> str:
     except OSError:
         pass
     try:
+        import numpy  # noqa: F401  (loads the BLAS that threadpoolctl reports)
         from threadpoolctl import threadpool_info
 
-        blas = ", ".join(f"{i['internal_api']} {i.get('num_threads')} threads" for i in threadpool_info())
+        seen = sorted({f"{i['internal_api']} {i.get('num_threads')} threads" for i in threadpool_info()})
+        blas = ", ".join(seen)
     except Exception:  # threadpoolctl is optional
         blas = "BLAS threads unknown"
     return f"{cpu}, {os.cpu_count()} cores, Python {platform.python_version()}, {blas}"
