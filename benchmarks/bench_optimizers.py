@@ -29,7 +29,7 @@ from typing import Callable
 
 import numpy as np
 
-from optimizers import CheckpointWriter, HistoryWriter, Termination, minimize
+from optimizers import NLOPT_ALGORITHMS, CheckpointWriter, HistoryWriter, Termination, minimize
 from optimizers.pso import ParticleSwarm
 
 DIM = 66
@@ -190,6 +190,10 @@ def overhead(iterations: int = 2000, swarm_size: int = 200, dim: int = DIM) -> l
 NLOPT_BASELINES = ("LN_BOBYQA", "LN_COBYLA", "LN_NELDERMEAD", "LN_SBPLX", "GN_DIRECT_L", "GN_CRS2_LM", "GN_ISRES", "G_MLSL_LDS")
 
 
+DETERMINISTIC = {f"nlopt {a}" for a in NLOPT_BASELINES if NLOPT_ALGORITHMS[a].deterministic}
+"""Methods whose result does not depend on the seed: run once (seed 0), not once per seed."""
+
+
 def methods(quick: bool) -> dict[str, Callable[[Shifted, float, int, int], float]]:
     table: dict[str, Callable] = {
         "ours: pso (defaults)": lambda f, h, b, s: run_ours(f, h, b, s),
@@ -224,9 +228,10 @@ def compare(budget: int, seeds=SEEDS, quick: bool = False, only: set[str] | None
         row = {}
         start = time.perf_counter()
         for name, (make, half) in problems().items():
-            values = [run(make(), half, budget, seed) for seed in seeds]
+            used = seeds[:1] if method in DETERMINISTIC else seeds
+            values = [run(make(), half, budget, seed) for seed in used]
             row[name] = statistics.median(values)
-        row["seconds"] = (time.perf_counter() - start) / (len(seeds) * 3)
+        row["seconds"] = (time.perf_counter() - start) / (len(used) * 3)
         table[method] = row
         print(f"  {method}: " + ", ".join(f"{k}={v:.4g}" for k, v in row.items()), file=sys.stderr, flush=True)
     return table
@@ -234,14 +239,16 @@ def compare(budget: int, seeds=SEEDS, quick: bool = False, only: set[str] | None
 
 def markdown(table: dict[str, dict[str, float]], budget: int, seeds=SEEDS) -> str:
     lines = [
-        f"Budget {budget} evaluations, k = {DIM}, median over seeds {list(seeds)} (lower is better).",
+        f"Budget {budget} evaluations, k = {DIM}, median over seeds {list(seeds)} (lower is better;"
+        " deterministic nlopt methods ran once, marked *).",
         "",
         "| method | sphere | Rastrigin | Rosenbrock | s/run |",
         "|---|---:|---:|---:|---:|",
     ]
     for method, row in table.items():
+        mark = " *" if method in DETERMINISTIC else ""
         lines.append(
-            f"| {method} | {row['sphere']:.3g} | {row['rastrigin']:.4g} | {row['rosenbrock']:.4g} | {row['seconds']:.2f} |"
+            f"| {method}{mark} | {row['sphere']:.3g} | {row['rastrigin']:.4g} | {row['rosenbrock']:.4g} | {row['seconds']:.2f} |"
         )
     return "\n".join(lines)
 
