@@ -186,9 +186,16 @@ def validate(cfg: DictConfig) -> Settings:
                 f"use one of {', '.join(builtin_names())} (mesh=NAME, or mesh.spec=builtin:NAME2d in 2D)",
             )
     else:
+        from framework.mesh import SUPPORTED_SUFFIXES
+
         path = _absolute(mesh_spec)
         if not path.is_file():
             raise MeshError(f"mesh file {path} does not exist", "check mesh.path, or pick a built-in shape (mesh=mushroom)")
+        if path.suffix.lower() not in SUPPORTED_SUFFIXES:
+            raise MeshError(
+                f"unsupported mesh format '{path.suffix or path.name}' for {path.name}",
+                f"convert it to one of {', '.join(SUPPORTED_SUFFIXES)}",
+            )
         mesh_spec = str(path)
     mesh_name = cfg.mesh.name or (builtin[0] + ("2d" if builtin[1] == 2 else "") if builtin else Path(mesh_spec).stem)
 
@@ -237,6 +244,12 @@ def validate(cfg: DictConfig) -> Settings:
     direction = None
     if cfg.printer.direction is not None:
         direction = Printer(tuple(float(v) for v in cfg.printer.direction), alpha_max).direction
+        if builtin is not None and len(direction) != builtin[1]:
+            # A file's dimension is known once it is read; a built-in's now.
+            raise ConfigError(
+                f"printer.direction {list(cfg.printer.direction)} has {len(direction)} components but {mesh_spec} is {builtin[1]}D",
+                f"give printer.direction {builtin[1]} components, or printer.direction=null for the default",
+            )
     max_angle = _number(cfg.bounds.max_angle_deg, "bounds.max_angle_deg", low=0, high=180, fix="use an angle in [0, 180] degrees")
     max_translation = _number(
         cfg.bounds.max_translation, "bounds.max_translation", low=0, fix="use a fraction of the bounding-box diagonal >= 0, e.g. 0.1"

@@ -188,6 +188,8 @@ BAD_CONFIGS = [
     (["mesh=file"], "mesh.path is not set"),
     (["mesh=file", "mesh.path=/nonexistent/part.stl"], "does not exist"),
     (["mesh.spec=builtin:blob"], "unknown built-in shape"),
+    (["printer.direction=[0,1]"], "has 2 components but builtin:mushroom is 3D"),
+    (["mesh=cantilever2d", "printer=y_up"], "has 3 components but builtin:cantilever2d is 2D"),
     (["handles=auto", "handles.count=0"], "handles.count = 0"),
     (["seed=-1"], "seed = -1"),
     (["bounds.max_angle_deg=-3"], "bounds.max_angle_deg = -3"),
@@ -206,6 +208,14 @@ def test_bad_config_fails_with_one_line_before_any_work(overrides, message, tmp_
     assert lines[0].startswith("error: ")
     assert message in lines[0]
     assert "Traceback" not in captured.err + captured.out
+
+
+def test_unsupported_mesh_format_fails_before_reading(tmp_path, capsys, no_work):
+    part = tmp_path / "part.step"
+    part.write_text("ISO-10303-21;")
+    status = cli.main(["run", "mesh=file", f"mesh.path={part}", f"hydra.run.dir={tmp_path / 'run'}"])
+    line = capsys.readouterr().err.strip()
+    assert status == 2 and line.startswith("error: unsupported mesh format '.step'") and ".stl" in line
 
 
 def test_unknown_energy_name_lists_the_known_ones(tmp_path, capsys, no_work, bogus_energy_dir):
