@@ -648,3 +648,18 @@ def test_unseeded_run_records_its_seed():
     first = minimize(shifted_sphere, lower, upper, termination=Termination(max_evaluations=300))
     again = minimize(shifted_sphere, lower, upper, termination=Termination(max_evaluations=300), seed=first.seed)
     assert isinstance(first.seed, int) and np.array_equal(first.x, again.x)
+
+
+def test_interrupt_before_any_evaluation_returns_the_rest_pose():
+    result = minimize(Recorder(shifted_sphere, interrupt_at_call=1), [0.5, -1.0], [1.0, 1.0], "pso",
+                      termination=Termination(max_evaluations=100), seed=0)
+    assert result.status == Status.INTERRUPTED and result.nfev == 0 and result.fun == math.inf
+    np.testing.assert_array_equal(result.x, [0.5, 0.0])
+    assert result.to_dict()["fun"] is None  # JSON has no infinity
+
+
+def test_termination_progress_is_the_largest_fraction():
+    assert Termination(max_evaluations=1000).progress(nfev=500, nit=3) == 0.5
+    assert Termination(max_evaluations=1000, max_iterations=4).progress(nfev=500, nit=3) == 0.75
+    assert Termination(max_seconds=10.0).progress(nfev=500, nit=3, seconds=2.5) == 0.25
+    assert Termination(max_iterations=2).progress(nfev=0, nit=5) == 1.0
