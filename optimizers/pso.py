@@ -357,8 +357,10 @@ class ParticleSwarm(AskTellOptimizer):
         self.options: PSOOptions = build_options(PSOOptions, self.registry_name, options)
         o = self.options
         self._chi = constriction_factor(o.c1, o.c2) if o.inertia is Inertia.CONSTRICTION else 1.0
-        # One bit generator reused across tells: loading a state into it is cheap,
-        # building a fresh one per iteration reads OS entropy.
+        # One bit generator reused across tells (the state it draws from always
+        # comes from the SwarmState): loading a state is cheaper than building
+        # and seeding a generator every iteration. So one instance must not run
+        # two minimisations at the same time in different threads.
         self._bit_generator = np.random.PCG64(0)
         self._generator = np.random.Generator(self._bit_generator)
         self._ring: np.ndarray | None = None  # ring_neighbours, built on first use
