@@ -90,7 +90,7 @@ class Settings:
     max_angle_deg: float
     max_translation: float
     seed: int
-    resume: Path | None
+    resume: Any  # optimizers.base.Checkpoint or None
 
 
 def _number(value: Any, name: str, *, low: float | None = None, high: float | None = None, open_low=False, open_high=False, fix: str) -> float:
@@ -276,6 +276,7 @@ def validate(cfg: DictConfig) -> Settings:
             raise ConfigError(f"resume checkpoint {resume} does not exist", "give a checkpoint.pkl or the run directory that holds one")
         if not optimizer.supports_resume:
             raise ConfigError(f"optimizer {cfg.optimizer.name!r} cannot resume from a checkpoint", "resume a pso run, or set resume=null")
+        resume = _read_checkpoint(resume, optimizer)
 
     return Settings(
         mesh_spec=mesh_spec,
@@ -296,6 +297,27 @@ def validate(cfg: DictConfig) -> Settings:
         seed=seed,
         resume=resume,
     )
+
+
+def _read_checkpoint(path: Path, optimizer) -> Any:
+    """The checkpoint at ``path``, checked against the configured optimizer (a pickle: trusted files only)."""
+    from optimizers.base import load_checkpoint
+
+    try:
+        checkpoint = load_checkpoint(path)
+    except SupportlessError:
+        raise
+    except Exception as err:  # a truncated or foreign file fails to unpickle in many ways
+        raise ConfigError(
+            f"resume checkpoint {path} is not readable ({type(err).__name__})",
+            "give the checkpoint.pkl of a finished or interrupted pso run",
+        ) from None
+    if checkpoint.optimizer != optimizer.registry_name or checkpoint.options != optimizer.options_dict():
+        raise ConfigError(
+            f"checkpoint {path} was written by {checkpoint.optimizer} with options {checkpoint.options}, not by {optimizer.describe()}",
+            "resume with the optimizer and options of the run that wrote it",
+        )
+    return checkpoint
 
 
 # --------------------------------------------------------------------------- signals

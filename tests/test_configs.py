@@ -210,6 +210,14 @@ def test_bad_config_fails_with_one_line_before_any_work(overrides, message, tmp_
     assert "Traceback" not in captured.err + captured.out
 
 
+def test_corrupt_checkpoint_fails_before_any_work(tmp_path, capsys, no_work):
+    checkpoint = tmp_path / "checkpoint.pkl"
+    checkpoint.write_bytes(b"\x80\x05not a pickle")
+    status = cli.main(["run", f"resume={tmp_path}", f"hydra.run.dir={tmp_path / 'run'}"])
+    line = capsys.readouterr().err.strip()
+    assert status == 2 and line.startswith(f"error: resume checkpoint {checkpoint} is not readable")
+
+
 def test_unsupported_mesh_format_fails_before_reading(tmp_path, capsys, no_work):
     part = tmp_path / "part.step"
     part.write_text("ISO-10303-21;")

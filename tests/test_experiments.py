@@ -229,6 +229,9 @@ def test_resume_continues_a_pso_run(tmp_path, app_env):
     b = json.loads((tmp_path / "b" / "result.json").read_text())
     assert a["evaluations"] == 60 and b["evaluations"] == 120
     assert b["objective"]["after"] <= a["objective"]["after"]
+    other = run_app(["run", *TINY, "optimizer.options.swarm_size=10", f"resume={tmp_path / 'a'}", f"hydra.run.dir={tmp_path / 'c'}"], app_env, tmp_path)
+    assert other.returncode == 2 and "was written by pso with options" in other.stderr
+    assert not (tmp_path / "c" / "history.jsonl").exists()  # refused before optimising
 
 
 def test_python_dash_m_runs_the_app(tmp_path, app_env):
