@@ -140,6 +140,27 @@ def _check_energy_params(name: str, factory: Any, params: dict) -> None:
         )
 
 
+def _unknown_keys(node: Any, schema_type: type, prefix: str = "") -> list[str]:
+    """Keys of ``node`` that the schema dataclass does not declare (``+key=`` bypasses struct mode).
+
+    Free-form mappings (energy terms, their params, optimizer options) are not
+    checked here; their keys are checked against the registered factories.
+    """
+    import dataclasses
+
+    fields = {f.name: f for f in dataclasses.fields(schema_type)}
+    unknown = []
+    for key in node.keys():
+        if key not in fields:
+            unknown.append(prefix + str(key))
+            continue
+        field_type = fields[key].type
+        nested = getattr(schema, field_type, None) if isinstance(field_type, str) else field_type
+        if dataclasses.is_dataclass(nested) and isinstance(node.get(key), DictConfig):
+            unknown += _unknown_keys(node.get(key), nested, f"{prefix}{key}.")
+    return unknown
+
+
 def validate(cfg: DictConfig) -> Settings:
     """Check every value of a composed config; raise one-line errors before any work.
 
@@ -160,6 +181,12 @@ def validate(cfg: DictConfig) -> Settings:
     from framework.volume import VolumeOptions
     from optimizers.base import Termination
 
+    unknown = _unknown_keys(cfg, schema.Config)
+    if unknown:
+        raise ConfigError(
+            f"unknown config key(s) {', '.join(unknown)} (added with '+', but nothing reads them)",
+            "check the spelling against `supportless run --cfg job`, and drop the '+' for existing keys",
+        )
     missing = sorted(OmegaConf.missing_keys(cfg))
     if missing:
         raise ConfigError(

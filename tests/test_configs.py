@@ -173,6 +173,8 @@ def bogus_energy_dir(tmp_path) -> Path:
 
 BAD_CONFIGS = [
     (["budgett=3"], "budgett"),
+    (["+budgett=3"], "unknown config key(s) budgett"),
+    (["+printer.angle=30"], "unknown config key(s) printer.angle"),
     (["budget=abc"], "budget"),
     (["budget=0"], "budget = 0"),
     (["budget=-5"], "budget = -5"),
