@@ -161,6 +161,45 @@ def _unknown_keys(node: Any, schema_type: type, prefix: str = "") -> list[str]:
     return unknown
 
 
+def _tiny_context(dim: int, alpha_max: float):
+    """An EnergyContext on one simplex with one handle, to try energy parameters on."""
+    from framework.energy import EnergyContext, Printer
+    from framework.handles import Handles
+    from framework.rig import Rig
+    from framework.solid import Solid, boundary_facets
+
+    vertices = np.vstack([np.zeros(dim), np.eye(dim)])
+    elements = np.arange(dim + 1)[None]
+    solid = Solid(vertices, elements, boundary_facets(elements))
+    rig = Rig(solid, Handles.from_points(vertices.mean(axis=0, keepdims=True)), np.ones((dim + 1, 1)))
+    return EnergyContext(rig, Printer.default(dim, alpha_max))
+
+
+def _try_energy_params(terms: list, dim: int, alpha_max: float) -> None:
+    """Build each term on a one-simplex rig, so that a bad parameter value
+    (``variant=bogus``) fails now rather than after the tetrahedralization.
+
+    Only a ConfigError counts, and only when the same term builds with its
+    default parameters: whatever a single simplex cannot represent is left to
+    the real construction.
+    """
+    from framework.registry import ENERGIES
+
+    context = _tiny_context(dim, alpha_max)
+    for term in terms:
+        factory = ENERGIES.get(term.name)
+        try:
+            factory(context, **dict(term.params))
+        except ConfigError as error:
+            try:
+                factory(context)
+            except Exception:  # noqa: BLE001 - the tiny rig is not representative for this term
+                continue
+            raise error from None
+        except Exception:  # noqa: BLE001 - see above
+            continue
+
+
 def validate(cfg: DictConfig) -> Settings:
     """Check every value of a composed config; raise one-line errors before any work.
 
@@ -281,6 +320,7 @@ def validate(cfg: DictConfig) -> Settings:
     max_translation = _number(
         cfg.bounds.max_translation, "bounds.max_translation", low=0, fix="use a fraction of the bounding-box diagonal >= 0, e.g. 0.1"
     )
+    _try_energy_params(terms, builtin[1] if builtin is not None else 3, alpha_max)
     if max_angle == 0 and max_translation == 0:
         raise ConfigError("bounds allow no motion (angle and translation both 0)", "give bounds.max_angle_deg or bounds.max_translation > 0")
 

@@ -187,6 +187,7 @@ BAD_CONFIGS = [
     (["optimizer.options.swarm_siz=3"], "swarm_siz"),
     (["optimizer=bobyqa", "optimizer.options.algorithm=LN_FOO"], "unknown nlopt algorithm 'LN_FOO'"),
     (["energy.terms.arap.params.clusterz=3"], "clusterz"),
+    (["energy.terms.overhang.params.variant=bogus"], "unknown overhang variant 'bogus'"),
     (["mesh=file"], "mesh.path is not set"),
     (["mesh=file", "mesh.path=/nonexistent/part.stl"], "does not exist"),
     (["mesh.spec=builtin:blob"], "unknown built-in shape"),
