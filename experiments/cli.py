@@ -77,9 +77,9 @@ def run_command(args: Sequence[str]) -> int:
     # want the exception, to print one line and exit 2.
     os.environ["HYDRA_FULL_ERROR"] = "1"
     sys.argv = ["supportless run", *args]
-    try:
-        from experiments import run as app
+    from experiments import run as app
 
+    try:
         app.main()
         failure = app.take_failure()
         if failure is not None:
@@ -87,6 +87,9 @@ def run_command(args: Sequence[str]) -> int:
         return 0
     except SupportlessError as err:
         print(f"error: {err}", file=sys.stderr)
+        return 2
+    except app.SweepRefused as refused:
+        print(f"error: {refused.error}", file=sys.stderr)
         return 2
     except _config_errors() as err:
         print(f"error: {one_line(err)}", file=sys.stderr)

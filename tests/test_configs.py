@@ -248,6 +248,19 @@ def test_unknown_command_and_usage(capsys):
     assert "supportless run" in capsys.readouterr().out
 
 
+@pytest.mark.parametrize("sweep,message", [
+    (["budget=0", "seed=0,1,2"], "budget = 0"),
+    (["+experiment=alpha_sweep", "energy.terms.arap.weight=-2"], "energy.terms.arap.weight = -2"),
+    (["printer.alpha_max=95,45"], "printer.alpha_max = 95"),  # the first job's value
+])
+def test_a_sweep_checks_its_first_job_before_launching(sweep, message, tmp_path, capsys, no_work):
+    status = cli.main(["run", "-m", *sweep, f"hydra.sweep.dir={tmp_path / 'sweep'}"])
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert status == 2 and len(lines) == 1
+    assert message in lines[0] and "nothing was launched" in lines[0]
+    assert not (tmp_path / "sweep" / "0").exists()
+
+
 def test_slurm_launcher_without_slurm_says_so_in_one_line(tmp_path, capsys, no_work):
     import shutil
 

@@ -52,3 +52,6 @@ hydra:
   sweep:
     dir: multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
     subdir: ${hydra.job.num}
+  callbacks:
+    check_first_job:     # a sweep validates its first job before launching any
+      _target_: experiments.run.CheckFirstJob
