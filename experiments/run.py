@@ -234,7 +234,7 @@ def validate(cfg: DictConfig) -> Settings:
         )
     container = OmegaConf.to_container(cfg, resolve=True, throw_on_missing=True)
 
-    budget = _integer(cfg.budget, "budget", 1, "set budget to the number of objective evaluations, e.g. budget=2000")
+    budget = _integer(cfg.budget, "budget", 1, "set budget to the number of objective evaluations, e.g. budget=6000")
     seed = _integer(cfg.seed, "seed", 0, "set seed to a non-negative integer")
     max_seconds = None
     if cfg.max_seconds is not None:
