@@ -2,7 +2,9 @@
 
 ``supportless run [overrides]`` (or ``python -m experiments.run``) runs it once;
 ``supportless run -m [sweeps]`` runs a sweep through Hydra's launcher. Each run
-writes into its Hydra output directory (all atomically):
+writes into its Hydra output directory, every file atomically (written aside,
+then renamed) except history.jsonl, which grows one flushed line per iteration
+(readers skip a torn last line):
 
 ================  ==============================================================
 result.json       objective, every term and the outcome metrics before and after,
