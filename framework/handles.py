@@ -170,18 +170,28 @@ def write_handles(path, handles: Handles) -> None:
 
 # ---------------------------------------------------------------- placement
 
-def farthest_point_handles(vertices: np.ndarray, count: int, *, prefer: np.ndarray | None = None) -> Handles:
+def farthest_point_handles(
+    vertices: np.ndarray, count: int, *, prefer: np.ndarray | None = None, parts: np.ndarray | None = None
+) -> Handles:
     """``count`` point handles by farthest-point sampling of mesh vertices.
 
     Sampling starts from the vertex nearest the centroid, so it is
     deterministic. ``prefer`` (bool mask, e.g. interior vertices) restricts
     the candidates when it leaves enough of them.
+
+    ``parts`` ((n,) int labels of the connected parts of the mesh) makes the
+    handles cover every part: one at the vertex nearest each part's centroid
+    (preferred vertices first), then farthest-point sampling for the rest.
+    The weights of a part without a handle are undefined, so fewer handles
+    than parts is refused.
     """
     from .errors import HandleError
 
     vertices = np.asarray(vertices, dtype=float)
     if count < 1:
         raise HandleError(f"handle count {count} is below 1", "ask for at least one handle")
+    if parts is not None and len(parts) and int(np.max(parts)) > 0:
+        return _handles_per_part(vertices, count, prefer, np.asarray(parts, dtype=np.int64))
     candidates = np.arange(len(vertices))
     if prefer is not None and int(np.count_nonzero(prefer)) >= count:
         candidates = candidates[prefer]
@@ -203,3 +213,43 @@ def farthest_point_handles(vertices: np.ndarray, count: int, *, prefer: np.ndarr
         nxt = int(np.argmax(distance))
         chosen = chosen[1:] + [nxt]
     return Handles.from_points(points[chosen])
+
+
+def _handles_per_part(vertices: np.ndarray, count: int, prefer: np.ndarray | None, parts: np.ndarray) -> Handles:
+    """Farthest-point sampling seeded with one handle per connected part."""
+    from .errors import HandleError
+
+    n_parts = int(parts.max()) + 1
+    if count < n_parts:
+        raise HandleError(
+            f"the solid has {n_parts} separate parts but {count} automatic handles were asked for "
+            "(a part without a handle has undefined weights)",
+            f"set handles.count >= {n_parts}, or remove the stray parts from the mesh",
+        )
+    if count > len(vertices):
+        raise HandleError(
+            f"{count} handles requested but the volume mesh has only {len(vertices)} vertices",
+            "ask for fewer handles or use a finer volume mesh (smaller volume.edge_length)",
+        )
+    pool = np.ones(len(vertices), dtype=bool)
+    if prefer is not None:
+        prefer = np.asarray(prefer, dtype=bool)
+        has_preferred = np.bincount(parts[prefer], minlength=n_parts) > 0
+        pool = np.where(has_preferred[parts], prefer, True)
+    sizes = np.bincount(parts, minlength=n_parts)
+    centroids = np.stack([np.bincount(parts, weights=c, minlength=n_parts) for c in vertices.T], axis=1) / sizes[:, None]
+    ids = np.flatnonzero(pool)
+    distance_to_centre = np.linalg.norm(vertices[ids] - centroids[parts[ids]], axis=1)
+    order = np.lexsort((distance_to_centre, parts[ids]))
+    first = np.r_[True, np.diff(parts[ids][order]) != 0]
+    chosen = list(ids[order][first])  # one per part, in part order
+    candidates = np.flatnonzero(prefer) if prefer is not None and np.count_nonzero(prefer) >= count else np.arange(len(vertices))
+    points = vertices[candidates]
+    from scipy.spatial import cKDTree
+
+    distance = cKDTree(vertices[chosen]).query(points)[0]
+    for _ in range(count - n_parts):
+        nxt = int(np.argmax(distance))
+        chosen.append(int(candidates[nxt]))
+        distance = np.minimum(distance, np.linalg.norm(points - points[nxt], axis=1))
+    return Handles.from_points(vertices[np.asarray(chosen, dtype=np.int64)])

@@ -52,6 +52,9 @@ BUILTIN_2D_SUFFIX = "2d"
 PLANAR_TOLERANCE = 1e-9
 # Singular-value ratio below which a point set spans fewer than d dimensions.
 FLAT_TOLERANCE = 1e-9
+# Diagonals (and centre offsets) outside this range are repaired on a copy
+# scaled to a unit diagonal (trimesh's tolerances are absolute).
+SAFE_SIZE = (1e-3, 1e7)
 
 
 @dataclass(frozen=True, eq=False)
@@ -383,6 +386,17 @@ def _surface_mesh(
 
     _check_arrays(vertices, faces, label)
     repairs: list[str] = []
+    # trimesh's merge and zero-area tolerances are absolute (1e-8): far too
+    # coarse for a part measured in kilometres of micrometres, and its integer
+    # rounding overflows beyond about 1e11. Outside a safe range the repairs run
+    # on a copy scaled to a unit diagonal, so the tolerances are relative.
+    used = np.unique(faces)
+    low, high = vertices[used].min(axis=0), vertices[used].max(axis=0)
+    size = float(np.linalg.norm(high - low))
+    centre = 0.5 * (low + high)
+    rescale = size > 0 and (size < SAFE_SIZE[0] or size > SAFE_SIZE[1] or float(np.abs(centre).max()) > SAFE_SIZE[1])
+    if rescale:
+        vertices = (vertices - centre) / size
     mesh = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
 
     unused = len(mesh.vertices) - len(np.unique(mesh.faces))
@@ -410,6 +424,8 @@ def _surface_mesh(
 
     vertices = np.asarray(mesh.vertices, dtype=np.float64)
     faces = np.asarray(mesh.faces, dtype=np.int64)
+    if rescale:
+        vertices = vertices * size + centre
     diagonal = float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
     z_span = float(np.ptp(vertices[:, 2]))
     planar = z_span <= PLANAR_TOLERANCE * diagonal
@@ -429,7 +445,22 @@ def _surface_mesh(
         )
     faces, notices = orient_outward(vertices, faces)
     repairs.extend(notices)
+    open_edges = boundary_edge_count(faces)
+    if open_edges:
+        repairs.append(
+            f"the surface is open ({open_edges} edges bound a single facet): the volume mesh closes it "
+            "(fTetWild keeps what the surface's winding number puts inside); check the result"
+        )
     return InputMesh(vertices, faces, None, 3, label, tuple(repairs))
+
+
+def boundary_edge_count(faces: np.ndarray) -> int:
+    """Number of edges used by exactly one facet (0 for a closed surface)."""
+    faces = np.asarray(faces, dtype=np.int64)
+    edges = np.sort(faces[:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2), axis=1)
+    key = edges[:, 0] * (int(faces.max()) + 1) + edges[:, 1]
+    _, uses = np.unique(key, return_counts=True)
+    return int((uses == 1).sum())
 
 
 def _planar_mesh(vertices: np.ndarray, faces: np.ndarray, label: str, repairs: list[str]) -> InputMesh:

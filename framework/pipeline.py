@@ -15,14 +15,14 @@ import numpy as np
 from . import skinning
 from .cache import Cache, digest
 from .energy import EnergyContext, Printer, WeightedSum
-from .errors import ConfigError, HandleError
+from .errors import ConfigError, HandleError, MeshError
 from .handles import Handles, farthest_point_handles, read_handles
 from .problem import OutputSurface, Problem
 from .registry import ENERGIES
 from .rig import Rig
 from .solid import Solid
-from .volume import VolumeOptions, interpolate_weights, solid_from_elements, tetrahedralize
-from .weights import bbw_weights
+from .volume import VolumeOptions, check_element_limit, interpolate_weights, solid_from_elements, tetrahedralize
+from .weights import bbw_weights, connected_parts
 
 log = logging.getLogger(__name__)
 
@@ -84,14 +84,18 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache) -> tuple[Solid, str]:
     import pytetwild
 
     if mesh.dim == 2:
+        check_element_limit(len(mesh.faces), volume, f"the 2D mesh {mesh.name}")
         return solid_from_elements(mesh.vertices, mesh.faces), digest("2d", mesh.vertices, mesh.faces)
     if mesh.tets is not None:
+        check_element_limit(len(mesh.tets), volume, f"the volume mesh {mesh.name}")
         return solid_from_elements(mesh.vertices, mesh.tets), digest("tets", mesh.vertices, mesh.tets)
+    # The limit does not change the result, so it is not part of the key.
+    options = {k: v for k, v in asdict(volume).items() if k != "max_elements"}
     key = digest(
         "tetwild",
         mesh.vertices,
         mesh.faces,
-        asdict(volume),
+        options,
         getattr(pytetwild, "__version__", "0.2"),
     )
 
@@ -105,6 +109,47 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache) -> tuple[Solid, str]:
     return solid_from_elements(arrays["vertices"], arrays["elements"]), key
 
 
+def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volume: VolumeOptions) -> None:
+    """Refuse a volume mesh that lost a separate part of the input surface.
+
+    fTetWild drops parts much thinner than its target edge. Such a part has no
+    elements of its own, so the full-resolution output would silently follow
+    the nearest other part. A part counts as kept when some element centroid
+    lies in its bounding box.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array, faces : (f, 3) int array
+        The input surface.
+    """
+    import scipy.sparse
+    import scipy.sparse.csgraph
+
+    faces = np.asarray(faces, dtype=np.int64)
+    n = len(vertices)
+    rows = np.repeat(faces[:, :1], 2, axis=1).ravel()
+    graph = scipy.sparse.coo_matrix((np.ones(rows.size), (rows, faces[:, 1:].ravel())), shape=(n, n))
+    _, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    used = np.unique(faces)
+    parts = np.unique(labels[used])
+    if len(parts) == 1:
+        return
+    centroids = solid.vertices[solid.elements].mean(axis=1)
+    slack = 1e-9 * solid.diagonal
+    lost = []
+    for part in parts:
+        points = vertices[used[labels[used] == part]]
+        low, high = points.min(axis=0) - slack, points.max(axis=0) + slack
+        if not np.all((centroids >= low) & (centroids <= high), axis=1).any():
+            lost.append(part)
+    if lost:
+        raise MeshError(
+            f"the volume mesh lost {len(lost)} of the {len(parts)} separate parts of the surface "
+            f"(they are too small or thin for volume.edge_length = {volume.edge_length:g})",
+            f"use a smaller volume.edge_length, e.g. {volume.edge_length / 3:.3g}, or remove the small parts from the mesh",
+        )
+
+
 def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> Handles:
     """Handles as the spec says, validated against the solid's dimension."""
     if spec.source == "default" and defaults is not None:
@@ -114,7 +159,8 @@ def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> 
             raise HandleError(f"handles.count = {spec.count} is below 1", "ask for at least one handle")
         interior = np.ones(len(solid.vertices), dtype=bool)
         interior[np.unique(solid.boundary)] = False
-        return farthest_point_handles(solid.vertices, spec.count, prefer=interior)
+        parts, count = connected_parts(solid)
+        return farthest_point_handles(solid.vertices, spec.count, prefer=interior, parts=parts if count > 1 else None)
     return read_handles(spec.source, solid.dim)
 
 
@@ -128,7 +174,15 @@ def prepare(
     """Load, mesh, place handles and solve weights (cached)."""
     cache = cache if cache is not None else Cache()
     mesh, defaults = load_input(mesh_spec)
+    notices = list(getattr(mesh, "repairs", ()))
+    if mesh.dim == 3 and mesh.tets is None and len(mesh.faces) > volume.max_input_facets:
+        notices.append(
+            f"{len(mesh.faces)} facets: the volume mesh is built from a copy decimated to {volume.max_input_facets} "
+            "facets (volume.max_input_facets); the result keeps the full resolution"
+        )
     solid, solid_key = build_solid(mesh, volume, cache)
+    if mesh.dim == 3 and mesh.tets is None:
+        check_parts_kept(mesh.vertices, mesh.faces, solid, volume)
     chosen = choose_handles(handles, solid, defaults)
     if chosen.dim != solid.dim:
         raise HandleError(f"handles are {chosen.dim}D but the shape is {solid.dim}D", f"give {solid.dim}D handles")
@@ -137,7 +191,9 @@ def prepare(
     key = digest("bbw", solid_key, chosen.starts, chosen.ends, output_vertices)
 
     def compute():
-        log.info("solving bounded biharmonic weights for %d handles", len(chosen))
+        log.info(
+            "solving bounded biharmonic weights for %d handles on %d vertices (cached afterwards)", len(chosen), len(solid.vertices)
+        )
         W = bbw_weights(solid, chosen)
         return {"weights": W, "output_weights": interpolate_weights(solid, W, output_vertices)}
 
@@ -148,7 +204,10 @@ def prepare(
         np.asarray(output_faces, dtype=np.int64),
         arrays["output_weights"],
     )
-    return Prepared(getattr(mesh, "name", str(mesh_spec)), rig, output, tuple(getattr(mesh, "repairs", ())))
+    parts = connected_parts(solid)[1]
+    if parts > 1:
+        notices.append(f"the solid has {parts} separate parts; each moves with its own handles only")
+    return Prepared(getattr(mesh, "name", str(mesh_spec)), rig, output, tuple(notices))
 
 
 def make_energy(context: EnergyContext, terms: tuple[TermSpec, ...] | list[TermSpec]) -> WeightedSum:

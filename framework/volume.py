@@ -42,6 +42,11 @@ class VolumeOptions:
         fTetWild stops improving once the worst element's AMIPS energy is
         below this; 20 (fTetWild's default is 10) is ample for a weight proxy
         and halves the time on scans.
+    max_elements : int
+        The most volume elements a run may use. A 3D surface whose estimated
+        tet count at ``edge_length`` exceeds it is refused before fTetWild
+        starts (an edge length of 0.002 would mean hours of meshing and
+        weights); a 2D mesh or MEDIT volume mesh with more elements is refused.
     """
 
     edge_length: float = 0.06
@@ -50,19 +55,76 @@ class VolumeOptions:
     coarsen: bool = True
     optimize_iterations: int = 20
     stop_energy: float = 20.0
+    max_elements: int = 200_000
 
     def __post_init__(self):
-        if not 0.0 < self.edge_length <= 1.0:
-            from .errors import ConfigError
+        from .errors import ConfigError
 
+        def number(name: str) -> float:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
+                raise ConfigError(f"volume.{name} = {value!r} is not a finite number", f"give volume.{name} a number")
+            return float(value)
+
+        if not 0.0 < number("edge_length") <= 1.0:
             raise ConfigError(
                 f"volume edge_length = {self.edge_length} is not in (0, 1]",
                 "give the tet edge length as a fraction of the bounding-box diagonal, e.g. 0.05",
             )
-        if self.max_input_facets < 100:
-            from .errors import ConfigError
-
+        if number("max_input_facets") < 100 or self.max_input_facets != int(self.max_input_facets):
             raise ConfigError(f"volume max_input_facets = {self.max_input_facets} is too small", "use at least 100")
+        # fTetWild does not check these itself: a negative envelope aborts the
+        # whole process (double free), so they are refused here.
+        if not 0.0 < number("epsilon") < 1.0:
+            raise ConfigError(
+                f"volume.epsilon = {self.epsilon} is not in (0, 1)",
+                "give fTetWild's envelope as a small fraction of the bounding-box diagonal, e.g. 0.001",
+            )
+        if number("optimize_iterations") < 0 or self.optimize_iterations != int(self.optimize_iterations):
+            raise ConfigError(f"volume.optimize_iterations = {self.optimize_iterations} is not an integer >= 0", "use e.g. 20")
+        if not number("stop_energy") > 0:
+            raise ConfigError(f"volume.stop_energy = {self.stop_energy} is not positive", "use e.g. 20")
+        if number("max_elements") < 100 or self.max_elements != int(self.max_elements):
+            raise ConfigError(f"volume.max_elements = {self.max_elements} is not an integer >= 100", "use e.g. 200000")
+
+
+#: A regular tetrahedron of edge L has volume L**3 / (6 sqrt 2); fTetWild's
+#: meshes of the built-in shapes have 0.5 to 0.75 times the elements this
+#: predicts, so the estimate is an upper one.
+REGULAR_TET_VOLUME = 1.0 / (6.0 * np.sqrt(2.0))
+
+
+def estimated_elements(vertices: np.ndarray, faces: np.ndarray, edge_length: float) -> float:
+    """About how many tetrahedra fTetWild makes of a surface at a relative edge length.
+
+    The enclosed volume (the bounding box's for an open or inside-out surface)
+    divided by the volume of a regular tetrahedron of the target edge.
+
+    Parameters
+    ----------
+    vertices : (n, 3) array
+    faces : (f, 3) int array
+    edge_length : float, relative to the bounding-box diagonal
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    span = vertices.max(axis=0) - vertices.min(axis=0)
+    diagonal = float(np.linalg.norm(span))
+    corners = vertices[np.asarray(faces, dtype=np.int64)] - vertices.mean(axis=0)
+    enclosed = float(np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum()) / 6.0
+    box = float(np.prod(span))
+    volume = enclosed if 0.0 < enclosed <= box else box
+    edge = edge_length * diagonal
+    return volume / (REGULAR_TET_VOLUME * edge**3) if edge > 0 else np.inf
+
+
+def check_element_limit(count: float, options: "VolumeOptions", what: str) -> None:
+    """Refuse a volume mesh of more than ``options.max_elements`` elements, before the work."""
+    if count > options.max_elements:
+        raise MeshError(
+            f"{what} has {count:.3g} elements, above the limit volume.max_elements = {options.max_elements} "
+            "(meshing, weights and every evaluation would take very long)",
+            "use a coarser mesh (a larger volume.edge_length for surfaces), or raise volume.max_elements",
+        )
 
 
 def decimate(vertices: np.ndarray, faces: np.ndarray, target_facets: int) -> tuple[np.ndarray, np.ndarray]:
@@ -82,9 +144,12 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptio
     import pytetwild
 
     V, F = np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64)
+    estimate = estimated_elements(V, F, options.edge_length)
+    check_element_limit(estimate, options, f"at volume.edge_length = {options.edge_length:g} the volume mesh (estimated)")
     if len(F) > options.max_input_facets:
         log.info("decimating %d facets to %d before tetrahedralization", len(F), options.max_input_facets)
         V, F = decimate(V, F, options.max_input_facets)
+    log.info("fTetWild: about %.0f tetrahedra expected at edge length %g of the diagonal", estimate, options.edge_length)
     try:
         TV, TT = pytetwild.tetrahedralize(
             V,

@@ -26,6 +26,7 @@ def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
         samples = max(2, int(np.ceil(np.linalg.norm(end - start) / (0.5 * spacing))) + 1)
         points = start + np.linspace(0.0, 1.0, samples)[:, None] * (end - start)
         constrained.append(np.unique(tree.query(points)[1]))
+    check_every_part_has_a_handle(solid, constrained)
     owner: dict[int, int] = {}
     for j, ids in enumerate(constrained):
         for v in ids.tolist():
@@ -36,6 +37,46 @@ def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
                 )
             owner[v] = j
     return constrained
+
+
+def connected_parts(solid: Solid) -> tuple[np.ndarray, int]:
+    """Labels of the connected parts of a volume mesh (elements sharing a vertex).
+
+    Returns
+    -------
+    labels : (n,) int array, the part of each vertex (0 .. count - 1)
+    count : int
+    """
+    import scipy.sparse
+    import scipy.sparse.csgraph
+
+    E = np.asarray(solid.elements, dtype=np.int64)
+    n = len(solid.vertices)
+    rows = np.repeat(E[:, :1], E.shape[1] - 1, axis=1).ravel()
+    graph = scipy.sparse.coo_matrix((np.ones(rows.size), (rows, E[:, 1:].ravel())), shape=(n, n))
+    count, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    return labels.astype(np.int64), int(count)
+
+
+def check_every_part_has_a_handle(solid: Solid, constrained: list[np.ndarray]) -> None:
+    """Raise HandleError when a connected part of the solid has no handle in it.
+
+    Such a part would get no weight from any handle (its weights are undefined).
+    """
+    labels, count = connected_parts(solid)
+    if count == 1:
+        return
+    covered = np.zeros(count, dtype=bool)
+    covered[labels[np.concatenate(constrained)]] = True
+    if covered.all():
+        return
+    missing = np.flatnonzero(~covered)
+    centre = solid.vertices[labels == missing[0]].mean(axis=0)
+    raise HandleError(
+        f"{len(missing)} of the {count} separate parts of the solid have no handle "
+        f"(the first is around {np.round(centre, 4).tolist()}), so their weights are undefined",
+        f"put a handle in every part, or use handles=auto with handles.count >= {count}",
+    )
 
 
 def check_inside(solid: Solid, handles: Handles, tolerance: float = 1e-3) -> None:
@@ -77,14 +118,18 @@ def bbw_weights(solid: Solid, handles: Handles, *, max_iterations: int = 20) -> 
     bc[np.arange(len(b)), np.repeat(np.arange(m), [len(c) for c in constrained])] = 1.0
     if m == 1:
         return np.ones((len(solid.vertices), 1))
-    W = igl.bbw(
-        np.ascontiguousarray(solid.vertices, dtype=float),
-        np.ascontiguousarray(solid.elements, dtype=np.int64),
-        b,
-        bc,
-        partition_unity=False,
-        max_iter=max_iterations,
-    )
+    labels, count = connected_parts(solid)
+    if count == 1:
+        W = igl.bbw(
+            np.ascontiguousarray(solid.vertices, dtype=float),
+            np.ascontiguousarray(solid.elements, dtype=np.int64),
+            b,
+            bc,
+            partition_unity=False,
+            max_iter=max_iterations,
+        )
+    else:
+        W = _bbw_per_part(solid, labels, count, b, bc, max_iterations)
     W = np.clip(np.asarray(W, dtype=float), 0.0, 1.0)
     sums = W.sum(axis=1, keepdims=True)
     if (sums <= 0).any():
@@ -101,3 +146,37 @@ def _mean_edge_length(solid: Solid) -> float:
     E = solid.elements
     corners = solid.vertices[E]
     return float(np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1).mean())
+
+
+def _bbw_per_part(solid: Solid, labels: np.ndarray, count: int, b: np.ndarray, bc: np.ndarray, max_iterations: int) -> np.ndarray:
+    """Bounded biharmonic weights of a solid in several parts, one part at a time.
+
+    A part moves with its own handles only: the weight of a handle is 0 in
+    every part it does not constrain (bbw over the whole mesh would leave it
+    undetermined there).
+    """
+    import igl
+
+    V, E = solid.vertices, solid.elements
+    n, m = len(V), bc.shape[1]
+    W = np.zeros((n, m))
+    element_part = labels[E[:, 0]]
+    for part in range(count):
+        vertices = np.flatnonzero(labels == part)
+        local = np.full(n, -1, dtype=np.int64)
+        local[vertices] = np.arange(len(vertices))
+        here = labels[b] == part
+        handles = np.flatnonzero(bc[here].sum(axis=0) > 0)
+        if len(handles) == 1:
+            W[vertices, handles[0]] = 1.0
+            continue
+        part_W = igl.bbw(
+            np.ascontiguousarray(V[vertices], dtype=float),
+            np.ascontiguousarray(local[E[element_part == part]], dtype=np.int64),
+            local[b[here]],
+            np.ascontiguousarray(bc[here][:, handles]),
+            partition_unity=False,
+            max_iter=max_iterations,
+        )
+        W[np.ix_(vertices, handles)] = part_W
+    return W
