@@ -54,6 +54,65 @@ def one_line(error: BaseException) -> str:
     return ": ".join(messages[:2]) if messages else type(error).__name__
 
 
+def _schema_keys() -> list[str]:
+    """Every dotted key of the config schema (experiments.schema.Config)."""
+    import dataclasses
+
+    from experiments.schema import Config
+
+    keys: list[str] = []
+
+    def walk(cls, prefix: str) -> None:
+        for f in dataclasses.fields(cls):
+            keys.append(prefix + f.name)
+            default = f.default_factory() if f.default_factory is not dataclasses.MISSING else f.default
+            if dataclasses.is_dataclass(default):
+                walk(type(default), prefix + f.name + ".")
+
+    walk(Config, "")
+    return keys
+
+
+def config_fix(error: BaseException) -> str:
+    """The fix for a Hydra / OmegaConf composition error, as one line."""
+    import difflib
+    import re
+
+    text = "\n".join(str(e) for e in _chain(error))
+    missing_group = re.search(r"Could not find '([^'/]+)/([^']+)'", text)
+    if missing_group:
+        group = missing_group.group(1)
+        options = re.findall(r"^\t(\S+)$", text.split("Available options", 1)[-1].split("Config search path", 1)[0], re.M)
+        known = f"use one of {', '.join(options)}" if options else "check the option's name"
+        return f"{known} ({group}=NAME; supportless run --help lists every group)"
+    unknown_key = re.search(r"Key '([^']+)' (?:is )?not in '([^']+)'", text) or re.search(r"Could not override '([^']+)'", text)
+    if unknown_key:
+        key = re.search(r"Could not override '([^']+)'", text)
+        full = key.group(1) if key else unknown_key.group(1)
+        close = difflib.get_close_matches(full.lstrip("+"), _schema_keys(), n=1)
+        hint = f"did you mean {close[0]}? Otherwise " if close else ""
+        return f"{hint}check the key's spelling (supportless run --cfg job prints every key)"
+    converted = re.search(r"could not be converted to (\w+)", text)
+    if converted:
+        key = re.search(r"override \+*([\w.]+)=", text)
+        return f"give {key.group(1) if key else 'the key'} a value of type {converted.group(1).lower()}"
+    enum_values = re.search(r"expected one of \[([^\]]+)\]", text)
+    if enum_values:
+        return f"use one of {enum_values.group(1)}"
+    if "is not a subclass of TermConf" in text:
+        return "add an energy term in an energy YAML file (see docs/plugins.md), not with +energy.terms.NAME.KEY=..."
+    return "check the override's syntax and key (supportless run --help lists the groups and keys)"
+
+
+def _chain(error: BaseException):
+    seen = set()
+    current: BaseException | None = error
+    while current is not None and id(current) not in seen:
+        seen.add(id(current))
+        yield current
+        current = current.__cause__ or current.__context__
+
+
 def _config_errors() -> tuple[type[BaseException], ...]:
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
@@ -92,7 +151,18 @@ def run_command(args: Sequence[str]) -> int:
         print(f"error: {refused.error}", file=sys.stderr)
         return 2
     except _config_errors() as err:
-        print(f"error: {one_line(err)}", file=sys.stderr)
+        print(f"error: {one_line(err)}. Fix: {config_fix(err)}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        if not err.filename:
+            raise
+        # Hydra creates the output directory before the run starts; a path under
+        # a file, or a read-only or full disk, ends here.
+        print(
+            f"error: cannot write {err.filename} ({err.strerror or type(err).__name__}). "
+            "Fix: choose a writable output directory, e.g. hydra.run.dir=/tmp/supportless-run (hydra.sweep.dir=... for -m)",
+            file=sys.stderr,
+        )
         return 2
     except RuntimeError as err:
         if "srun" not in str(err):
