@@ -257,6 +257,8 @@ def validate(cfg: DictConfig) -> Settings:
         from framework.mesh import SUPPORTED_SUFFIXES
 
         path = _absolute(mesh_spec)
+        if path.is_dir():
+            raise MeshError(f"mesh path {path} is a directory, not a mesh file", "give the mesh file inside it, e.g. mesh.path=DIR/part.stl")
         if not path.is_file():
             raise MeshError(f"mesh file {path} does not exist", "check mesh.path, or pick a built-in shape (mesh=mushroom)")
         if path.suffix.lower() not in SUPPORTED_SUFFIXES:
@@ -274,6 +276,8 @@ def validate(cfg: DictConfig) -> Settings:
     source = str(cfg.handles.source)
     if source not in ("default", "auto"):
         path = _absolute(source)
+        if path.is_dir():
+            raise HandleError(f"handles path {path} is a directory, not a handles file", "give the .tgf or .json file inside it")
         if not path.is_file():
             raise HandleError(f"handles file {path} does not exist", "check handles.path, or use handles=auto")
         if path.suffix.lower() not in (".json", ".tgf"):
