@@ -20,7 +20,11 @@ from typing import Any, Dict, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from framework.volume import VolumeOptions
+
 SCHEMA_NAME = "supportless_schema"
+# One source of truth for the proxy's defaults: the cache key depends on them.
+_VOLUME_DEFAULTS = VolumeOptions()
 
 
 @dataclass
@@ -102,13 +106,14 @@ class BoundsConf:
 
 @dataclass
 class VolumeConf:
-    """fTetWild options (see :class:`framework.volume.VolumeOptions`)."""
+    """fTetWild options; the defaults are :class:`framework.volume.VolumeOptions`'s own."""
 
-    edge_length: float = 0.06
-    max_input_facets: int = 4000
-    epsilon: float = 1e-3
-    coarsen: bool = True
-    optimize_iterations: int = 20
+    edge_length: float = _VOLUME_DEFAULTS.edge_length
+    max_input_facets: int = _VOLUME_DEFAULTS.max_input_facets
+    epsilon: float = _VOLUME_DEFAULTS.epsilon
+    coarsen: bool = _VOLUME_DEFAULTS.coarsen
+    optimize_iterations: int = _VOLUME_DEFAULTS.optimize_iterations
+    stop_energy: float = _VOLUME_DEFAULTS.stop_energy
 
 
 @dataclass

@@ -66,8 +66,9 @@ class Registry(Generic[F]):
         for entry_point in metadata.entry_points(group=self.entry_point_group):
             obj = entry_point.load()
             # An entry point may name a factory (registered under the entry
-            # point's name) or a module that registers itself on import.
-            if callable(obj) and entry_point.name not in self._factories:
+            # point's name; a name taken by another factory is an error, never
+            # a silent skip) or a module that registers itself on import.
+            if callable(obj):
                 self.add(entry_point.name, obj)
 
     def reload(self) -> None:

@@ -61,3 +61,21 @@ def test_third_party_entry_point(tmp_path, monkeypatch, group):
     made = reg.create("throwaway", level=3)
     assert type(made).__module__ == "throwaway_plugin" and made.kwargs == {"level": 3}
     sys.modules.pop("throwaway_plugin", None)
+
+
+def test_entry_point_cannot_shadow_a_builtin(tmp_path, monkeypatch):
+    package = tmp_path / "shadow_plugin"
+    package.mkdir()
+    (package / "__init__.py").write_text("class Impostor:\n    pass\n")
+    dist = tmp_path / "shadow_plugin-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: shadow-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[supportless.energies]\narap = shadow_plugin:Impostor\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reg = Registry("energy", "supportless.energies", builtin_modules=("energies",), plural="energies")
+    from energies.arap import ArapEnergy
+
+    reg.add("arap", ArapEnergy)
+    with pytest.raises(ValueError, match="'arap' is already registered"):
+        reg.names()
+    sys.modules.pop("shadow_plugin", None)

@@ -20,12 +20,10 @@ bounds:
   max_angle_deg: 30.0    # handle rotations within +-30 degrees
   max_translation: 0.1   # handle translations within +-0.1 x bounding-box diagonal
 
-volume:                  # fTetWild proxy volume mesh (3D surfaces)
-  edge_length: 0.06      # target tet edge, fraction of the bounding-box diagonal
-  max_input_facets: 4000 # denser surfaces are decimated first
-  epsilon: 0.001
-  coarsen: true
-  optimize_iterations: 20
+# volume: the fTetWild proxy (3D surfaces); defaults in framework/volume.py
+# VolumeOptions: edge_length (tet edge / diagonal), max_input_facets (denser
+# surfaces are decimated first), epsilon, coarsen, optimize_iterations,
+# stop_energy. Override e.g. volume.edge_length=0.04.
 
 cache:
   dir: null              # null: $SUPPORTLESS_CACHE_DIR or the user cache directory
