@@ -123,7 +123,10 @@ class Settings:
     evaluations : PSO budget (objective evaluations)
     swarm_size : PSO particles
     seed : PSO and orientation seed
-    alpha_max : degrees (the slicer threshold is 90 - alpha_max)
+    alpha_max : degrees, of the printer, the metrics and the slicer (threshold 90 - alpha_max)
+    energy_alpha_max : degrees, the overhang energy's own threshold (orientation and
+        deformation); None = alpha_max. A smaller angle keeps a margin: the optimisers
+        otherwise park facets exactly at the threshold, which the slicer supports.
     """
 
     w_arap: float = 1.0
@@ -137,6 +140,7 @@ class Settings:
     swarm_size: int = 30
     seed: int = 0
     alpha_max: float = 45.0
+    energy_alpha_max: float | None = None
 
     def label(self) -> str:
         handles = "default" if self.handles is None else str(self.handles)
@@ -144,7 +148,19 @@ class Settings:
             f"{self.variant} w_arap={self.w_arap:g} w_oh={self.w_overhang:g} w_int={self.w_intersection:g} "
             f"angle={self.max_angle_deg:g} t={self.max_translation:g} handles={handles} "
             f"pso={self.swarm_size}x{self.evaluations}"
+            + ("" if self.energy_alpha_max is None else f" energy_alpha={self.energy_alpha_max:g}")
         )
+
+    def orientation_label(self) -> str:
+        """What the orientation search depends on: the overhang energy's parameters."""
+        alpha = self.alpha_max if self.energy_alpha_max is None else self.energy_alpha_max
+        return f"orientation: {self.variant}, energy alpha_max={alpha:g}"
+
+    def overhang_params(self) -> dict[str, Any]:
+        params: dict[str, Any] = {"variant": self.variant}
+        if self.energy_alpha_max is not None:
+            params["alpha_max"] = self.energy_alpha_max
+        return params
 
 
 # --------------------------------------------------------------------------- one mesh
@@ -155,7 +171,7 @@ def _terms(settings: Settings):
 
     return (
         TermSpec("arap", settings.w_arap),
-        TermSpec("overhang", settings.w_overhang, {"variant": settings.variant}),
+        TermSpec("overhang", settings.w_overhang, settings.overhang_params()),
         TermSpec("intersection", settings.w_intersection),
     )
 
@@ -293,7 +309,7 @@ def run_mesh(
 
     rows: list[Row] = []
     prepared_by_handles: dict[int | None, Any] = {}
-    oriented_by_handles: dict[int | None, Any] = {}
+    oriented_by_handles: dict[tuple, Any] = {}
     base = settings_list[0]
     printer = Printer(case.direction, base.alpha_max)
     up = printer.up
@@ -304,12 +320,16 @@ def run_mesh(
             prepared_by_handles[handles] = prepare(case.spec, handles=spec)
         return prepared_by_handles[handles]
 
-    def oriented_for(handles):
-        if handles not in oriented_by_handles:
+    def oriented_for(settings: Settings):
+        params = settings.overhang_params()
+        key = (settings.handles, tuple(sorted(params.items())))
+        if key not in oriented_by_handles:
             started = time.perf_counter()
-            turned, result = orient(prepared_for(handles), printer, seed=base.seed)
-            oriented_by_handles[handles] = (turned, result, time.perf_counter() - started)
-        return oriented_by_handles[handles]
+            # The same overhang energy as the deformation minimises (variant and
+            # threshold included), so that both modes are judged on one objective.
+            turned, result = orient(prepared_for(settings.handles), printer, seed=settings.seed, energy_params=params)
+            oriented_by_handles[key] = (turned, result, time.perf_counter() - started)
+        return oriented_by_handles[key]
 
     rest_problem = _problem(prepared_for(base.handles), printer, base)
     rest_V, faces = rest_problem.rest()
@@ -322,7 +342,9 @@ def run_mesh(
         sliced = None
         if slicer is not None and dim == 3:
             sliced = rest_slice if mode == "rest" else slicer.slice(V, F, up, scale, settings.alpha_max, f"{case.name}-{mode}")
-        r = Row(case.name, dim, mode, settings.label() if mode in ("deform", "orient+deform") else "-", metrics, sliced, rest_slice, seconds, evaluations, extra)
+        label = {"rest": "-", "orient": settings.orientation_label()}.get(mode, settings.label())
+        extra = {**extra, "orientation": settings.orientation_label()}
+        r = Row(case.name, dim, mode, label, metrics, sliced, rest_slice, seconds, evaluations, extra)
         rows.append(r)
         log(_progress_line(r))
         return r
@@ -331,16 +353,22 @@ def run_mesh(
     if "rest" in modes:
         row("rest", base, rest_problem, zero, 0.0, 0, rest_problem)
     if "orient" in modes:
-        turned, result, seconds = oriented_for(base.handles)
-        problem = _problem(turned, printer, base)
-        row("orient", base, problem, zero, seconds, result.evaluations, rest_problem)
+        done = set()
+        for settings in settings_list:
+            if settings.orientation_label() in done:
+                continue
+            done.add(settings.orientation_label())
+            turned, result, seconds = oriented_for(settings)
+            problem = _problem(turned, printer, settings)
+            row("orient", settings, problem, zero, seconds, result.evaluations, rest_problem,
+                angles_deg=np.degrees(result.angles).tolist())
     for settings in settings_list:
         reference = _problem(prepared_for(settings.handles), printer, settings)
         if "deform" in modes:
             result = _optimise(reference, settings)
             row("deform", settings, reference, np.asarray(result.x), result.seconds, result.nfev, reference)
         if "orient+deform" in modes:
-            turned, oriented, orient_seconds = oriented_for(settings.handles)
+            turned, oriented, orient_seconds = oriented_for(settings)
             problem = _problem(turned, printer, settings)
             result = _optimise(problem, settings)
             row(
@@ -371,6 +399,16 @@ HAUSDORFF_LIMIT = 0.05
 INTERSECTION_LIMIT = 0.0
 """Allowed self-intersection volume relative to the rest volume: none at all
 (the registered energy's ray grid must find no doubly covered length)."""
+
+
+NOTHING_TO_REDUCE = 1e-3
+"""A mesh whose rest shape needs less column-cast support than this fraction of
+its own volume has nothing to reduce: its reductions are percentages of almost
+nothing and it is left out of the medians (and said so)."""
+
+
+def needs_support(row: Row) -> bool:
+    return row.metrics["rest_support_volume"] > NOTHING_TO_REDUCE * abs(row.metrics["rest_volume"])
 
 
 def valid(row: Row) -> bool:
@@ -445,7 +483,7 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
     ]
     summary: dict[str, Any] = {}
     for mode in MODES[1:]:
-        chosen = [r for r in rows if r.mode == mode]
+        chosen = [r for r in rows if r.mode == mode and needs_support(r)]
         if not chosen:
             continue
         three = [r for r in chosen if r.dim == 3]
@@ -460,6 +498,12 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
             f"| {mode} | {len(chosen)} | {_pct(-raw)} | {_pct(-constrained)} | {_pct(-col3)} | {_pct(-col2)} | {ok} / {len(chosen)} |"
         )
     goals = []
+    skipped = sorted({r.mesh for r in rows if not needs_support(r)})
+    if skipped:
+        goals.append(
+            f"- Left out of the medians, as their rest shape needs (almost) no support "
+            f"(column support < {NOTHING_TO_REDUCE:g} x volume): {', '.join(skipped)}."
+        )
     for mode in ("deform", "orient+deform"):
         if mode in summary:
             value = summary[mode]["slicer_valid"]
@@ -526,6 +570,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-angle", type=float, nargs="+", default=[Settings.max_angle_deg], help="degrees")
     p.add_argument("--max-translation", type=float, nargs="+", default=[Settings.max_translation], help="fraction of the diagonal")
     p.add_argument("--handles", type=int, nargs="+", default=[0], help="automatic handle count(s); 0 = each shape's default set")
+    p.add_argument("--energy-alpha", type=float, nargs="+", default=[0.0], help="overhang energy's alpha_max (degrees); 0 = the printer's")
     p.add_argument("--seed", type=int, default=Settings.seed)
     p.add_argument("--size-mm", type=float, default=100.0, help="the rest shape's largest extent on the slicer's bed")
     p.add_argument("--no-slicer", action="store_true")
@@ -560,10 +605,10 @@ def main(argv: list[str] | None = None) -> int:
     else:
         settings_list = [
             Settings(w_arap=a, w_overhang=o, w_intersection=i, variant=v, max_angle_deg=ang, max_translation=t,
-                     handles=h or None, evaluations=e, swarm_size=s, seed=args.seed)
-            for a, o, i, v, ang, t, h, e, s in itertools.product(
+                     handles=h or None, evaluations=e, swarm_size=s, seed=args.seed, energy_alpha_max=ea or None)
+            for a, o, i, v, ang, t, h, e, s, ea in itertools.product(
                 args.w_arap, args.w_overhang, args.w_intersection, args.variant, args.max_angle,
-                args.max_translation, args.handles, args.evaluations, args.swarm,
+                args.max_translation, args.handles, args.evaluations, args.swarm, args.energy_alpha,
             )
         ]
         from experiments.slicer import slicer_available
@@ -579,8 +624,14 @@ def main(argv: list[str] | None = None) -> int:
                 args.json.write_text(json.dumps(to_json(rows), indent=1))
         meta = {"seconds": time.perf_counter() - started, "settings": [asdict(s) for s in settings_list]}
     table = results_table(rows)
-    goals, summary = goal_summary(rows)
-    text = ["## Results", "", table, "", "## Medians and goals", "", goals]
+    text = ["## Results", "", table]
+    labels = list(dict.fromkeys(r.settings for r in rows if r.mode in ("deform", "orient+deform")))
+    for label in labels or ["-"]:
+        # The rest rows, the orientation these settings use, and their own runs.
+        orientations = {r.extra.get("orientation") for r in rows if r.settings == label}
+        chosen = [r for r in rows if r.settings in ("-", label) or (r.mode == "orient" and r.settings in orientations)]
+        goals, _ = goal_summary(chosen)
+        text += ["", "## Medians and goals" + (f" ({label})" if label != "-" else ""), "", goals]
     for mesh in args.pareto or []:
         if any(r.mesh == mesh and r.mode in ("deform", "orient+deform") for r in rows):
             text += ["", f"## Trade-off on {mesh}", "", pareto_table(rows, mesh)]
