@@ -12,6 +12,9 @@ input surface, whose weights are interpolated from the tet mesh.
 from __future__ import annotations
 
 import logging
+import os
+import tempfile
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -151,22 +154,36 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptio
         V, F = decimate(V, F, options.max_input_facets)
     log.info("fTetWild: about %.0f tetrahedra expected at edge length %g of the diagonal", estimate, options.edge_length)
     try:
-        TV, TT = pytetwild.tetrahedralize(
+        with _scratch_directory():
+            TV, TT = pytetwild.tetrahedralize(
             V,
             F.astype(np.int32),
-            edge_length_fac=options.edge_length,
-            epsilon=options.epsilon,
-            coarsen=options.coarsen,
-            num_opt_iter=options.optimize_iterations,
-            stop_energy=options.stop_energy,
-            quiet=True,
-        )
+                edge_length_fac=options.edge_length,
+                epsilon=options.epsilon,
+                coarsen=options.coarsen,
+                num_opt_iter=options.optimize_iterations,
+                stop_energy=options.stop_energy,
+                quiet=True,
+            )
     except Exception as err:  # fTetWild reports failures as generic runtime errors
         raise MeshError(
             f"fTetWild could not tetrahedralize the surface ({err})",
             "repair the surface (close holes, remove stray parts) or try a larger volume.epsilon",
         ) from None
     return solid_from_elements(np.asarray(TV, dtype=float), np.asarray(TT, dtype=np.int64))
+
+
+@contextmanager
+def _scratch_directory():
+    """Run in a temporary working directory: fTetWild writes a debug file
+    (``__tracked_surface.stl``) into the current directory."""
+    previous = os.getcwd()
+    with tempfile.TemporaryDirectory(prefix="supportless-tetwild-") as tmp:
+        os.chdir(tmp)
+        try:
+            yield
+        finally:
+            os.chdir(previous)
 
 
 def solid_from_elements(vertices: np.ndarray, elements: np.ndarray) -> Solid:
