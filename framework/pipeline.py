@@ -89,6 +89,17 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache) -> tuple[Solid, str]:
     if mesh.tets is not None:
         check_element_limit(len(mesh.tets), volume, f"the volume mesh {mesh.name}")
         return solid_from_elements(mesh.vertices, mesh.tets), digest("tets", mesh.vertices, mesh.tets)
+    from .mesh import parse_builtin_spec
+
+    builtin = parse_builtin_spec(mesh.name)
+    if builtin is not None:
+        # Built-in shapes are grids: their structured tet mesh is exact,
+        # instant and the same on every run, unlike fTetWild's.
+        from .shapes import builtin_volume
+
+        vertices, tets = builtin_volume(builtin[0], cell=volume.edge_length * mesh.diagonal)
+        check_element_limit(len(tets), volume, f"the built-in shape {mesh.name}")
+        return solid_from_elements(vertices, tets), digest("builtin-grid", vertices, tets)
     # The limit does not change the result, so it is not part of the key.
     options = {k: v for k, v in asdict(volume).items() if k != "max_elements"}
     key = digest(

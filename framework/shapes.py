@@ -143,6 +143,31 @@ def _grid_triangles(axes: list[np.ndarray], occupied: np.ndarray) -> tuple[np.nd
     return _compact(grid, _split_quads(quads))
 
 
+# The six tetrahedra of a unit cube around its 000-111 diagonal (Freudenthal /
+# Kuhn): every cell cut the same way, so neighbouring cells share faces exactly.
+_KUHN = np.array(
+    [[0, 1, 3, 7], [0, 1, 5, 7], [0, 2, 3, 7], [0, 2, 6, 7], [0, 4, 5, 7], [0, 4, 6, 7]]
+)  # corner c = 4 * dx + 2 * dy + dz
+
+
+def _grid_tets(axes: list[np.ndarray], occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Conforming tetrahedra filling the occupied cells of a 3D rectilinear grid.
+
+    Orientation is left to the caller (``framework.volume.solid_from_elements``
+    orients every element positively).
+    """
+    shape = tuple(len(a) for a in axes)
+    node = np.arange(np.prod(shape)).reshape(shape)
+    i, j, k = np.nonzero(occupied)
+    corners = np.stack(
+        [node[i + dx, j + dy, k + dz] for dx in (0, 1) for dy in (0, 1) for dz in (0, 1)], axis=1
+    )  # (cells, 8) in the order of _KUHN's corner numbering
+    tets = corners[:, _KUHN].reshape(-1, 4)
+    grid = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
+    used, tets = np.unique(tets, return_inverse=True)
+    return grid[used], tets.reshape(-1, 4)
+
+
 def _split_quads(quads: np.ndarray) -> np.ndarray:
     """(q, 4) quads -> (2q, 3) triangles with the same orientation."""
     return np.concatenate([quads[:, [0, 1, 2]], quads[:, [0, 2, 3]]])
@@ -154,16 +179,20 @@ def _compact(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.nd
     return vertices[used], faces.reshape(-1, 3)
 
 
-def _box_union(boxes: list[Box], cell: float) -> tuple[np.ndarray, np.ndarray]:
+def _box_union(boxes: list[Box], cell: float, volume: bool = False) -> tuple[np.ndarray, np.ndarray]:
+    """Surface triangles of a union of boxes (tetrahedra with ``volume``; the
+    triangles of a 2D union are its volume mesh either way)."""
     axes = _grid_axes(boxes, cell)
     occupied = _occupancy(axes, boxes)
-    return (_grid_surface if len(axes) == 3 else _grid_triangles)(axes, occupied)
+    if len(axes) == 2:
+        return _grid_triangles(axes, occupied)
+    return (_grid_tets if volume else _grid_surface)(axes, occupied)
 
 
 # ----------------------------------------------------------------------------- the shapes
 
 
-def _mushroom(dim: int, cell: float):
+def _mushroom(dim: int, cell: float, volume: bool = False):
     column = ((-6.0, 6.0), (-6.0, 6.0), (0.0, 30.0))
     cap = ((-20.0, 20.0), (-20.0, 20.0), (30.0, 38.0))
     handles = [
@@ -172,10 +201,10 @@ def _mushroom(dim: int, cell: float):
     ]
     if dim == 2:
         return _box_union([_plane(column), _plane(cap)], cell), _plane_points(handles, drop_y_duplicates=True)
-    return _box_union([column, cap], cell), np.array(handles, dtype=float)
+    return _box_union([column, cap], cell, volume), np.array(handles, dtype=float)
 
 
-def _cantilever(dim: int, cell: float):
+def _cantilever(dim: int, cell: float, volume: bool = False):
     column = ((0.0, 12.0), (-6.0, 6.0), (0.0, 40.0))
     arm = ((12.0, 44.0), (-6.0, 6.0), (32.0, 40.0))
     handles = [
@@ -184,10 +213,10 @@ def _cantilever(dim: int, cell: float):
     ]
     if dim == 2:
         return _box_union([_plane(column), _plane(arm)], cell), _plane_points(handles)
-    return _box_union([column, arm], cell), np.array(handles, dtype=float)
+    return _box_union([column, arm], cell, volume), np.array(handles, dtype=float)
 
 
-def _figure(dim: int, cell: float):
+def _figure(dim: int, cell: float, volume: bool = False):
     left_leg = ((-8.0, -2.0), (-4.0, 4.0), (0.0, 24.0))
     right_leg = ((2.0, 8.0), (-4.0, 4.0), (0.0, 24.0))
     torso = ((-10.0, 10.0), (-6.0, 6.0), (24.0, 50.0))
@@ -202,7 +231,7 @@ def _figure(dim: int, cell: float):
     ]
     if dim == 2:
         return _box_union([_plane(b) for b in boxes], cell), _plane_points(handles)
-    return _box_union(boxes, cell), np.array(handles, dtype=float)
+    return _box_union(boxes, cell, volume), np.array(handles, dtype=float)
 
 
 ARCH_HALF_WIDTH = 25.0
@@ -232,7 +261,7 @@ def _arch_x_nodes(cell: float) -> np.ndarray:
     return np.concatenate([leg, span[1:-1], -leg[::-1]])
 
 
-def _arch(dim: int, cell: float):
+def _arch(dim: int, cell: float, volume: bool = False):
     x = _arch_x_nodes(cell)
     s = np.linspace(0.0, 1.0, int(np.ceil(ARCH_HEIGHT / cell)) + 1)  # bottom (0) to top (1) of each column
     handles = [
@@ -248,7 +277,8 @@ def _arch(dim: int, cell: float):
     depth_pieces = max(1, int(np.ceil(ARCH_DEPTH / cell)))
     depth = np.linspace(-ARCH_DEPTH / 2, ARCH_DEPTH / 2, depth_pieces + 1)
     axes = [x, depth, s]
-    vertices, faces = _grid_surface(axes, np.ones((len(x) - 1, len(depth) - 1, len(s) - 1), dtype=bool))
+    mesher = _grid_tets if volume else _grid_surface
+    vertices, faces = mesher(axes, np.ones((len(x) - 1, len(depth) - 1, len(s) - 1), dtype=bool))
     return (_lift_to_profile(vertices, height_axis=2), faces), np.array(handles, dtype=float)
 
 
@@ -280,6 +310,29 @@ _SHAPES: dict[str, Callable] = {
     "arch": _arch,
     "figure": _figure,
 }
+
+
+def builtin_volume(name: str, cell: float) -> tuple[np.ndarray, np.ndarray]:
+    """A structured tetrahedral mesh of a built-in 3D shape.
+
+    Built-in shapes are grids, so their volume mesh comes straight from the
+    grid (six tetrahedra per cell) instead of fTetWild: exact, fast and the
+    same on every run (fTetWild's output varies from run to run).
+
+    Parameters
+    ----------
+    name : str, one of :func:`builtin_names`
+    cell : float, largest grid spacing in mm
+
+    Returns
+    -------
+    vertices : (n, 3), tets : (t, 4) (orientation not normalised)
+    """
+    key = str(name).strip().lower()
+    if key not in _SHAPES:
+        raise MeshError(f"unknown built-in shape '{name}'", f"use one of {', '.join(builtin_names())}")
+    (vertices, tets), _ = _SHAPES[key](3, float(cell), volume=True)
+    return vertices, tets
 
 
 def builtin_names() -> list[str]:

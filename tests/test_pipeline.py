@@ -36,12 +36,25 @@ def test_evaluate_terms_and_deform(problem):
 
 
 def test_second_prepare_hits_the_cache(tmp_path):
-    cache = Cache(tmp_path)
-    prepare("builtin:cantilever", volume=VolumeOptions(edge_length=0.1), cache=cache)
+    from framework.mesh import save_mesh
+    from framework.shapes import builtin_shape
+
+    shape = builtin_shape("cantilever").mesh
+    path = save_mesh(tmp_path / "cantilever.stl", shape.vertices, shape.faces)  # a file: meshed by fTetWild
+    cache = Cache(tmp_path / "cache")
+    prepare(str(path), handles=HandleSpec("auto", 4), volume=VolumeOptions(edge_length=0.1), cache=cache)
     assert cache.hits == 0 and cache.misses == 2  # volume mesh and weights
-    again = Cache(tmp_path)
-    prepare("builtin:cantilever", volume=VolumeOptions(edge_length=0.1), cache=again)
+    again = Cache(tmp_path / "cache")
+    prepare(str(path), handles=HandleSpec("auto", 4), volume=VolumeOptions(edge_length=0.1), cache=again)
     assert again.hits == 2 and again.misses == 0
+
+
+def test_builtin_shapes_get_the_same_volume_mesh_every_time():
+    first = prepare("builtin:figure", cache=Cache(enabled=False)).rig.solid
+    second = prepare("builtin:figure", cache=Cache(enabled=False)).rig.solid
+    np.testing.assert_array_equal(first.vertices, second.vertices)
+    np.testing.assert_array_equal(first.elements, second.elements)
+    np.testing.assert_allclose(first.volume, 11904.0)  # the figure's boxes, by hand
 
 
 def test_automatic_handle_count(tmp_path):

@@ -182,3 +182,26 @@ def test_2d_inside_helpers_reject_points_outside():
     outside = np.array([[15.0, 10.0], [0.0, 40.0], [-21.0, 34.0]])
     assert not point_in_triangles(outside, vertices, faces).any()
     assert np.allclose(boundary_distance(outside, vertices, faces), [9.0, 2.0, 1.0])
+
+
+@pytest.mark.parametrize("name", ["mushroom", "cantilever", "arch", "figure"])
+def test_structured_volume_fills_the_surface(name):
+    """The grid tet mesh of a built-in shape has the surface's volume and is conforming."""
+    import trimesh
+
+    from framework.shapes import builtin_volume
+    from framework.solid import boundary_facets
+    from framework.volume import solid_from_elements
+
+    vertices, tets = builtin_volume(name, 4.0)
+    solid = solid_from_elements(vertices, tets)
+    surface = builtin_shape(name).mesh
+    expected = trimesh.Trimesh(surface.vertices, surface.faces, process=False).volume
+    # Exact for box unions; the arch's curved underside is a chord approximation at either resolution.
+    np.testing.assert_allclose(solid.volume, expected, rtol=0.005 if name == "arch" else 1e-12)
+    # Conforming: every interior face is shared by exactly two tets, so the
+    # boundary is a closed 2-manifold (each edge used twice).
+    faces = boundary_facets(solid.elements)
+    edges = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, counts = np.unique(edges, axis=0, return_counts=True)
+    assert (counts == 2).all()
