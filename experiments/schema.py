@@ -114,6 +114,7 @@ class VolumeConf:
     coarsen: bool = _VOLUME_DEFAULTS.coarsen
     optimize_iterations: int = _VOLUME_DEFAULTS.optimize_iterations
     stop_energy: float = _VOLUME_DEFAULTS.stop_energy
+    max_elements: int = _VOLUME_DEFAULTS.max_elements  # larger volume meshes are refused before any meshing
 
 
 @dataclass
