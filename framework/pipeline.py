@@ -21,7 +21,7 @@ from .problem import OutputSurface, Problem
 from .registry import ENERGIES
 from .rig import Rig
 from .solid import Solid
-from .volume import VolumeOptions, check_element_limit, interpolate_weights, solid_from_elements, tetrahedralize
+from .volume import VolumeOptions, check_element_limit, estimated_elements, interpolate_weights, solid_from_elements, tetrahedralize
 from .weights import bbw_weights, connected_parts
 
 log = logging.getLogger(__name__)
@@ -97,6 +97,9 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache) -> tuple[Solid, str]:
         # instant and the same on every run, unlike fTetWild's.
         from .shapes import builtin_volume
 
+        # Estimated first: the grid itself would not fit in memory at a tiny edge length.
+        estimate = estimated_elements(mesh.vertices, mesh.faces, volume.edge_length)
+        check_element_limit(estimate, volume, f"at volume.edge_length = {volume.edge_length:g} the built-in shape {mesh.name} (estimated)")
         vertices, tets = builtin_volume(builtin[0], cell=volume.edge_length * mesh.diagonal)
         check_element_limit(len(tets), volume, f"the built-in shape {mesh.name}")
         return solid_from_elements(vertices, tets), digest("builtin-grid", vertices, tets)
