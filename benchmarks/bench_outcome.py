@@ -42,6 +42,7 @@ import hashlib
 import itertools
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import asdict, dataclass, field, replace
@@ -453,10 +454,13 @@ def results_table(rows: Sequence[Row]) -> str:
             slicer = "failed: " + str(r.slicer["message"])[:40]
         else:
             slicer = ""
+        # A rest shape that needs no support has nothing to reduce: percentages of it mean nothing.
+        column_change = _pct(-column_reduction(r)) if needs_support(r) else "(none at rest)"
+        slicer_change = _pct(-slicer_reduction(r)) if needs_support(r) else ""
         lines.append(
             "| " + " | ".join([
-                r.mesh, r.mode, _num(m["support_volume"]), _pct(-column_reduction(r)), slicer,
-                _pct(-slicer_reduction(r)), f"{100 * m['hausdorff_rel']:.2f} %",
+                r.mesh, r.mode, _num(m["support_volume"]), column_change, slicer,
+                slicer_change, f"{100 * m['hausdorff_rel']:.2f} %",
                 _num(m["self_intersection_rel"]), _num(m["inverted_elements"]),
                 "yes" if valid(r) else "**no**", f"{r.seconds:.1f}",
             ]) + " |"
@@ -643,4 +647,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    # Everything is written. Skip the interpreter's teardown: numba's TBB
+    # threading layer can spin for ever in tbb::finalize while the numba
+    # module is freed (seen once in a long run: 200 % CPU after the last line).
+    os._exit(code)
