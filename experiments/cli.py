@@ -136,6 +136,9 @@ def run_command(args: Sequence[str]) -> int:
     # want the exception, to print one line and exit 2.
     os.environ["HYDRA_FULL_ERROR"] = "1"
     sys.argv = ["supportless run", *args]
+    # Python warnings (numpy, trimesh, an unwritable cache) go to the run's log
+    # (stdout and supportless.log), so stderr holds only the error line.
+    logging.captureWarnings(True)
     from experiments import run as app
 
     try:
@@ -179,6 +182,7 @@ def run_command(args: Sequence[str]) -> int:
         print(f"interrupted{': ' + detail if detail and not detail.startswith('signal') else ''}", file=sys.stderr)
         return 130
     finally:
+        logging.captureWarnings(False)
         sys.argv = saved_argv
         for handler in root.handlers[:]:
             if handler not in saved_logging[0]:
