@@ -209,9 +209,12 @@ def farthest_point_handles(
         distance = np.minimum(distance, np.linalg.norm(points - points[nxt], axis=1))
     if count > 1:
         # The seed near the centroid is a poor handle for a long shape; drop it
-        # for one more far point so handles spread to the extremities.
+        # for one more far point so handles spread to the extremities (when a
+        # new one is left: with exactly `count` candidates every one is taken,
+        # and the farthest would be a point already chosen).
         nxt = int(np.argmax(distance))
-        chosen = chosen[1:] + [nxt]
+        if distance[nxt] > 0:
+            chosen = chosen[1:] + [nxt]
     return Handles.from_points(points[chosen])
 
 

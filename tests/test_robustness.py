@@ -286,6 +286,7 @@ HANDLED = [
             ("6 separate parts", "its own handles")),
     Handled("dense surface is decimated first", mesh_file("dense", "volume.max_input_facets=1000", "handles=auto", "handles.count=3"),
             ("5120 facets", "decimated to 1000", "full resolution")),
+    Handled("unwritable cache directory", fixed("mesh=cantilever2d", "cache.dir=/etc/hostname/cache"), None),
     Handled("coordinates of 1e12", mesh_file("huge", "volume.edge_length=0.2", "handles=auto", "handles.count=3"), None),
     Handled("coordinates of 1e-6", mesh_file("tiny", "volume.edge_length=0.2", "handles=auto", "handles.count=3"), None),
 ]
@@ -410,3 +411,10 @@ def test_separate_bodies_each_get_an_automatic_handle(outcomes):
     # Cube i spans x in [6 i - 2, 6 i + 2]: every cube holds at least one handle.
     cube_of_handle = np.round(points[:, 0] / 6.0).astype(int)
     assert set(cube_of_handle) == set(range(6))
+
+
+def test_an_unwritable_cache_is_a_warning_in_the_log_not_on_stderr(outcomes):
+    outcome = outcomes["unwritable cache directory"]
+    assert outcome.stderr.strip() == ""
+    assert "cache directory /etc/hostname/cache is not writable" in outcome.stdout
+    assert "computing without cache" in (outcome.run_dir / "supportless.log").read_text()

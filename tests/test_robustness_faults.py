@@ -292,3 +292,16 @@ def test_separate_parts_get_their_own_weights():
 
     assert at([0.0, 0.5, 0.5])[0] == 1.0 and at([2.0, 0.5, 0.5])[0] == 0.0
     assert 0.0 < at([1.0, 0.5, 0.5])[0] < 1.0
+
+
+def test_automatic_handles_are_distinct_when_candidates_are_scarce():
+    """A coarse volume mesh with exactly as many interior vertices as handles: each is
+    taken once (the farthest-point swap used to repeat one, refused as two handles
+    'closer than the volume mesh resolution')."""
+    from framework.handles import farthest_point_handles
+
+    vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 5, 5], [9, 9, 9.0]])
+    interior = np.array([True, True, True, False, False])
+    handles = farthest_point_handles(vertices, 3, prefer=interior)
+    assert len(np.unique(handles.starts, axis=0)) == 3
+    assert {tuple(p) for p in handles.starts} == {(0, 0, 0), (1, 0, 0), (0, 1, 0)}
