@@ -427,7 +427,10 @@ def _progress_line(r: Row) -> str:
 
 
 def _pct(v: float) -> str:
-    return "" if not math.isfinite(v) else f"{100 * v:+.1f} %"
+    if not math.isfinite(v):
+        return ""
+    text = f"{100 * v:+.1f} %"
+    return "0 %" if text in ("+0.0 %", "-0.0 %") else text
 
 
 def _num(v: float) -> str:
@@ -481,7 +484,7 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
     the "valid" median: a user would print the rest shape instead.
     """
     lines = [
-        "| mode | meshes | median slicer change | median slicer change, invalid results as 0 | "
+        "| mode | meshes (3D + 2D) | median slicer change (3D) | median slicer change, invalid results as 0 | "
         "median column change (3D) | median column change (2D) | valid results |",
         "|---|---|---|---|---|---|---|",
     ]
