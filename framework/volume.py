@@ -154,7 +154,7 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptio
         V, F = decimate(V, F, options.max_input_facets)
     log.info("fTetWild: about %.0f tetrahedra expected at edge length %g of the diagonal", estimate, options.edge_length)
     try:
-        with _scratch_directory():
+        with scratch_directory():
             TV, TT = pytetwild.tetrahedralize(
             V,
             F.astype(np.int32),
@@ -174,7 +174,7 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptio
 
 
 @contextmanager
-def _scratch_directory():
+def scratch_directory():
     """Run in a temporary working directory: fTetWild writes a debug file
     (``__tracked_surface.stl``) into the current directory."""
     previous = os.getcwd()

@@ -148,10 +148,13 @@ def tetrahedralize_file(path, edge_length_fac: float = 0.1) -> Solid:
     import pytetwild
     import trimesh
 
+    from framework.volume import scratch_directory
+
     mesh = trimesh.load(str(path), force="mesh")
-    vertices, tets = pytetwild.tetrahedralize(
-        np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32), edge_length_fac=edge_length_fac, optimize=False
-    )
+    with scratch_directory():  # fTetWild drops a debug file into the working directory
+        vertices, tets = pytetwild.tetrahedralize(
+            np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int32), edge_length_fac=edge_length_fac, optimize=False
+        )
     return _finish(np.asarray(vertices, float), np.asarray(tets, np.int64))
 
 

@@ -167,7 +167,10 @@ def test_bad_dimension_and_cell():
 def test_3d_shape_tetrahedralizes(name):
     pytetwild = pytest.importorskip("pytetwild")
     mesh = builtin_shape(name).mesh
-    vertices, tets = pytetwild.tetrahedralize(mesh.vertices, mesh.faces.astype(np.int32), edge_length_fac=0.1)
+    from framework.volume import scratch_directory
+
+    with scratch_directory():  # fTetWild drops a debug file into the working directory
+        vertices, tets = pytetwild.tetrahedralize(mesh.vertices, mesh.faces.astype(np.int32), edge_length_fac=0.1)
     assert len(tets) > 100
     corners = vertices[tets]
     volumes = np.linalg.det(corners[:, 1:] - corners[:, :1]) / 6
