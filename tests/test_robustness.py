@@ -336,12 +336,12 @@ def write_table(path: Path, found: dict[str, Outcome], root: Path) -> None:
     for case in [*REFUSED, *HANDLED]:
         outcome = found[case.name]
         args = " ".join(a for a in outcome.args if not a.startswith("hydra.run.dir=") or "runs/" not in a)
-        args = args.replace(str(root) + "/", "")
+        args = args.replace(str(root), "DIR")
         if outcome.status == 0:
             notices = json.loads((outcome.run_dir / "result.json").read_text()).get("notices") or []
             text = "; ".join(notices) or "(runs; no notice)"
         else:
-            text = outcome.stderr.strip().replace(str(root) + "/", "")
+            text = outcome.stderr.strip().replace(str(root), "DIR")
         cell = text.replace("|", "\\|")
         rows.append(f"| {case.name} | `{args}` | {outcome.status} | {cell} |")
     path.write_text("\n".join(rows) + "\n")

@@ -85,7 +85,8 @@ def test_a_signal_keeps_the_best_so_far_and_resume_is_bit_identical(signum, tmp_
     stdout, stderr = process.communicate(timeout=120)
     assert process.returncode == 130, stderr
     assert "Traceback" not in stdout + stderr
-    assert stderr.strip().splitlines()[-1].startswith("interrupted")
+    (line,) = stderr.strip().splitlines()  # one line: where the best result so far is
+    assert line.startswith("interrupted") and str(first) in line
 
     stopped = result(first)
     assert stopped["status"] == "interrupted" and stopped["success"] is False
