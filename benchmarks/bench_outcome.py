@@ -27,7 +27,8 @@ measured; rest and orientation are computed once per mesh.
 Usage::
 
     python -m benchmarks.bench_outcome --quick
-    python -m benchmarks.bench_outcome --meshes bunny --modes deform --w-arap 0.1 0.3 1 --evaluations 6000
+    python -m benchmarks.bench_outcome            # the table of docs/bench/results.md (about 6 min)
+    python -m benchmarks.bench_outcome --meshes bunny --modes deform --w-arap 2 4 8 --evaluations 6000
     python -m benchmarks.bench_outcome --markdown docs/bench/results.md --json /tmp/results.json
     python -m benchmarks.bench_outcome --from-json /tmp/results.json --markdown docs/bench/results.md
 
@@ -45,7 +46,7 @@ import math
 import os
 import sys
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any, Sequence
 
@@ -130,18 +131,19 @@ class Settings:
         otherwise park facets exactly at the threshold, which the slicer supports.
     """
 
-    w_arap: float = 1.0
+    # The defaults are the settings of the table in docs/bench/results.md.
+    w_arap: float = 4.0
     w_overhang: float = 1.0
     w_intersection: float = 10.0
-    variant: str = "area"
-    max_angle_deg: float = 30.0
-    max_translation: float = 0.1
+    variant: str = "prism"
+    max_angle_deg: float = 15.0
+    max_translation: float = 0.05
     handles: int | None = None
-    evaluations: int = 6000
+    evaluations: int = 24_000
     swarm_size: int = 30
     seed: int = 0
     alpha_max: float = 45.0
-    energy_alpha_max: float | None = None
+    energy_alpha_max: float | None = 35.0
 
     def label(self) -> str:
         handles = "default" if self.handles is None else str(self.handles)
@@ -418,9 +420,9 @@ def valid(row: Row) -> bool:
 
 
 def _progress_line(r: Row) -> str:
-    s = f"{slicer_reduction(r):+.1%}" if r.slicer else "n/a"
+    s = f"{slicer_reduction(r) + 0.0:+.1%}" if r.slicer else "n/a"
     return (
-        f"{r.mesh:12s} {r.mode:14s} column {column_reduction(r):+7.1%}  slicer {s:>7s}  "
+        f"{r.mesh:12s} {r.mode:14s} column {column_reduction(r) + 0.0:+7.1%}  slicer {s:>7s}  "
         f"hausdorff {r.metrics['hausdorff_rel']:.2%}  overlap {r.metrics['self_intersection_rel']:.2e}  "
         f"{r.seconds:6.1f} s  {r.settings}"
     )
@@ -577,7 +579,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--max-angle", type=float, nargs="+", default=[Settings.max_angle_deg], help="degrees")
     p.add_argument("--max-translation", type=float, nargs="+", default=[Settings.max_translation], help="fraction of the diagonal")
     p.add_argument("--handles", type=int, nargs="+", default=[0], help="automatic handle count(s); 0 = each shape's default set")
-    p.add_argument("--energy-alpha", type=float, nargs="+", default=[0.0], help="overhang energy's alpha_max (degrees); 0 = the printer's")
+    p.add_argument("--energy-alpha", type=float, nargs="+", default=[Settings.energy_alpha_max], help="overhang energy's alpha_max (degrees); 0 = the printer's")
     p.add_argument("--seed", type=int, default=Settings.seed)
     p.add_argument("--size-mm", type=float, default=100.0, help="the rest shape's largest extent on the slicer's bed")
     p.add_argument("--no-slicer", action="store_true")
