@@ -148,6 +148,8 @@ def make_files(folder: Path) -> dict[str, Path]:
     # A planar L-shaped plate at z = 5: a 2D shape not in the z = 0 plane.
     plate = np.array([[0, 0, 5], [10, 0, 5], [10, 3, 5], [3, 3, 5], [3, 10, 5], [0, 10, 5]], float)
     files["planar"] = _write(folder, "plate.obj", trimesh.Trimesh(plate, [[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 5]]).export(file_type="obj"))
+    # Two triangles folded along an edge: an open, non-planar sheet enclosing nothing.
+    files["folded"] = _write(folder, "folded.obj", "v 0 0 0\nv 10 0 0\nv 10 10 0\nv 0 10 0\nv 0 0 10\nv 10 0 10\nf 1 2 3\nf 1 3 4\nf 1 2 6\nf 1 6 5\n")
     files["dense"] = _write(folder, "dense.stl", _stl(trimesh.creation.icosphere(subdivisions=4, radius=10.0)))
     return files
 
@@ -282,6 +284,8 @@ HANDLED = [
             ("planar mesh lies at z = 5", "(x, y)")),
     Handled("open surface is closed by fTetWild", mesh_file("open", "volume.edge_length=0.2", "handles=auto", "handles.count=3"),
             ("the surface is open (4 edges", "check the result")),
+    Handled("folded open sheet is closed by fTetWild", mesh_file("folded", "handles=auto", "handles.count=2"),
+            ("the surface is open (6 edges", "check the result")),
     Handled("separate bodies with a handle each", mesh_file("bodies", "handles=auto", "handles.count=8"),
             ("6 separate parts", "its own handles")),
     Handled("dense surface is decimated first", mesh_file("dense", "volume.max_input_facets=1000", "handles=auto", "handles.count=3"),
@@ -366,7 +370,7 @@ def test_bad_input_is_refused_in_one_line(case, outcomes):
         assert word.lower() in line.lower(), f"{word!r} not in: {line}"
     assert "Traceback" not in outcome.stdout + outcome.stderr, report
     # Nothing looks like a success: no result, no deformed mesh.
-    for name in ("result.json", "deformed.stl", "deformed.obj", "after.png"):
+    for name in ("result.json", "deformed.stl", "deformed.obj", "after.png", "rest.stl", "history.jsonl", "checkpoint.pkl"):
         assert not (outcome.run_dir / name).exists(), f"{name} written for a refused run"
     error_file = outcome.run_dir / "error.json"
     if error_file.exists():
