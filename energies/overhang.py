@@ -46,6 +46,10 @@ class OverhangEnergy:
     variant : {"count", "area", "prism", "smooth"}
     alpha_max : float, optional
         Overrides the printer's largest self-supported angle (degrees).
+    margin : float
+        Degrees subtracted from alpha_max for the energy's threshold. An
+        optimiser pushes facets to just past the threshold, where a slicer
+        still supports part of them; a margin (e.g. 10) leaves room.
     plate_tolerance : float
         Facets whose centroid lies within this fraction of the rest
         bounding-box diagonal above the plate are never risky.
@@ -63,6 +67,7 @@ class OverhangEnergy:
         *,
         variant: str = "area",
         alpha_max: float | None = None,
+        margin: float = 0.0,
         plate_tolerance: float = 1e-6,
         normalize: bool = True,
     ):
@@ -70,9 +75,14 @@ class OverhangEnergy:
             raise ConfigError(
                 f"unknown overhang variant {variant!r}", f"use one of {', '.join(VARIANTS)}"
             )
-        angle = context.printer.alpha_max if alpha_max is None else float(alpha_max)
+        if not (isinstance(margin, (int, float)) and 0.0 <= margin < 90.0):
+            raise ConfigError(f"overhang margin = {margin!r} is not an angle in [0, 90) degrees", "use e.g. 10, or 0 for none")
+        angle = (context.printer.alpha_max if alpha_max is None else float(alpha_max)) - float(margin)
         if not 0.0 < angle < 90.0:
-            raise ConfigError(f"overhang alpha_max = {angle} is outside (0, 90) degrees", "use e.g. 45")
+            raise ConfigError(
+                f"overhang threshold alpha_max - margin = {angle:g} is outside (0, 90) degrees",
+                "use an alpha_max such as 45 and a margin below it",
+            )
         self.variant = variant
         self.tau = float(np.sin(np.radians(angle)))
         rig = context.rig

@@ -123,3 +123,22 @@ def test_rejects_unknown_variant_and_angle():
         OverhangEnergy(context, variant="volume")
     with pytest.raises(ConfigError, match="alpha_max"):
         OverhangEnergy(context, alpha_max=90.0)
+
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_margin_lowers_the_threshold(dim):
+    """Tilted 40 degrees, the former bottom faces down at cos(40) = 0.77: under
+    tau = sin(60) = 0.87 but over sin(60 - 15) = 0.71, so risky only with the
+    margin; the former side (sin(40) = 0.64) is risky in neither case."""
+    phi = np.radians(40.0)
+    context, batch = tilted_cube_batch(dim, phi, alpha_max=60.0)
+    with_margin = OverhangEnergy(context, variant="area", margin=15.0, normalize=False)
+    expected = tilted_cube_closed_form(phi, 45.0)
+    np.testing.assert_allclose(with_margin(batch), [expected["area"]], rtol=1e-12)
+    np.testing.assert_allclose(with_margin.risky_area(batch), [1.0])
+    np.testing.assert_allclose(OverhangEnergy(context, variant="area", normalize=False).risky_area(batch), [0.0])
+    with pytest.raises(ConfigError, match="margin"):
+        OverhangEnergy(context, margin=-5.0)
+    with pytest.raises(ConfigError, match="alpha_max - margin"):
+        OverhangEnergy(context, margin=70.0)
