@@ -56,6 +56,10 @@ METRIC_COLUMNS = (
     ("slicer_support_reduction", ("slicer", "after", "slicer_support_reduction"), "1 - after / before, slicer"),
 )
 SUMMARY_COLUMNS = ("objective", "support_reduction", "hausdorff_rel", "seconds")
+MODES_CAPTION = (
+    "Support volume by column casting (medians over runs; the change against the rest shape in brackets), "
+    "PrusaSlicer's support filament where measured, and the distortion after rigid alignment."
+)
 
 
 @dataclass
@@ -96,6 +100,10 @@ class RunRow:
     @property
     def energy(self) -> str:
         return str(self.get("energy", "label") or _config(self, "energy", "label") or "?")
+
+    @property
+    def mode(self) -> str:
+        return str(self.get("mode") or _config(self, "mode") or "deform")
 
     @property
     def seed(self) -> Any:
@@ -471,6 +479,46 @@ def _summary_table(groups: Sequence[Group]) -> tuple[list[str], list[list[str]]]
     return header, body
 
 
+MODES = (("orient", "orientation only"), ("deform", "deformation only"), ("orient_deform", "orient, then deform"))
+
+
+def _modes_table(rows: Sequence[RunRow]) -> tuple[list[str], list[list[str]]] | None:
+    """Rest against each mode, side by side per mesh (medians over the
+    successful runs of each mode): support by column casting and, where
+    measured, by the slicer, with the distortion. None with a single mode."""
+    ok = [r for r in rows if r.ok]
+    present = [m for m, _ in MODES if any(r.mode == m for r in ok)]
+    if len(present) < 2 and present != ["orient"] and present != ["orient_deform"]:
+        return None
+
+    def median(values: list[float]) -> float:
+        finite = [v for v in values if math.isfinite(v)]
+        return float(np.median(finite)) if finite else math.nan
+
+    def cell(runs: list[RunRow], stage: str) -> str:
+        if not runs:
+            return "–"
+        column = median([r.number("metrics", stage, "support_volume") for r in runs])
+        text = _fmt(column)
+        if stage == "after":
+            text += f" ({_percent(-median([r.number('metrics', 'after', 'support_reduction') for r in runs]))})"
+        slicer = median([r.number("slicer", stage, "slicer_support_mm") for r in runs])
+        if math.isfinite(slicer):
+            text += f"; slicer {_fmt(slicer)} mm"
+            if stage == "after":
+                text += f" ({_percent(-median([r.number('slicer', 'after', 'slicer_support_reduction') for r in runs]))})"
+        if stage == "after":
+            text += f"; Hausdorff {_percent(median([r.number('metrics', 'after', 'hausdorff_rel') for r in runs]))}"
+        return text
+
+    header = ["mesh", "rest"] + [label for _, label in MODES]
+    body = []
+    for mesh in sorted({r.mesh for r in ok}):
+        mine = [r for r in ok if r.mesh == mesh]
+        body.append([mesh, cell(mine, "before")] + [cell([r for r in mine if r.mode == m], "after") for m, _ in MODES])
+    return header, body
+
+
 def _markdown_table(header: Sequence[str], body: Sequence[Sequence[Any]]) -> str:
     def cell(v: Any) -> str:
         return _fmt(v).replace("|", "\\|").replace("\n", " ")
@@ -584,6 +632,9 @@ def write_report(directories: Sequence[str | Path], out: str | Path | None = Non
     # Markdown
     md = [f"# {title}", "", "Folders: " + ", ".join(f"`{d}`" for d in directories), ""]
     md += ["## Groups (mean ± standard deviation over seeds)", "", _markdown_table(summary_header, summary_body), ""]
+    modes = _modes_table(rows)
+    if modes is not None:
+        md += ["## Rest, orientation and deformation side by side", "", MODES_CAPTION, "", _markdown_table(*modes), ""]
     if failed:
         md += ["## Failed runs", ""] + [f"- `{_relative(r.path, base)}` ({r.status}): {r.error}" for r in failed] + [""]
     md += ["## Runs", "", _markdown_table(compact_header, compact_body), "", "All columns: `report.csv`.", ""]
@@ -608,6 +659,8 @@ def write_report(directories: Sequence[str | Path], out: str | Path | None = Non
         "<h2>Groups (mean ± standard deviation over seeds)</h2>",
         _html_table(summary_header, summary_body),
     ]
+    if modes is not None:
+        parts += ["<h2>Rest, orientation and deformation side by side</h2>", f"<p>{html.escape(MODES_CAPTION)}</p>", _html_table(*modes)]
     if failed:
         parts.append("<h2>Failed runs</h2><ul>")
         parts += [

@@ -94,6 +94,7 @@ class Settings:
     max_translation: float
     seed: int
     resume: Any  # optimizers.base.Checkpoint or None
+    mode: Any = None  # experiments.schema.Mode
 
 
 def _number(value: Any, name: str, *, low: float | None = None, high: float | None = None, open_low=False, open_high=False, fix: str) -> float:
@@ -370,6 +371,7 @@ def validate(cfg: DictConfig) -> Settings:
         max_translation=max_translation,
         seed=seed,
         resume=resume,
+        mode=schema.Mode(cfg.mode),
     )
 
 
@@ -652,13 +654,15 @@ def _split_metrics(flat: dict[str, float]) -> dict[str, dict[str, float]]:
     return {"before": before, "after": after}
 
 
-def measure(problem, x: np.ndarray, alpha_max: float, resolution: int) -> dict[str, dict[str, float]]:
-    """Outcome metrics of the rest shape and of the result (experiments.metrics)."""
+def measure(problem, x: np.ndarray, alpha_max: float, resolution: int, rest_V: np.ndarray | None = None) -> dict[str, dict[str, float]]:
+    """Outcome metrics of the rest shape (``rest_V``, default the problem's
+    own) and of the result (experiments.metrics)."""
     from experiments.metrics import outcome_metrics
     from framework.registry import ENERGIES
     from framework.solid import boundary_facets
 
-    rest_V, faces = problem.rest()
+    faces = problem.output.faces
+    rest_V = problem.rest()[0] if rest_V is None else rest_V
     deformed_V, _ = problem.deform(x)
     facets = faces if problem.dim == 3 else boundary_facets(faces)
     overlap = None
@@ -683,12 +687,13 @@ def measure(problem, x: np.ndarray, alpha_max: float, resolution: int) -> dict[s
     return _split_metrics(flat)
 
 
-def slicer_metrics(problem, x: np.ndarray, alpha_max: float) -> dict[str, dict[str, Any]]:
+def slicer_metrics(problem, x: np.ndarray, alpha_max: float, rest_V: np.ndarray | None = None) -> dict[str, dict[str, Any]]:
     """PrusaSlicer's support filament for the rest shape and the result, at one scale
     (experiments.slicer); NaN values and a message when the slicer is missing."""
     from experiments.slicer import slicer_metrics as measure_slicer
 
-    rest_V, faces = problem.rest()
+    faces = problem.output.faces
+    rest_V = problem.rest()[0] if rest_V is None else rest_V
     deformed_V, _ = problem.deform(x)
     flat = measure_slicer(rest_V, deformed_V, faces, problem.printer.up, alpha_max)
     split = _split_metrics({k: v for k, v in flat.items() if k != "slicer_message"})
@@ -717,13 +722,27 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             if settings.direction is not None
             else Printer.default(dim, settings.alpha_max)
         )
-        problem = build_problem(
-            prepared,
-            printer=printer,
-            terms=settings.terms,
-            max_angle_deg=settings.max_angle_deg,
-            max_translation=settings.max_translation,
-        )
+        def problem_for(rigged):
+            return build_problem(
+                rigged,
+                printer=printer,
+                terms=settings.terms,
+                max_angle_deg=settings.max_angle_deg,
+                max_translation=settings.max_translation,
+            )
+
+        problem = problem_for(prepared)
+        # Outcomes (and the objective "before") are of the shape as given, whatever the mode.
+        reference_V = problem.rest()[0]
+        x_rest = np.clip(np.zeros(problem.num_parameters), problem.lower, problem.upper)
+        total0, terms0 = problem.evaluate_terms(x_rest[None])
+        orientation = None
+        if settings.mode != schema.Mode.deform:
+            from framework.pipeline import orient
+
+            prepared, orientation = orient(prepared, printer, terms=settings.terms, seed=settings.seed)
+            log.info("%s: %s (%d evaluations)", settings.mesh_name, prepared.notices[-1], orientation.evaluations)
+            problem = problem_for(prepared)
         prepare_seconds = time.perf_counter() - started
         rig = problem.rig
         log.info(
@@ -731,12 +750,10 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             settings.mesh_name, dim, len(rig.solid.vertices), len(rig.solid.elements), len(rig.handles),
             problem.num_parameters, prepare_seconds,
         )
-        rest_V, faces = problem.rest()
+        rest_V, faces = reference_V, problem.output.faces
         if cfg.output.meshes:
             write_stl(out_dir / "rest.stl", rest_V, faces, header=f"supportless rest {settings.mesh_name}")
         write_handles(out_dir / "handles.json", rig.handles)
-        x_rest = np.clip(np.zeros(problem.num_parameters), problem.lower, problem.upper)
-        total0, terms0 = problem.evaluate_terms(x_rest[None])
         weights = {t.name: t.weight for t in settings.terms}
         record.update(
             mesh={
@@ -758,6 +775,8 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             objective={"before": float(total0[0])},
             terms={"before": {k: float(v[0]) for k, v in terms0.items()}},
             notices=list(prepared.notices),
+            mode=settings.mode.value,
+            orientation=None if orientation is None else orientation.as_dict(),
         )
 
         label = f"{settings.mesh_name}/{settings.optimizer_label}/seed {settings.seed}"
@@ -778,15 +797,18 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         if settings.optimizer.supports_resume:
             callbacks.insert(1, CheckpointWriter(out_dir / "checkpoint.pkl", every=cfg.output.checkpoint_every))
         with sigterm_as_interrupt():
-            result = settings.optimizer.minimize(
-                problem,
-                problem.lower,
-                problem.upper,
-                termination=settings.termination,
-                seed=settings.seed,
-                callbacks=callbacks,
-                resume=settings.resume,
-            )
+            if settings.mode == schema.Mode.orient:
+                result = _orientation_only(problem, orientation)
+            else:
+                result = settings.optimizer.minimize(
+                    problem,
+                    problem.lower,
+                    problem.upper,
+                    termination=settings.termination,
+                    seed=settings.seed,
+                    callbacks=callbacks,
+                    resume=settings.resume,
+                )
 
         with deferred_interrupts() as pending:
             outcome = _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V)
@@ -798,6 +820,19 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     except BaseException as error:
         record.write_error(error)
         raise
+
+
+def _orientation_only(problem, orientation):
+    """The result of mode=orient: the turned shape itself, x = 0 on the turned rig."""
+    from optimizers.base import OptimizeResult, Status
+
+    x = np.zeros(problem.num_parameters)
+    total, terms = problem.evaluate_terms(x[None])
+    return OptimizeResult(
+        x=x, fun=float(total[0]), terms={k: float(v[0]) for k, v in terms.items()},
+        nfev=orientation.evaluations, nit=0, seconds=0.0, status=Status.CONVERGED,
+        message="orientation only: the best rigid rotation, no deformation", success=True,
+    )
 
 
 def _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V) -> dict[str, Any]:
@@ -827,10 +862,10 @@ def _finish(cfg, out_dir, record, settings, problem, result, history, weights, r
 
     metrics = None
     if cfg.output.metrics:
-        metrics = attempt("outcome metrics", lambda: measure(problem, x, settings.alpha_max, cfg.output.metrics_resolution))
+        metrics = attempt("outcome metrics", lambda: measure(problem, x, settings.alpha_max, cfg.output.metrics_resolution, rest_V))
     slicer = None
     if cfg.output.slicer:
-        slicer = attempt("slicer", lambda: slicer_metrics(problem, x, settings.alpha_max))
+        slicer = attempt("slicer", lambda: slicer_metrics(problem, x, settings.alpha_max, rest_V))
         if slicer and slicer.get("message"):
             log.warning("slicer: %s", slicer["message"])
     if cfg.output.renders:

@@ -100,8 +100,8 @@ class BoundsConf:
     """The search box: rotation angles within +-max_angle_deg, translations within
     +-max_translation times the bounding-box diagonal."""
 
-    max_angle_deg: float = 30.0
-    max_translation: float = 0.1
+    max_angle_deg: float = 15.0
+    max_translation: float = 0.05
 
 
 @dataclass
@@ -123,6 +123,15 @@ class CacheConf:
 
     dir: Optional[str] = None
     enabled: bool = True
+
+
+class Mode(str, enum.Enum):
+    """What a run changes: deform the shape (the method), only turn it to its
+    best orientation (the Tweaker-style baseline), or orient then deform."""
+
+    deform = "deform"
+    orient = "orient"
+    orient_deform = "orient_deform"
 
 
 class Progress(str, enum.Enum):
@@ -163,6 +172,7 @@ class Config:
     volume: VolumeConf = field(default_factory=VolumeConf)
     cache: CacheConf = field(default_factory=CacheConf)
     output: OutputConf = field(default_factory=OutputConf)
+    mode: Mode = Mode.deform
     seed: int = 0
     budget: int = 6000
     max_seconds: Optional[float] = None

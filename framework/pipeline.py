@@ -48,9 +48,10 @@ class TermSpec:
     params: Mapping[str, Any] = field(default_factory=dict)
 
 
+#: The Hydra app's default energy (experiments/conf/energy/default.yaml).
 DEFAULT_TERMS = (
-    TermSpec("arap", 1.0),
-    TermSpec("overhang", 1.0),
+    TermSpec("arap", 4.0),
+    TermSpec("overhang", 1.0, {"variant": "prism", "margin": 10.0}),
     TermSpec("intersection", 10.0),
 )
 
@@ -244,8 +245,8 @@ def build_problem(
     *,
     printer: Printer | None = None,
     terms: tuple[TermSpec, ...] | list[TermSpec] = DEFAULT_TERMS,
-    max_angle_deg: float = 30.0,
-    max_translation: float = 0.1,
+    max_angle_deg: float = 15.0,
+    max_translation: float = 0.05,
 ) -> Problem:
     """A Problem over the prepared rig with box bounds for x."""
     rig = prepared.rig
@@ -262,11 +263,19 @@ def build_problem(
     return Problem(context, energy, lower, upper, prepared.output)
 
 
-def orient(prepared: Prepared, printer: Printer | None = None, *, seed: int = 0, **options) -> tuple[Prepared, Any]:
+def orient(
+    prepared: Prepared,
+    printer: Printer | None = None,
+    *,
+    terms: tuple[TermSpec, ...] | list[TermSpec] = DEFAULT_TERMS,
+    seed: int = 0,
+    **options,
+) -> tuple[Prepared, Any]:
     """The prepared rig turned to its best orientation for the overhang energy.
 
     The rotation is found on the volume mesh's boundary (the same surface the
-    energies see) by :func:`framework.orientation.best_orientation`; the
+    energies see) by :func:`framework.orientation.best_orientation`, for the
+    overhang term of ``terms`` (its variant and threshold); the
     weights are kept (a rigid motion does not change them) and the
     full-resolution output surface is turned with the rig.
 
@@ -279,7 +288,12 @@ def orient(prepared: Prepared, printer: Printer | None = None, *, seed: int = 0,
     rig = prepared.rig
     printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
     solid = rig.solid
-    result = best_orientation(solid.vertices, solid.boundary, printer, elements=solid.elements, seed=seed, **options)
+    # The same overhang term (variant, threshold) as the deformation uses.
+    overhang = next((t for t in terms if t.name == "overhang"), TermSpec("overhang", 1.0, {"variant": "area"}))
+    result = best_orientation(
+        solid.vertices, solid.boundary, printer, elements=solid.elements, seed=seed,
+        energy="overhang", energy_params=dict(overhang.params), **options,
+    )
     turned = rotate_rig(rig, result)
     output = OutputSurface(result.apply(prepared.output.vertices), prepared.output.faces, prepared.output.weights)
     notice = f"oriented: overhang {result.energy_before:.4g} -> {result.energy_after:.4g}"

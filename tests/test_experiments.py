@@ -280,3 +280,24 @@ def test_an_energy_that_raises_mid_run_keeps_the_best_so_far(tmp_path, monkeypat
     assert result["evaluations"] == 30  # the first batch of the swarm was evaluated, the second raised
     assert (run_dir / "deformed.stl").is_file()
     assert error["type"] == "RuntimeError" and "Traceback" in error["traceback"]
+
+
+def test_orientation_modes_measure_against_the_given_shape(tmp_path):
+    """mode=orient turns the cantilever onto a face (no support, no distortion);
+    its 'before' is still the shape as given."""
+    import json
+    import subprocess
+    import sys
+
+    out = tmp_path / "orient"
+    proc = subprocess.run(
+        [sys.executable, "-m", "experiments.run", "mesh=cantilever", "mode=orient", "output.renders=false", f"hydra.run.dir={out}"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    result = json.loads((out / "result.json").read_text())
+    assert result["mode"] == "orient" and result["orientation"]["energy_after"] < result["orientation"]["energy_before"]
+    assert result["metrics"]["before"]["support_volume"] > 0
+    assert result["metrics"]["after"]["support_volume"] == pytest.approx(0.0, abs=1e-9)
+    assert result["metrics"]["after"]["hausdorff_rel"] < 1e-9  # a rigid turn is no distortion
+    assert result["objective"]["after"] < result["objective"]["before"]

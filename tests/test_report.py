@@ -186,3 +186,31 @@ def test_slicer_columns_appear_only_when_measured(sweep, tmp_path):
     assert "slicer_support_reduction" in markdown
     (sweep / "0" / "result.json").write_text(json.dumps({**data, "slicer": None}))
     assert "slicer_support" not in report.write_report([sweep], tmp_path / "out2").files["md"].read_text()
+
+
+def test_modes_side_by_side(tmp_path):
+    """Rest, orientation only, deformation only and both, per mesh: medians by hand."""
+    cases = {"orient": (0.5, 0.0), "deform": (0.2, 0.03), "orient_deform": (0.7, 0.02)}
+    for i, (mode, (reduction, hausdorff)) in enumerate(cases.items()):
+        for seed in (0, 1):
+            run = make_run(tmp_path / "sweep" / f"{i}{seed}", optimizer="pso", seed=seed, objective=1.0,
+                           reduction=reduction + 0.1 * seed, hausdorff=hausdorff, extra_overrides=(f"mode={mode}",))
+            result = json.loads((run / "result.json").read_text())
+            result["mode"] = mode
+            (run / "result.json").write_text(json.dumps(result))
+    report.write_report([tmp_path / "sweep"], tmp_path / "out")
+    md = (tmp_path / "out" / "report.md").read_text()
+    assert "## Rest, orientation and deformation side by side" in md
+    row = next(line for line in md.splitlines() if line.startswith("| arch |"))
+    # Median reduction of (0.5, 0.6) is 0.55: support 100 * (1 - 0.55) = 45.
+    assert row.split("|")[2].strip() == "100"
+    assert "45 (-55.0%)" in row.split("|")[3]
+    assert "75 (-25.0%)" in row.split("|")[4] and "Hausdorff 3.0%" in row.split("|")[4]
+    assert "25 (-75.0%)" in row.split("|")[5]
+    html_text = (tmp_path / "out" / "report.html").read_text()
+    assert "orientation only" in html_text
+
+
+def test_no_modes_table_for_plain_deformation_sweeps(sweep, tmp_path):
+    report.write_report([sweep], tmp_path / "plain")
+    assert "side by side" not in (tmp_path / "plain" / "report.md").read_text()

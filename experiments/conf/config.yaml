@@ -11,14 +11,15 @@ defaults:
   - printer: default
   - _self_
 
+mode: deform       # deform | orient (best rigid orientation only) | orient_deform (orient, then deform)
 seed: 0            # all randomness derives from it
 budget: 6000       # objective evaluations, the same unit for every optimizer
 max_seconds: null  # optional wall-clock limit per run
 resume: null       # a checkpoint.pkl (or the run directory holding it) to continue (pso)
 
 bounds:
-  max_angle_deg: 30.0    # handle rotations within +-30 degrees
-  max_translation: 0.1   # handle translations within +-0.1 x bounding-box diagonal
+  max_angle_deg: 15.0    # handle rotations within +-15 degrees
+  max_translation: 0.05  # handle translations within +-0.05 x bounding-box diagonal
 
 # volume: the fTetWild proxy (3D surfaces); defaults in framework/volume.py
 # VolumeOptions: edge_length (tet edge / diagonal), max_input_facets (denser

@@ -5,7 +5,7 @@
 label: all_terms
 terms:
   arap:
-    weight: 1.0
+    weight: 4.0
     enabled: true
     params:
       clusters: 64        # rotation clusters (k-means on the weights); null: one per element
@@ -14,7 +14,8 @@ terms:
     weight: 1.0
     enabled: true
     params:
-      variant: area       # count | area | prism | smooth
+      variant: prism      # count | area | prism | smooth
+      margin: 10.0        # degrees below printer.alpha_max for the energy's threshold
       normalize: true
   intersection:
     weight: 10.0

@@ -7,8 +7,10 @@ energy:
   terms:
     arap:
       weight: 1.0
+    overhang:
+      weight: 1.0
 hydra:
   sweeper:
     params:
-      energy.terms.overhang.weight: 0.1,0.3,1.0,3.0,10.0,30.0
+      energy.terms.overhang.weight: 0.03,0.1,0.25,0.5,1.0,3.0
       seed: 0,1
