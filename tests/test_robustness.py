@@ -126,6 +126,10 @@ def make_files(folder: Path) -> dict[str, Path]:
         "same_vertex_2d": _write(folder, "twins.json", json.dumps({"handles": [[2.0, 2.0], [2.0, 2.0]]})),
         "checkpoint": _write(folder, "checkpoint.pkl", b"this is not a pickle"),
     }
+    # A user's config folder whose energy YAML misspells a term's name.
+    (folder / "user_conf" / "energy").mkdir(parents=True)
+    files["user_conf"] = folder / "user_conf"
+    _write(folder / "user_conf" / "energy", "typo.yaml", "defaults:\n  - default\n  - _self_\nterms:\n  overhangg:\n    weight: 1.0\n")
     # Six separate 4 mm cubes, 6 mm apart.
     cubes = trimesh.util.concatenate([_box((4, 4, 4), (6.0 * i, 0.0, 2.0)) for i in range(6)])
     files["bodies"] = _write(folder, "bodies.stl", _stl(cubes))
@@ -248,6 +252,8 @@ REFUSED = [
     Case("every energy term disabled", fixed("energy.terms.arap.enabled=false", "energy.terms.overhang.enabled=false",
                                              "energy.terms.intersection.enabled=false"), ("every energy term is disabled", "arap")),
     Case("unknown energy parameter", fixed("energy.terms.arap.params.clusterz=3"), ("clusterz", "energy.terms.arap.params")),
+    Case("unknown energy", lambda f: [f"hydra.searchpath=[file://{f['user_conf']}]", "energy=typo"],
+         ("unknown energy 'overhangg'", "arap", "intersection", "overhang")),
     Case("unknown optimizer", fixed("optimizer.name=foo"), ("unknown optimizer 'foo'", "nlopt", "pso")),
     Case("unknown optimizer config", fixed("optimizer=nope"), ("optimizer/nope", "bobyqa", "pso", "sbplx")),
     Case("unknown energy config", fixed("energy=nope"), ("energy/nope", "default", "no_arap")),
