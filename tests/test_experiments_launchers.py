@@ -28,15 +28,17 @@ def launched_sweep(launcher: str, options: list[str], sweep: list[str], tmp_path
 
 @pytest.mark.slow
 def test_the_e2e_sweep_through_submitit_local(tmp_path, app_env):  # noqa: F811
-    """Four concurrent processes on an empty cache: one tetrahedralizes, three wait and reuse it."""
+    """Four concurrent processes on an empty cache: one solves the weights, three wait and reuse them.
+    (A built-in shape's volume mesh is its grid, not cached; the fTetWild cache under
+    concurrency is tested with a file mesh in test_robustness_faults.py.)"""
     env = dict(app_env, SUPPORTLESS_CACHE_DIR=str(tmp_path / "fresh-cache"))
     seen = launched_sweep("submitit_local", ["hydra.launcher.timeout_min=10"], ["optimizer=pso,bobyqa", "seed=0,1"], tmp_path, env)
     assert seen == {("pso", 0), ("pso", 1), ("bobyqa", 0), ("bobyqa", 1)}
     assert (tmp_path / "sweep" / ".submitit").is_dir()  # the jobs really went through submitit
     logs = [(job / "supportless.log").read_text() for job in job_dirs(tmp_path / "sweep")]
-    assert sum("tetrahedralizing" in log for log in logs) == 1
-    assert sum("cache hit: solid-" in log for log in logs) == 3
-    assert len(list((tmp_path / "fresh-cache").glob("solid-*.npz"))) == 1
+    assert sum("solving bounded biharmonic weights" in log for log in logs) == 1
+    assert sum("cache hit: weights-" in log for log in logs) == 3
+    assert len(list((tmp_path / "fresh-cache").glob("weights-*.npz"))) == 1
 
 
 @pytest.mark.slow
