@@ -5,10 +5,11 @@
 Four sweeps on the shared bunny, each timing one batch of P = 200 per term and
 for the weighted sum (median of several calls, divided by P):
 
-* tetrahedra: finer and coarser volume proxies (tet edge length 0.10 ... 0.035
-  of the diagonal); the reduced ARAP must stay flat, the surface terms follow
-  the proxy's boundary facets;
-* surface facets: the same sweep plotted against the boundary facets;
+* tetrahedra: finer and coarser tets (edge length 0.10 ... 0.035 of the
+  diagonal) under the same decimated surface: nothing may grow, the reduced
+  ARAP least of all;
+* surface facets: denser proxy surfaces (1,000 ... 20,000 input facets kept):
+  the surface terms grow linearly, ARAP stays flat;
 * handles: 4 ... 24 automatic handles on the default proxy;
 * grid resolution: 32^2 ... 160^2 rays for the self-intersection term.
 """
@@ -33,8 +34,9 @@ TERMS = ("arap", "overhang", "intersection")
 
 
 def per_evaluation(problem, X, repeats: int = 5) -> dict[str, float]:
-    """Microseconds per evaluation: each term alone (shared quantities
-    included, so a term's cost is what it costs on its own) and the sum."""
+    """Microseconds per evaluation: each term alone on a fresh batch (so the
+    shared deformed surface and facet quantities are included in each: a
+    term's cost is what it costs on its own) and the weighted sum."""
     out = {}
     for name, term in problem.energy.terms.items():
         samples = []
@@ -64,6 +66,8 @@ def run(out: Path) -> str:
     sweeps: dict[str, list[tuple[float, dict[str, float]]]] = {"tetrahedra": [], "surface facets": [], "handles": [], "grid rays": []}
     rows = []
 
+    # Tetrahedra: finer tets under the same (decimated) surface, so the
+    # boundary barely changes and only the tet count grows.
     for edge in (0.10, 0.08, 0.06, 0.045, 0.035):
         prepared = prepare(bunny, handles=HandleSpec("auto", 11), volume=VolumeOptions(edge_length=edge), cache=cache)
         problem = build_problem(prepared, printer=printer)
@@ -71,8 +75,18 @@ def run(out: Path) -> str:
         cost = per_evaluation(problem, parameters(problem))
         solid = prepared.rig.solid
         sweeps["tetrahedra"].append((len(solid.elements), cost))
-        sweeps["surface facets"].append((len(solid.boundary), cost))
         rows.append([f"edge {edge}", len(solid.elements), len(solid.boundary), 11, "default"] + [cost[k] for k in (*TERMS, "weighted sum")])
+
+    # Surface facets: a denser proxy surface (more input facets kept, finer tets).
+    for edge, facets in ((0.1, 1000), (0.06, 3000), (0.04, 10000), (0.03, 20000)):
+        volume = VolumeOptions(edge_length=edge, max_input_facets=facets)
+        prepared = prepare(bunny, handles=HandleSpec("auto", 11), volume=volume, cache=cache)
+        problem = build_problem(prepared, printer=printer)
+        problem.evaluate(parameters(problem)[:2])
+        cost = per_evaluation(problem, parameters(problem))
+        solid = prepared.rig.solid
+        sweeps["surface facets"].append((len(solid.boundary), cost))
+        rows.append([f"edge {edge}, {facets} input facets", len(solid.elements), len(solid.boundary), 11, "default"] + [cost[k] for k in (*TERMS, "weighted sum")])
 
     for count in (4, 8, 11, 16, 24):
         prepared = prepare(bunny, handles=HandleSpec("auto", count), cache=cache)
