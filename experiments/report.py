@@ -321,6 +321,11 @@ def _png(figure) -> bytes:
     return buffer.getvalue()
 
 
+def _series(row: RunRow) -> str:
+    """A convergence curve's legend: the optimizer, and the mode when it is not plain deformation."""
+    return row.optimizer if row.mode == "deform" else f"{row.optimizer}, {row.mode}"
+
+
 def plot_convergence(rows: Sequence[RunRow]) -> bytes | None:
     """Best objective against evaluations, one panel per mesh and one colour per optimizer:
     thin lines per run, the thick line is the median over that optimizer's runs on that mesh."""
@@ -329,7 +334,7 @@ def plot_convergence(rows: Sequence[RunRow]) -> bytes | None:
         return None
     plt = _pyplot()
     meshes = list(dict.fromkeys(r.mesh for r in with_history))
-    optimizers = list(dict.fromkeys(r.optimizer for r in with_history))
+    optimizers = list(dict.fromkeys(_series(r) for r in with_history))
     columns = min(3, len(meshes))
     lines = math.ceil(len(meshes) / columns)
     figure, grid = plt.subplots(lines, columns, figsize=(4.2 * columns + 1.0, 3.6 * lines), squeeze=False)
@@ -341,7 +346,7 @@ def plot_convergence(rows: Sequence[RunRow]) -> bytes | None:
             colour = f"C{i % 10}"
             curves = []
             for row in with_history:
-                if row.optimizer != name or row.mesh != mesh:
+                if _series(row) != name or row.mesh != mesh:
                     continue
                 nfev = np.array([h["nfev"] for h in row.history], float)
                 best = np.array([math.nan if h.get("best") is None else h["best"] for h in row.history], float)
