@@ -208,27 +208,14 @@ def _optimise(problem, settings: Settings):
 def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
     """Outcome metrics of ``problem`` at ``x`` against the rest shape of ``rest_problem``
     (same vertices and faces; the oriented problem only turns them)."""
-    from experiments.metrics import outcome_metrics
-    from framework.registry import ENERGIES
-    from framework.solid import boundary_facets
+    from experiments.run import outcome_flat
 
     rest_V, faces = rest_problem.rest()
     V, _ = problem.deform(x)
-    facets = faces if problem.dim == 3 else boundary_facets(faces)
-    meter = ENERGIES.create("intersection", problem.context, normalize=False)
-    overlap = float(meter(problem.batch(np.asarray(x)[None]))[0])
-    solid = problem.rig.solid
-    metrics = outcome_metrics(
-        rest_V,
-        V,
-        facets,
-        problem.printer.up,
-        alpha_max,
-        elements=solid.elements,
-        rest_volume_vertices=rest_problem.rig.solid.vertices,
-        deformed_volume_vertices=problem.deform_volume(x),
-        self_intersection=overlap,
-    )
+    # The volume metrics (volume change, inverted elements) do not change under
+    # the orientation's rigid turn, so the problem's own volume mesh serves.
+    metrics = outcome_flat(problem, x, alpha_max, rest_V=rest_V)
+    overlap = metrics["self_intersection_volume"]
     metrics["self_intersection_rel"] = overlap / abs(metrics["rest_volume"]) if metrics["rest_volume"] else math.nan
     _, terms = problem.evaluate_terms(np.asarray(x)[None])
     metrics.update({f"E_{k}": float(v[0]) for k, v in terms.items()})
@@ -308,7 +295,7 @@ def run_mesh(
     """
     from experiments.slicer import common_scale
     from framework.energy import Printer
-    from framework.pipeline import HandleSpec, orient, prepare
+    from framework.pipeline import HandleSpec, TermSpec, orient, prepare
 
     rows: list[Row] = []
     prepared_by_handles: dict[int | None, Any] = {}
@@ -330,7 +317,9 @@ def run_mesh(
             started = time.perf_counter()
             # The same overhang energy as the deformation minimises (variant and
             # threshold included), so that both modes are judged on one objective.
-            turned, result = orient(prepared_for(settings.handles), printer, seed=settings.seed, energy_params=params)
+            turned, result = orient(
+                prepared_for(settings.handles), printer, seed=settings.seed, terms=[TermSpec("overhang", 1.0, params)]
+            )
             oriented_by_handles[key] = (turned, result, time.perf_counter() - started)
         return oriented_by_handles[key]
 

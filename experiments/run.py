@@ -655,8 +655,14 @@ def _split_metrics(flat: dict[str, float]) -> dict[str, dict[str, float]]:
 
 
 def measure(problem, x: np.ndarray, alpha_max: float, resolution: int, rest_V: np.ndarray | None = None) -> dict[str, dict[str, float]]:
-    """Outcome metrics of the rest shape (``rest_V``, default the problem's
-    own) and of the result (experiments.metrics)."""
+    """Outcome metrics of the rest shape and of the result, as {"before", "after"}."""
+    return _split_metrics(outcome_flat(problem, x, alpha_max, resolution, rest_V))
+
+
+def outcome_flat(problem, x: np.ndarray, alpha_max: float, resolution: int = 256, rest_V: np.ndarray | None = None) -> dict[str, float]:
+    """experiments.metrics.outcome_metrics of the result at ``x`` against the
+    rest shape ``rest_V`` (default the problem's own; an oriented problem's
+    shape as given), with the proxy's self-overlap volume."""
     from experiments.metrics import outcome_metrics
     from framework.registry import ENERGIES
     from framework.solid import boundary_facets
@@ -684,7 +690,7 @@ def measure(problem, x: np.ndarray, alpha_max: float, resolution: int, rest_V: n
         self_intersection=overlap,
         resolution=resolution,
     )
-    return _split_metrics(flat)
+    return flat
 
 
 def slicer_metrics(problem, x: np.ndarray, alpha_max: float, rest_V: np.ndarray | None = None) -> dict[str, dict[str, Any]]:
