@@ -26,6 +26,7 @@ from .weights import bbw_weights, connected_parts
 
 log = logging.getLogger(__name__)
 
+
 @dataclass(frozen=True)
 class HandleSpec:
     """Where handles come from.
