@@ -68,7 +68,8 @@ class Prepared:
 
 
 def load_input(spec: str):
-    """(InputMesh, default Handles or None) for a path or ``builtin:NAME[2d]``."""
+    """(InputMesh, default Handles or None, built-in shape name or None) for a
+    path or ``builtin:NAME[2d]``."""
     from .mesh import load_mesh, parse_builtin_spec
 
     builtin = parse_builtin_spec(spec)
@@ -77,12 +78,14 @@ def load_input(spec: str):
 
         name, dim = builtin
         shape = builtin_shape(name, dim=dim)
-        return shape.mesh, Handles(np.asarray(shape.handle_starts, float), np.asarray(shape.handle_ends, float))
-    return load_mesh(spec), None
+        defaults = Handles(np.asarray(shape.handle_starts, float), np.asarray(shape.handle_ends, float))
+        return shape.mesh, defaults, name
+    return load_mesh(spec), None, None
 
 
-def build_solid(mesh, volume: VolumeOptions, cache: Cache) -> tuple[Solid, str]:
-    """The volume mesh for an input mesh, from the cache when possible."""
+def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | None = None) -> tuple[Solid, str]:
+    """The volume mesh for an input mesh, from the cache when possible;
+    ``builtin`` names the built-in shape the mesh was generated as."""
     import pytetwild
 
     if mesh.dim == 2:
@@ -91,9 +94,6 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache) -> tuple[Solid, str]:
     if mesh.tets is not None:
         check_element_limit(len(mesh.tets), volume, f"the volume mesh {mesh.name}")
         return solid_from_elements(mesh.vertices, mesh.tets), digest("tets", mesh.vertices, mesh.tets)
-    from .mesh import parse_builtin_spec
-
-    builtin = parse_builtin_spec(mesh.name)
     if builtin is not None:
         # Built-in shapes are grids: their structured tet mesh is exact,
         # instant and the same on every run, unlike fTetWild's.
@@ -102,7 +102,7 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache) -> tuple[Solid, str]:
         # Estimated first: the grid itself would not fit in memory at a tiny edge length.
         estimate = estimated_elements(mesh.vertices, mesh.faces, volume.edge_length)
         check_element_limit(estimate, volume, f"at volume.edge_length = {volume.edge_length:g} the built-in shape {mesh.name} (estimated)")
-        vertices, tets = builtin_volume(builtin[0], cell=volume.edge_length * mesh.diagonal)
+        vertices, tets = builtin_volume(builtin, cell=volume.edge_length * mesh.diagonal)
         check_element_limit(len(tets), volume, f"the built-in shape {mesh.name}")
         return solid_from_elements(vertices, tets), digest("builtin-grid", vertices, tets)
     # The limit does not change the result, so it is not part of the key.
@@ -189,14 +189,14 @@ def prepare(
 ) -> Prepared:
     """Load, mesh, place handles and solve weights (cached)."""
     cache = cache if cache is not None else Cache()
-    mesh, defaults = load_input(mesh_spec)
+    mesh, defaults, builtin = load_input(mesh_spec)
     notices = list(getattr(mesh, "repairs", ()))
     if mesh.dim == 3 and mesh.tets is None and len(mesh.faces) > volume.max_input_facets:
         notices.append(
             f"{len(mesh.faces)} facets: the volume mesh is built from a copy decimated to {volume.max_input_facets} "
             "facets (volume.max_input_facets); the result keeps the full resolution"
         )
-    solid, solid_key = build_solid(mesh, volume, cache)
+    solid, solid_key = build_solid(mesh, volume, cache, builtin=builtin)
     if mesh.dim == 3 and mesh.tets is None:
         check_parts_kept(mesh.vertices, mesh.faces, solid, volume)
     chosen = choose_handles(handles, solid, defaults)
