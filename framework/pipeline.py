@@ -20,7 +20,7 @@ from .handles import Handles, farthest_point_handles, read_handles
 from .problem import OutputSurface, Problem
 from .registry import ENERGIES
 from .rig import Rig
-from .solid import Solid
+from .solid import Solid, simplex_components
 from .volume import VolumeOptions, check_element_limit, estimated_elements, interpolate_weights, solid_from_elements, tetrahedralize
 from .weights import bbw_weights, connected_parts
 
@@ -138,14 +138,8 @@ def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volu
     vertices : (n, 3) array, faces : (f, 3) int array
         The input surface.
     """
-    import scipy.sparse
-    import scipy.sparse.csgraph
-
     faces = np.asarray(faces, dtype=np.int64)
-    n = len(vertices)
-    rows = np.repeat(faces[:, :1], 2, axis=1).ravel()
-    graph = scipy.sparse.coo_matrix((np.ones(rows.size), (rows, faces[:, 1:].ravel())), shape=(n, n))
-    _, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    labels, _ = simplex_components(len(vertices), faces)
     used = np.unique(faces)
     parts = np.unique(labels[used])
     if len(parts) == 1:

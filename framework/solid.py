@@ -73,3 +73,21 @@ def boundary_facets(elements: np.ndarray) -> np.ndarray:
     key = np.sort(facets, axis=1)
     _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
     return facets[counts[inverse.ravel()] == 1]
+
+
+def simplex_components(count: int, simplices: np.ndarray) -> tuple[np.ndarray, int]:
+    """Connected components of ``count`` vertices joined by simplices (any size).
+
+    Returns
+    -------
+    labels : (count,) int array, the component of each vertex (unused vertices get their own)
+    components : int
+    """
+    import scipy.sparse
+    import scipy.sparse.csgraph
+
+    S = np.asarray(simplices, dtype=np.int64)
+    rows = np.repeat(S[:, :1], S.shape[1] - 1, axis=1).ravel()
+    graph = scipy.sparse.coo_matrix((np.ones(rows.size), (rows, S[:, 1:].ravel())), shape=(count, count))
+    components, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
+    return labels.astype(np.int64), int(components)

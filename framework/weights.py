@@ -6,7 +6,7 @@ import numpy as np
 
 from .errors import HandleError
 from .handles import Handles
-from .solid import Solid
+from .solid import Solid, simplex_components
 
 
 def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
@@ -47,15 +47,7 @@ def connected_parts(solid: Solid) -> tuple[np.ndarray, int]:
     labels : (n,) int array, the part of each vertex (0 .. count - 1)
     count : int
     """
-    import scipy.sparse
-    import scipy.sparse.csgraph
-
-    E = np.asarray(solid.elements, dtype=np.int64)
-    n = len(solid.vertices)
-    rows = np.repeat(E[:, :1], E.shape[1] - 1, axis=1).ravel()
-    graph = scipy.sparse.coo_matrix((np.ones(rows.size), (rows, E[:, 1:].ravel())), shape=(n, n))
-    count, labels = scipy.sparse.csgraph.connected_components(graph, directed=False)
-    return labels.astype(np.int64), int(count)
+    return simplex_components(len(solid.vertices), solid.elements)
 
 
 def check_every_part_has_a_handle(solid: Solid, constrained: list[np.ndarray]) -> None:
