@@ -257,12 +257,16 @@ def test_element_estimate_is_an_upper_one_on_fine_fTetWild_meshes():
     from framework.volume import VolumeOptions, estimated_elements, tetrahedralize
 
     # Where the limit matters (many elements) the surface's own detail no longer
-    # dominates and the estimate is above the real count (measured 0.7 to 0.8 of it;
-    # at 0.1, a few hundred elements, a curved surface can need up to twice the estimate).
+    # dominates and the estimate is above the real count (measured 0.7 to 0.8 of it
+    # here; at 0.1, a few hundred elements, a curved surface can need up to twice the
+    # estimate). Only the upper side is asserted: the limit refuses on the estimate, so
+    # it must not undercount, while fTetWild's coarsening is not deterministic across
+    # machines (CI once coarsened the box to 1,050 elements where this machine makes
+    # about 7,950 every time).
     for mesh in (trimesh.creation.capsule(height=20.0, radius=5.0, count=[12, 12]), trimesh.creation.box((30, 4, 10))):
         solid = tetrahedralize(mesh.vertices, mesh.faces, VolumeOptions(edge_length=0.03))
         estimate = estimated_elements(mesh.vertices, mesh.faces, 0.03)
-        assert 0.3 * estimate < len(solid.elements) <= estimate, (len(solid.elements), estimate)
+        assert 0 < len(solid.elements) <= estimate, (len(solid.elements), estimate)
 
 
 def test_separate_parts_get_their_own_weights():
