@@ -521,6 +521,29 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
             f"gap {100 * gap:+.1f} points -> **{'holds' if holds else 'NOT reached'}**."
         )
         summary["goal2"] = holds
+        # How much room the set leaves: no median exceeds 100 %, so where orientation
+        # alone already removes everything from most meshes, goal 2 cannot hold.
+        ceiling = 1.0 - summary["orient"]["slicer_valid"]
+        goals.append(
+            f"- Room for goal 2 on this mesh set: even 100 % reduction on every mesh would beat orientation "
+            f"alone by {100 * ceiling:+.1f} points."
+        )
+        # The gap per mesh, on the meshes where orientation alone leaves support to remove.
+        def valid_reduction(r: Row) -> float:
+            return slicer_reduction(r) if valid(r) else 0.0
+
+        oriented = {r.mesh: r for r in rows if r.mode == "orient" and r.dim == 3 and r.slicer and needs_support(r)}
+        combined = {r.mesh: r for r in rows if r.mode == "orient+deform" and r.dim == 3 and r.slicer}
+        gaps = {
+            mesh: valid_reduction(combined[mesh]) - valid_reduction(r)
+            for mesh, r in oriented.items() if mesh in combined and valid_reduction(r) < 1.0 - 1e-9
+        }
+        if gaps:
+            listed = ", ".join(f"{mesh} {100 * g:+.1f}" for mesh, g in gaps.items())
+            goals.append(
+                f"- Per mesh where orientation alone leaves slicer support ({listed} points): median gap "
+                f"{100 * _median(list(gaps.values())):+.1f} points (a reading of goal 2 per mesh, not the goal as written)."
+            )
     return "\n".join(lines + [""] + goals), summary
 
 

@@ -470,6 +470,17 @@ def _format_table(results: Sequence[SliceResult]) -> str:
     return "\n".join(lines)
 
 
+def _slicer_option(text: str) -> str:
+    """``KEY=VALUE`` (leading dashes allowed) as PrusaSlicer's ``--KEY=VALUE``."""
+    key, equals, value = text.lstrip("-").partition("=")
+    if not key or not equals or not value or any(c.isspace() for c in key):
+        raise ConfigError(
+            f"--option {text!r} is not KEY=VALUE",
+            "write a PrusaSlicer option as e.g. --option dont-support-bridges=0",
+        )
+    return f"--{key}={value}"
+
+
 def slice_command(argv: list[str]) -> int:
     """``supportless slice MESH [MESH ...]``: slicer support of each mesh, at one scale.
 
@@ -490,6 +501,11 @@ def slice_command(argv: list[str]) -> int:
     parser.add_argument("--filament-diameter", type=float, default=SlicerSettings.filament_diameter)
     parser.add_argument("--timeout", type=float, default=SlicerSettings.timeout_s, help="seconds per slicer run")
     parser.add_argument("--keep", metavar="DIR", help="keep the STL and G-code files in DIR")
+    parser.add_argument(
+        "--option", action="append", default=[], metavar="KEY=VALUE",
+        help="a further PrusaSlicer option, repeatable; e.g. --option dont-support-bridges=0 supports "
+        "flat undersides the slicer would otherwise bridge",
+    )
     try:
         args = parser.parse_args(argv)
     except SystemExit as exit_:  # argparse already printed its one-line usage error
@@ -498,6 +514,7 @@ def slice_command(argv: list[str]) -> int:
         settings = SlicerSettings(
             size_mm=args.size_mm, layer_height=args.layer_height,
             filament_diameter=args.filament_diameter, timeout_s=args.timeout,
+            extra=tuple(_slicer_option(text) for text in args.option),
         )
         if not 0.0 < args.alpha_max < 90.0:
             raise ConfigError(f"--alpha-max {args.alpha_max} is outside (0, 90) degrees", "use e.g. --alpha-max 45")

@@ -1,4 +1,7 @@
-"""On-disk cache of expensive, deterministic preprocessing (volume mesh, weights).
+"""On-disk cache of expensive preprocessing (volume mesh, weights).
+
+It is also what makes runs of a file mesh repeatable: fTetWild returns a
+slightly different volume mesh on every call, so the first one is kept.
 
 Entries are ``.npz`` files named by a SHA-256 of the inputs and parameters.
 Writes are atomic (temporary file + rename) and guarded by a per-entry file

@@ -156,8 +156,8 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptio
     try:
         with scratch_directory():
             TV, TT = pytetwild.tetrahedralize(
-            V,
-            F.astype(np.int32),
+                V,
+                F.astype(np.int32),
                 edge_length_fac=options.edge_length,
                 epsilon=options.epsilon,
                 coarsen=options.coarsen,

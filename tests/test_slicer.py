@@ -188,6 +188,31 @@ def test_slice_command_prints_a_table(tmp_path, capsys):
     assert float(rows[str(cube_path)][1]) == 0.0
 
 
+@needs_slicer
+def test_slice_command_passes_slicer_options(tmp_path, capsys):
+    # PrusaSlicer bridges the T's flat cap underside by default; supporting bridges
+    # too must add support filament, so the option reached the slicer.
+    vertices, faces = t_shape()
+    t_path = tmp_path / "t.stl"
+    trimesh.Trimesh(vertices, faces).export(t_path)
+
+    def support_mm(*options: str) -> float:
+        assert slice_command([str(t_path), "--size-mm", "30", *options]) == 0
+        return float(capsys.readouterr().out.strip().splitlines()[2].split()[1])
+
+    assert support_mm("--option", "dont-support-bridges=0") > support_mm()
+    # An option PrusaSlicer does not know is its failure, reported, exit 1.
+    assert slice_command([str(t_path), "--size-mm", "30", "--option", "no-such-option=1"]) == 1
+    assert "prusa-slicer failed" in capsys.readouterr().out
+
+
+def test_slice_command_rejects_a_malformed_option(capsys):
+    for text in ("dont-support-bridges", "=0", "a b=1", "key="):
+        assert slice_command(["t.stl", "--option", text]) == 2
+        err = capsys.readouterr().err.strip()
+        assert "is not KEY=VALUE" in err and "Fix" in err and "\n" not in err
+
+
 def test_slice_command_rejects_bad_input(tmp_path, capsys):
     if slicer_available():
         assert slice_command([str(tmp_path / "missing.stl")]) == 2
