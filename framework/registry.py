@@ -33,6 +33,7 @@ class Registry(Generic[F]):
         self._factories: dict[str, F] = {}
         self._metadata: dict[str, dict[str, Any]] = {}
         self._loaded = False
+        self._load_error: Exception | None = None
 
     def register(self, name: str, **info: Any) -> Callable[[F], F]:
         """Decorator: ``@ENERGIES.register("overhang")``."""
@@ -56,24 +57,34 @@ class Registry(Generic[F]):
         self._metadata[name] = dict(info)
 
     def _load(self) -> None:
+        if self._load_error is not None:
+            # A failed load is not retried piecemeal (a half-imported module would
+            # register twice): every lookup raises the same error until reload().
+            raise self._load_error
         if self._loaded:
             return
+        # Set first so that a module which looks a name up while it registers does not recurse.
         self._loaded = True
         import importlib
 
-        for module in self._builtin_modules:
-            importlib.import_module(module)
-        for entry_point in metadata.entry_points(group=self.entry_point_group):
-            obj = entry_point.load()
-            # An entry point may name a factory (registered under the entry
-            # point's name; a name taken by another factory is an error, never
-            # a silent skip) or a module that registers itself on import.
-            if callable(obj):
-                self.add(entry_point.name, obj)
+        try:
+            for module in self._builtin_modules:
+                importlib.import_module(module)
+            for entry_point in metadata.entry_points(group=self.entry_point_group):
+                obj = entry_point.load()
+                # An entry point may name a factory (registered under the entry
+                # point's name; a name taken by another factory is an error, never
+                # a silent skip) or a module that registers itself on import.
+                if callable(obj):
+                    self.add(entry_point.name, obj)
+        except Exception as error:
+            self._load_error = error
+            raise
 
     def reload(self) -> None:
         """Scan entry points again (after installing a plugin at run time)."""
         self._loaded = False
+        self._load_error = None
         self._load()
 
     def get(self, name: str) -> F:

@@ -230,9 +230,12 @@ class Termination:
     target: float | None = None
 
     def __post_init__(self) -> None:
-        _check_positive_int("max_evaluations", self.max_evaluations)
-        _check_positive_int("max_iterations", self.max_iterations)
-        _check_positive_int("stall_iterations", self.stall_iterations)
+        for name in ("max_evaluations", "max_iterations", "stall_iterations"):
+            value = getattr(self, name)
+            _check_positive_int(name, value)
+            if value is not None:
+                # numpy integers are accepted; Python ints keep counters and JSON plain.
+                object.__setattr__(self, name, int(value))
         if self.max_seconds is not None and not (isinstance(self.max_seconds, (int, float)) and self.max_seconds > 0):
             raise ConfigError(f"max_seconds must be a positive number, got {self.max_seconds!r}", "set max_seconds > 0")
         if not (isinstance(self.stall_tolerance, (int, float)) and self.stall_tolerance >= 0):
@@ -747,6 +750,19 @@ class Run:
                     stop = True
                 if stop:
                     raise StopRun(Status.CALLBACK, f"stopped by callback {type(callback).__name__} at iteration {self.nit}")
+        self.check_termination(seconds)
+
+    def check_termination(self, seconds: float | None = None) -> None:
+        """Raise StopRun when a criterion of the termination is met at the last completed iteration.
+
+        Called after every iteration, and once before a resumed run's first
+        iteration: a checkpoint of a run that had already met a criterion (the
+        final one, or one taken when Ctrl-C interrupted a callback) then stops
+        without evaluating anything, as the uninterrupted run did.
+        """
+        counter = self.counter
+        termination = self.termination
+        seconds = self.seconds() if seconds is None else seconds
         if termination.target is not None and counter.best_fun <= termination.target:
             raise StopRun(Status.TARGET, f"best value {counter.best_fun:.6g} reached the target {termination.target:.6g}")
         if termination.max_evaluations is not None and counter.nfev >= termination.max_evaluations:
@@ -878,7 +894,8 @@ class Optimizer(abc.ABC):
         lower, upper : (k,) array-likes
             The box.
         termination : Termination, optional
-            Defaults to :data:`DEFAULT_TERMINATION` (24,000 evaluations).
+            Defaults to the checkpoint's when resuming, else to
+            :data:`DEFAULT_TERMINATION` (24,000 evaluations).
         seed : int or numpy.random.Generator, optional
             All randomness derives from it; None draws one (stored in ``result.seed``).
         callbacks : iterable of callables
@@ -895,15 +912,19 @@ class Optimizer(abc.ABC):
             (status ``"error"``, the exception in ``result.exception``).
         """
         bounds = Bounds.of(lower, upper)
-        termination = DEFAULT_TERMINATION if termination is None else termination
+        checkpoint = self._checkpoint_for(resume, bounds)
+        if termination is None:
+            # A resumed run keeps the termination it was started with.
+            termination = checkpoint.termination if checkpoint is not None else DEFAULT_TERMINATION
         if not isinstance(termination, Termination):
             raise ConfigError(f"termination must be a Termination, got {type(termination).__name__}", "pass Termination(...)")
         termination.require_bound()
-        checkpoint = self._checkpoint_for(resume, bounds)
         run_seed = checkpoint.seed if checkpoint is not None else resolve_seed(seed)
         run = Run(self, objective, bounds, termination, callbacks, run_seed, resume=checkpoint)
         exception = None
         try:
+            if checkpoint is not None:
+                run.check_termination()
             outcome = self._search(run, None if checkpoint is None else checkpoint.state)
             status, message = outcome if outcome is not None else (Status.CONVERGED, "the optimizer stopped by itself")
         except StopRun as stop:

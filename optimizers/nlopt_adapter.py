@@ -160,7 +160,8 @@ class NloptOptimizer(Optimizer):
         if o.population is not None and (spec.uses_population or spec.needs_local):
             opt.set_population(o.population)
         if o.initial_step is not None:
-            opt.set_initial_step((o.initial_step * bounds.width).tolist())
+            # nlopt rejects a zero step, which a fixed parameter (lower == upper) would get.
+            opt.set_initial_step(np.where(bounds.width > 0, o.initial_step * bounds.width, 1.0).tolist())
         if spec.needs_local:
             local = nlopt.opt(ALGORITHMS[o.local_algorithm].code, bounds.dim)
             local.set_xtol_rel(o.local_xtol_rel)

@@ -239,8 +239,8 @@ def apply_bounds(
     """
     strategy = choose(BoundsHandling, strategy, "bounds")
     lower, upper = bounds.lower, bounds.upper
-    outside = X < lower
-    outside |= X > upper
+    # Written so that NaN and infinite coordinates (a diverging swarm) count as outside.
+    outside = ~((X >= lower) & (X <= upper))
     fresh = None
     if strategy is BoundsHandling.RANDOM:
         if rng is None:
@@ -262,11 +262,19 @@ def apply_bounds(
         # Reflection as a triangle wave of period 2 * width: exact for any overshoot.
         width = hi - lo
         safe_width = np.where(width > 0, width, 1.0)
-        phase = np.mod(x - lo, 2.0 * safe_width)
+        with np.errstate(invalid="ignore"):  # inf and NaN coordinates are replaced below
+            phase = np.mod(x - lo, 2.0 * safe_width)
         reflected = np.where(width > 0, lo + safe_width - np.abs(phase - safe_width), lo)
         # Roundoff in mod can land a hair outside; the box is a hard guarantee.
         X_new[rows, cols] = np.clip(reflected, lo, hi)
         V_new[rows, cols] = -V[rows, cols]
+    lost = ~np.isfinite(x)
+    if strategy is not BoundsHandling.RANDOM and lost.any():
+        # No reflection or clip of inf or NaN is a point: the nearer bound for
+        # +-inf, the middle for NaN, at rest.
+        r, c, v = rows[lost], cols[lost], x[lost]
+        X_new[r, c] = np.where(v > 0, upper[c], np.where(v < 0, lower[c], 0.5 * (lower[c] + upper[c])))
+        V_new[r, c] = 0.0
     return X_new, V_new
 
 

@@ -299,6 +299,30 @@ def test_reflect_clip_random_by_hand():
 
 
 @pytest.mark.parametrize("strategy", list(BoundsHandling))
+def test_non_finite_coordinates_come_back_inside(strategy):
+    # A diverging swarm (inertia > 1, no velocity clamp) overflows to inf, and inf - inf is NaN:
+    # NaN compares false against both bounds, so it must still count as outside.
+    bounds = Bounds.of([0.0, -1.0, 2.0], [1.0, 1.0, 2.0])
+    X = np.array([[np.inf, np.nan, 2.0], [-np.inf, 0.5, np.nan]])
+    V = np.array([[np.inf, np.nan, 0.0], [-np.inf, 1.0, np.nan]])
+    X_new, V_new = apply_bounds(X, V, bounds, strategy, np.random.default_rng(0))
+    assert bounds.contains(X_new) and np.isfinite(V_new).all()
+    assert X_new[1, 1] == 0.5 and V_new[1, 1] == 1.0  # a finite inside coordinate is untouched
+    if strategy is not BoundsHandling.RANDOM:
+        # +inf to the upper bound, -inf to the lower one, NaN to the middle, at rest.
+        np.testing.assert_array_equal(X_new, [[1.0, 0.0, 2.0], [0.0, 0.5, 2.0]])
+    seen = []
+
+    def record(X):
+        seen.append(np.isfinite(X).all())
+        return np.sum(X**2, axis=1)
+
+    pso = ParticleSwarm(swarm_size=10, inertia="constant", w=1.5, velocity_clamp=None, bounds=strategy)
+    pso.minimize(record, -np.ones(3), np.ones(3), termination=Termination(max_iterations=3000), seed=0)
+    assert all(seen)
+
+
+@pytest.mark.parametrize("strategy", list(BoundsHandling))
 def test_bounds_strategy_keeps_every_particle_inside(strategy):
     # A fixed parameter (lower == upper) and a box excluding 0 (the rest pose is clipped).
     lower = np.array([-1.0, 0.5, 2.0, -3.0])
@@ -442,6 +466,39 @@ def test_swarm_state_pickles_and_resume_checks_options(tmp_path):
         pso.minimize(shifted_sphere, -2 * np.ones(DIM), np.ones(DIM), resume=result.checkpoint)
     with pytest.raises(ConfigError, match="cannot resume"):
         minimize(shifted_sphere, -np.ones(DIM), np.ones(DIM), "nlopt", resume=result.checkpoint)
+
+
+def test_resuming_a_finished_run_evaluates_nothing_more():
+    lower, upper = -np.ones(DIM), np.ones(DIM)
+    pso = ParticleSwarm(swarm_size=10)
+    for termination, status in (
+        (Termination(max_iterations=5), Status.MAX_ITERATIONS),
+        (Termination(max_evaluations=10_000, target=10.0), Status.TARGET),  # met at the first iteration
+    ):
+        finished = pso.minimize(shifted_sphere, lower, upper, termination=termination, seed=0)
+        assert finished.status == status
+
+        def must_not_run(X):
+            raise AssertionError("a finished run evaluated another batch on resume")
+
+        again = pso.resume(must_not_run, finished.checkpoint)
+        assert (again.status, again.nit, again.nfev, again.fun) == (status, finished.nit, finished.nfev, finished.fun)
+        np.testing.assert_array_equal(again.x, finished.x)
+    # minimize(resume=...) without a termination keeps the checkpoint's, not the default budget.
+    short = pso.minimize(shifted_sphere, lower, upper, termination=Termination(max_evaluations=200), seed=0)
+    continued = pso.minimize(must_not_run, lower, upper, resume=short.checkpoint)
+    assert continued.status == Status.MAX_EVALUATIONS and continued.nfev == 200
+
+
+def test_numpy_integer_budget_gives_plain_ints(tmp_path):
+    termination = Termination(max_evaluations=np.int64(25), max_iterations=np.int32(100))
+    assert type(termination.max_evaluations) is int and type(termination.max_iterations) is int
+    result = ParticleSwarm(swarm_size=10).minimize(
+        shifted_sphere, -np.ones(DIM), np.ones(DIM), termination=termination, seed=0,
+        callbacks=[HistoryWriter(tmp_path / "h.jsonl")],
+    )
+    assert type(result.nfev) is int and result.nfev == 25
+    assert json.loads((tmp_path / "h.jsonl").read_text().splitlines()[-1])["nfev"] == 25
 
 
 # --------------------------------------------------------------------------- termination and callbacks
@@ -598,6 +655,18 @@ def test_failure_before_any_evaluation_propagates():
     with pytest.raises(RuntimeError, match="on purpose"):
         minimize(Recorder(shifted_sphere, fail_at_call=1), -np.ones(3), np.ones(3), "nlopt", algorithm="LN_BOBYQA",
                  termination=Termination(max_evaluations=10))
+
+
+@pytest.mark.parametrize("algorithm", ["LN_BOBYQA", "LN_COBYLA", "LN_NELDERMEAD", "LN_SBPLX"])
+def test_nlopt_initial_step_with_a_fixed_parameter(algorithm):
+    # The step is a fraction of each width; a fixed parameter has width 0, which nlopt refuses.
+    lower, upper = np.array([-1.0, 0.5, -1.0]), np.array([1.0, 0.5, 1.0])
+    result = minimize(
+        lambda X: np.sum((X - 0.3) ** 2, axis=1), lower, upper, "nlopt", algorithm=algorithm, initial_step=0.1,
+        termination=Termination(max_evaluations=300), seed=1,
+    )
+    assert result.x[1] == 0.5
+    np.testing.assert_allclose(result.x[[0, 2]], 0.3, atol=1e-2)
 
 
 def test_nlopt_points_are_copies_and_local_methods_start_at_rest():

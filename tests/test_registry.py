@@ -31,6 +31,28 @@ def test_unknown_name_lists_known_ones():
         reg.get("gamma")
 
 
+def test_a_failed_load_fails_every_lookup_alike(tmp_path, monkeypatch):
+    # A module that registers one name, then fails (a missing optional dependency):
+    # the second lookup must not quietly find the half that was registered.
+    (tmp_path / "half_broken_widgets.py").write_text(textwrap.dedent("""
+        from test_registry_target import REG
+        REG.add("good", lambda: "G")
+        raise ImportError("optional dependency missing")
+    """))
+    (tmp_path / "test_registry_target.py").write_text(textwrap.dedent("""
+        from framework.registry import Registry
+        REG = Registry("widget", "supportless.test-none", builtin_modules=("half_broken_widgets",))
+    """))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    from test_registry_target import REG
+
+    for _ in range(2):
+        with pytest.raises(ImportError, match="optional dependency missing"):
+            REG.get("good")
+    sys.modules.pop("half_broken_widgets", None)
+    sys.modules.pop("test_registry_target", None)
+
+
 def test_builtin_terms_and_optimizers_are_registered():
     assert {"arap", "overhang", "intersection"} <= set(ENERGIES.names())
     assert {"pso", "nlopt"} <= set(OPTIMIZERS.names())
