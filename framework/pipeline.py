@@ -122,7 +122,10 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | Non
         return {"vertices": solid.vertices, "elements": solid.elements}
 
     arrays = cache.get_or_compute("solid", key, compute)
-    return solid_from_elements(arrays["vertices"], arrays["elements"]), key
+    # Keyed downstream by what fTetWild returned, not by what it was given: a
+    # lost or corrupt entry is recomputed into another mesh (fTetWild differs
+    # run to run), and weights cached for the old one must not be reused.
+    return solid_from_elements(arrays["vertices"], arrays["elements"]), digest("tetwild-mesh", arrays["vertices"], arrays["elements"])
 
 
 def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volume: VolumeOptions) -> None:

@@ -49,6 +49,29 @@ def test_second_prepare_hits_the_cache(tmp_path):
     assert again.hits == 2 and again.misses == 0
 
 
+def test_a_recomputed_volume_mesh_gets_its_own_weights(tmp_path, monkeypatch):
+    """fTetWild gives another mesh each time: weights cached for a lost volume mesh must not be reused."""
+    from framework.mesh import save_mesh
+    from framework.shapes import builtin_shape
+
+    shape = builtin_shape("cantilever").mesh
+    path = save_mesh(tmp_path / "cantilever.stl", shape.vertices, shape.faces)
+    handles = tmp_path / "handles.json"
+    handles.write_text('{"handles": [[5, 0, 5], [40, 0, 35]]}')  # fixed handles: their key does not change
+    cache = Cache(tmp_path / "cache")
+    coarse = prepare(str(path), handles=HandleSpec(str(handles)), volume=VolumeOptions(edge_length=0.1), cache=cache)
+    # Lose the volume mesh entry, and let "fTetWild" return another mesh (a finer one) this time.
+    for entry in (tmp_path / "cache").glob("solid-*.npz"):
+        entry.unlink()
+    import framework.pipeline
+    from framework.volume import tetrahedralize
+
+    monkeypatch.setattr(framework.pipeline, "tetrahedralize", lambda V, F, options: tetrahedralize(V, F, VolumeOptions(edge_length=0.07)))
+    again = prepare(str(path), handles=HandleSpec(str(handles)), volume=VolumeOptions(edge_length=0.1), cache=Cache(tmp_path / "cache"))
+    assert len(again.rig.solid.vertices) != len(coarse.rig.solid.vertices)
+    assert again.rig.weights.shape == (len(again.rig.solid.vertices), 2)
+
+
 def test_builtin_shapes_get_the_same_volume_mesh_every_time():
     first = prepare("builtin:figure", cache=Cache(enabled=False)).rig.solid
     second = prepare("builtin:figure", cache=Cache(enabled=False)).rig.solid
