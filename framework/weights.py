@@ -14,7 +14,9 @@ def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
 
     A point handle takes its nearest vertex; a bone takes the nearest vertex
     of each of a dense row of samples along its segment. Handles must lie
-    inside the solid and must not share vertices.
+    inside the solid and must not share vertices, except bones of one
+    skeleton near the joint they share (their common vertices are split
+    between them by :func:`boundary_conditions`).
     """
     from scipy.spatial import cKDTree
 
@@ -30,13 +32,40 @@ def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
     owner: dict[int, int] = {}
     for j, ids in enumerate(constrained):
         for v in ids.tolist():
-            if v in owner:
+            if v in owner and not _at_a_shared_joint(handles, owner[v], j, solid.vertices[v], spacing):
                 raise HandleError(
                     f"handles {owner[v]} and {j} are closer than the volume mesh resolution ({spacing:.3g})",
                     "remove one of them, move them apart, or use a finer volume mesh (smaller volume.edge_length)",
                 )
-            owner[v] = j
+            owner.setdefault(v, j)
     return constrained
+
+
+def _at_a_shared_joint(handles: Handles, i: int, j: int, point: np.ndarray, spacing: float) -> bool:
+    """Whether bones i and j share an end (a skeleton's joint) and ``point`` is next to it."""
+    ends = []
+    for k in (i, j):
+        if np.array_equal(handles.starts[k], handles.ends[k]):
+            return False  # a point handle: never shared
+        ends.append((handles.starts[k], handles.ends[k]))
+    for a in ends[0]:
+        for b in ends[1]:
+            if np.linalg.norm(a - b) <= 1e-9 * max(1.0, spacing) and np.linalg.norm(point - a) <= 2.0 * spacing:
+                return True
+    return False
+
+
+def boundary_conditions(constrained: list[np.ndarray], m: int) -> tuple[np.ndarray, np.ndarray]:
+    """The constrained vertices ``b`` and their weights ``bc`` (rows sum to 1).
+
+    A vertex constrained by k bones (at their shared joint) gets 1 / k from
+    each, as libigl's ``boundary_conditions`` does.
+    """
+    b = np.unique(np.concatenate(constrained)).astype(np.int64)
+    counts = np.zeros((len(b), m))
+    for j, ids in enumerate(constrained):
+        counts[np.searchsorted(b, ids), j] = 1.0
+    return b, counts / counts.sum(axis=1, keepdims=True)
 
 
 def connected_parts(solid: Solid) -> tuple[np.ndarray, int]:
@@ -99,15 +128,14 @@ def bbw_weights(solid: Solid, handles: Handles, *, max_iterations: int = 20) -> 
 
     Returns
     -------
-    W : (n, m) array, ``W[v, j] = 1`` on the vertices handle j constrains.
+    W : (n, m) array, ``W[v, j] = 1`` on the vertices handle j constrains
+    (1 / k on a joint's vertices that k bones share).
     """
     import igl
 
     constrained = handle_vertices(solid, handles)
     m = len(handles)
-    b = np.concatenate(constrained).astype(np.int64)
-    bc = np.zeros((len(b), m))
-    bc[np.arange(len(b)), np.repeat(np.arange(m), [len(c) for c in constrained])] = 1.0
+    b, bc = boundary_conditions(constrained, m)
     if m == 1:
         return np.ones((len(solid.vertices), 1))
     labels, count = connected_parts(solid)

@@ -77,6 +77,24 @@ def test_bone_constrains_vertices_along_segment(grid_box):
     assert along[:, 0].min() < -1.2 and along[:, 0].max() > -0.8
 
 
+def test_bones_of_one_skeleton_share_their_joint(grid_box):
+    # A chain of two bones meeting at (0, 0, 0), as a .tgf skeleton gives them.
+    chain = Handles(np.array([[-1.5, 0.0, 0.0], [0.0, 0.0, 0.0]]), np.array([[0.0, 0.0, 0.0], [1.5, 0.0, 0.0]]))
+    first, second = handle_vertices(grid_box, chain)
+    shared = np.intersect1d(first, second)
+    assert len(shared) >= 1
+    assert np.linalg.norm(grid_box.vertices[shared], axis=1).max() < 0.3  # only next to the joint
+    W = bbw_weights(grid_box, chain)
+    np.testing.assert_allclose(W.sum(1), 1.0, atol=1e-12)
+    np.testing.assert_array_equal(W[shared], 0.5)  # split between the two bones, as libigl does
+    np.testing.assert_array_equal(W[np.setdiff1d(first, shared), 0], 1.0)
+    np.testing.assert_array_equal(W[np.setdiff1d(second, shared), 1], 1.0)
+    # Bones that cross without sharing an end still collide.
+    crossing = Handles(np.array([[-1.5, 0.0, 0.0], [0.0, -0.75, 0.0]]), np.array([[1.5, 0.0, 0.0], [0.0, 0.75, 0.0]]))
+    with pytest.raises(HandleError, match="closer than the volume mesh resolution"):
+        handle_vertices(grid_box, crossing)
+
+
 @pytest.mark.parametrize("which", ["box_solid", "square_solid"])
 def test_interpolated_weights_at_vertices_equal_vertex_weights(which, request):
     solid = request.getfixturevalue(which)
