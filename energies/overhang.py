@@ -75,8 +75,15 @@ class OverhangEnergy:
             raise ConfigError(
                 f"unknown overhang variant {variant!r}", f"use one of {', '.join(VARIANTS)}"
             )
-        if not (isinstance(margin, (int, float)) and 0.0 <= margin < 90.0):
+        if isinstance(margin, bool) or not (isinstance(margin, (int, float, np.integer, np.floating)) and 0.0 <= margin < 90.0):
             raise ConfigError(f"overhang margin = {margin!r} is not an angle in [0, 90) degrees", "use e.g. 10, or 0 for none")
+        if isinstance(plate_tolerance, bool) or not (
+            isinstance(plate_tolerance, (int, float, np.integer, np.floating)) and 0.0 <= plate_tolerance < np.inf
+        ):
+            raise ConfigError(
+                f"overhang plate_tolerance = {plate_tolerance!r} is not a number >= 0",
+                "give a fraction of the diagonal such as 1e-6 (facets that close to the plate count as on it)",
+            )
         angle = (context.printer.alpha_max if alpha_max is None else float(alpha_max)) - float(margin)
         if not 0.0 < angle < 90.0:
             raise ConfigError(
@@ -87,7 +94,7 @@ class OverhangEnergy:
         self.tau = float(np.sin(np.radians(angle)))
         rig = context.rig
         self.faces = rig.surface_faces
-        self.plate_tolerance = plate_tolerance * rig.solid.diagonal
+        self.plate_tolerance = float(plate_tolerance) * rig.solid.diagonal
         scale = 1.0
         if normalize:
             if variant == "count":

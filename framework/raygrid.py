@@ -39,7 +39,10 @@ with axis-aligned boxes and a regular grid). The rasteriser uses the top-left
 fill rule of GPU rasterisers, with the coefficients of every edge function
 computed in a canonical vertex order (lower vertex index first) and then
 negated where needed, so both facets of a shared edge see bit-identical values
-of opposite sign. Analytic row spans only skip points well outside a facet;
+of opposite sign; grid coordinates are snapped to multiples of 2^-16, which
+makes every edge function exact, so a ray through a shared vertex also hits
+exactly one facet and a sliver's projected area is exactly 0 or large enough
+for sane heights. Analytic row spans only skip points well outside a facet;
 points near its edges always get the exact test. In 2D a facet (an edge)
 covers the half-open interval [min u, max u).
 
@@ -118,6 +121,9 @@ class RayHits:
 # Compiled kernels.
 
 
+_FIXED_POINT = 65536.0
+
+
 @njit(cache=True)
 def _grid_setup(plane, counts):
     """Grid coordinates of the projected vertices and the cell area.
@@ -144,7 +150,11 @@ def _grid_setup(plane, counts):
         cell_area *= step[a]
         if step[a] > 0:
             for i in range(s):
-                g[i, a] = (plane[i, a] - mn) / step[a] - 0.5
+                # Snapped to multiples of 2^-16 (fixed point, as GPU rasterisers
+                # do): every edge function, projected area and tie test below is
+                # then exact in float64 for grids up to 2^10 rays a side, so a
+                # ray through a vertex or along an edge hits exactly one facet.
+                g[i, a] = np.round(((plane[i, a] - mn) / step[a] - 0.5) * _FIXED_POINT) / _FIXED_POINT
         else:
             for i in range(s):
                 g[i, a] = -1.0

@@ -67,6 +67,23 @@ def test_shapes_that_do_not_overlap_give_zero(dim):
         assert IntersectionEnergy(context)(batch)[0] == 0.0
 
 
+@pytest.mark.parametrize("twist", [0.0, None])
+def test_rays_through_vertices_and_along_edges_hit_one_facet(twist):
+    """Every ray crosses a closed surface an even number of times, also when it
+    passes exactly through a vertex (odd resolutions put the centre ray through
+    a symmetric shape's middle vertex) or along an edge (an unturned grid)."""
+    from framework.raygrid import GRID_TWIST
+
+    for solid in (tee(3, refine=0.5), box_union([((-1, -1, 0), (1, 1, 2))], refine=0.5)):
+        used, local = np.unique(solid.boundary, return_inverse=True)
+        V, F = solid.vertices[used], local.reshape(solid.boundary.shape)
+        for resolution in (3, 7, 12, 15, 21, 33, 65):
+            grid = RayGrid((0, 0, 1), resolution, twist=GRID_TWIST if twist is None else twist)
+            hits = grid.hits(V, F)
+            odd = int((np.diff(hits.offsets) % 2).sum())
+            assert odd == 0 and grid.overlap(V[None], F)[0] == 0.0, (resolution, odd)
+
+
 @pytest.mark.parametrize("name", ["cow.obj", "fandisk.obj"])
 def test_rest_meshes_give_zero(name):
     solid = tetrahedralize_file(shared_mesh(name))

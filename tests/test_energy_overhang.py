@@ -142,3 +142,12 @@ def test_margin_lowers_the_threshold(dim):
         OverhangEnergy(context, margin=-5.0)
     with pytest.raises(ConfigError, match="alpha_max - margin"):
         OverhangEnergy(context, margin=70.0)
+    # A numpy number (a sweep's value) is an angle like any other.
+    np.testing.assert_allclose(OverhangEnergy(context, variant="area", margin=np.int64(15), normalize=False)(batch), with_margin(batch))
+
+
+def test_plate_tolerance_must_be_a_number_at_least_zero():
+    context, _ = tilted_cube_batch(3, 0.0, alpha_max=45.0)
+    for bad in (-1e-6, "1e-6", None, True, float("nan"), float("inf")):
+        with pytest.raises(ConfigError, match="plate_tolerance"):
+            OverhangEnergy(context, plate_tolerance=bad)
