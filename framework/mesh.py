@@ -518,9 +518,12 @@ def orient_outward(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
 
     Orientation is propagated across manifold edges (edges shared by exactly
     two facets): within each connected piece the minority of facets that
-    disagree with their neighbours is flipped. Then each closed piece whose
-    signed volume is negative is inverted, and the open pieces together are
-    inverted when their summed signed volume is negative.
+    disagree with their neighbours is flipped. Then each closed piece is
+    turned to face outward if it is an outer shell (inside an even number of
+    other closed pieces: its signed volume must be positive) and inward if it
+    is a cavity (inside an odd number: negative), so a hollow part stays
+    hollow; the open pieces together are inverted when their summed signed
+    volume is negative.
 
     Parameters
     ----------
@@ -571,7 +574,12 @@ def orient_outward(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
     piece_volume = np.bincount(piece, weights=signed, minlength=pieces)
     open_piece = np.zeros(pieces, dtype=bool)
     open_piece[piece[owner[uses[edge_id] == 1]]] = True
-    invert_piece = ~open_piece & (piece_volume < 0)
+    closed = np.flatnonzero(~open_piece)
+    depth = np.zeros(pieces, dtype=np.int64)
+    if len(closed) > 1:
+        depth[closed] = _nesting_depths(vertices, oriented, piece, closed)
+    cavity = depth % 2 == 1
+    invert_piece = ~open_piece & ((piece_volume < 0) != cavity)
     if open_piece.any() and piece_volume[open_piece].sum() < 0:
         invert_piece |= open_piece
     invert = invert_piece[piece] & orientable
@@ -585,7 +593,47 @@ def orient_outward(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
         notices.append(f"normals pointed inward (negative enclosed volume): inverted {scope}")
     if not orientable.all():
         notices.append(f"{int((~orientable).sum())} facets form a non-orientable piece: left their winding as is")
+    if cavity.any():
+        notices.append(f"{int(cavity.sum())} closed pieces lie inside others: kept as cavities (normals facing into them)")
     return oriented, notices
+
+
+def _nesting_depths(vertices: np.ndarray, faces: np.ndarray, piece: np.ndarray, closed: np.ndarray) -> np.ndarray:
+    """For each closed piece, how many other closed pieces enclose it.
+
+    One vertex of each piece is tested against every other closed piece by its
+    generalised winding number (the solid angle of the piece's facets seen
+    from the point, over 4 pi: +-1 inside, 0 outside, whatever the piece's
+    orientation), which needs no ray and no watertight arithmetic.
+    """
+    is_closed = np.zeros(piece.max() + 1, dtype=bool)
+    is_closed[closed] = True
+    on_closed = is_closed[piece]
+    tri = vertices[faces[on_closed]]
+    owner = piece[on_closed]
+    # A probe on each piece: the first corner of its first facet.
+    labels, first_facet = np.unique(piece, return_index=True)
+    probes = vertices[faces[first_facet[np.searchsorted(labels, closed)], 0]]
+    depths = np.zeros(len(closed), dtype=np.int64)
+    chunk = max(1, 500_000 // max(len(tri), 1))  # bounded memory: points x facets per block
+    for start in range(0, len(closed), chunk):
+        points = probes[start:start + chunk]
+        a = tri[None, :, 0] - points[:, None]
+        b = tri[None, :, 1] - points[:, None]
+        c = tri[None, :, 2] - points[:, None]
+        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
+        numerator = np.einsum("pfk,pfk->pf", a, np.cross(b, c))
+        denominator = (
+            la * lb * lc + np.einsum("pfk,pfk->pf", a, b) * lc + np.einsum("pfk,pfk->pf", a, c) * lb
+            + np.einsum("pfk,pfk->pf", b, c) * la
+        )
+        angles = 2.0 * np.arctan2(numerator, denominator)
+        for row in range(len(points)):
+            # Winding number of the point about each closed piece (its own is skipped).
+            winding = np.bincount(owner, weights=angles[row], minlength=len(is_closed))[closed] / (4.0 * np.pi)
+            winding[start + row] = 0.0
+            depths[start + row] = int((np.abs(winding) > 0.5).sum())
+    return depths
 
 
 # ----------------------------------------------------------------------------- saving

@@ -350,6 +350,36 @@ def test_inverted_piece_of_a_two_body_mesh_is_inverted_alone():
     assert np.array_equal(oriented, np.vstack([CUBE_FACES, CUBE_FACES + 8]))
 
 
+def nested_cubes(*levels):
+    """Concentric cubes of sides 4, 2, 1 (one per level), each wound +1 (outward) or -1."""
+    vertices, faces = [], []
+    for k, sign in enumerate(levels):
+        side = 4.0 / 2**k
+        vertices.append((CUBE_VERTICES - 0.5) * side)
+        faces.append((CUBE_FACES if sign > 0 else CUBE_FACES[:, ::-1]) + 8 * k)
+    return np.vstack(vertices), np.vstack(faces)
+
+
+@pytest.mark.parametrize(
+    "levels, expected_volume",
+    [
+        ((+1, -1), 64.0 - 8.0),  # a hollow box, already right: left alone
+        ((+1, +1), 64.0 - 8.0),  # its cavity wound outward: turned into a cavity
+        ((-1, +1), 64.0 - 8.0),  # everything inside out
+        ((+1, -1, +1), 64.0 - 8.0 + 1.0),  # a solid cube inside the cavity: an outer shell again
+        ((-1, -1, -1), 64.0 - 8.0 + 1.0),
+    ],
+)
+def test_a_cavity_stays_a_cavity(levels, expected_volume):
+    vertices, faces = nested_cubes(*levels)
+    oriented, notices = orient_outward(vertices, faces)
+    assert signed_volume(vertices, oriented) == pytest.approx(expected_volume)
+    assert any("kept as cavities" in notice for notice in notices)
+    # Each shell's sign by hand: outer +, cavity -, inner solid +.
+    for k, sign in enumerate((+1, -1, +1)[: len(levels)]):
+        assert np.sign(signed_volume(vertices, oriented[12 * k: 12 * (k + 1)])) == sign
+
+
 def test_open_surface_is_kept_and_oriented(tmp_path):
     # The cube without its top: open, not planar, allowed (the tetrahedralizer closes it later).
     faces = CUBE_FACES[[0, 1, 4, 5, 6, 7, 8, 9, 10, 11]][:, ::-1]
