@@ -70,6 +70,15 @@ def triangulate_outline(points: np.ndarray, segments: np.ndarray, *, max_area_fr
     max_area = max_area_fraction * float(extent[0] * extent[1])
     result = triangle.triangulate({"vertices": points, "segments": segments}, f"pq30a{max_area:.12g}")
     V, F = np.asarray(result["vertices"], dtype=float), np.asarray(result["triangles"], dtype=np.int64)
+    # Triangle fills every loop; the shape is what the loops enclose an odd
+    # number of times (even-odd rule), so an inner loop is a hole.
+    if len(F):
+        inside = _enclosed_odd_times(V[F].mean(axis=1), points[segments])
+        F = F[inside]
+        used = np.unique(F)
+        remap = np.full(len(V), -1, dtype=np.int64)
+        remap[used] = np.arange(len(used))
+        V, F = V[used], remap[F]
     if len(F) == 0:
         raise MeshError("the 2D outline encloses no area", "give a closed polyline that encloses a region")
     corners = V[F]
@@ -77,3 +86,21 @@ def triangulate_outline(points: np.ndarray, segments: np.ndarray, *, max_area_fr
     signed = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     F[signed < 0] = F[signed < 0][:, ::-1]
     return V, F
+
+
+def _enclosed_odd_times(points: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """Whether each point (p, 2) is inside an odd number of the loops made of ``edges`` (s, 2, 2).
+
+    Counts the edges a ray from the point towards +x crosses (half-open in y,
+    so a ray through a vertex counts it once).
+    """
+    inside = np.zeros(len(points), dtype=bool)
+    a, b = edges[:, 0], edges[:, 1]
+    block = max(1, 2_000_000 // max(len(edges), 1))
+    for start in range(0, len(points), block):
+        x, y = points[start:start + block, :1], points[start:start + block, 1:]
+        straddles = (a[:, 1] > y) != (b[:, 1] > y)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            crossing_x = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+        inside[start:start + block] = (straddles & (x < crossing_x)).sum(axis=1) % 2 == 1
+    return inside

@@ -39,3 +39,28 @@ def test_non_planar_outline_is_refused(tmp_path):
     (tmp_path / "bent.obj").write_text("v 0 0 0\nv 1 0 0\nv 1 1 1\nl 1 2 3 1\n")
     with pytest.raises(MeshError, match="not planar"):
         load_mesh(tmp_path / "bent.obj")
+
+
+def write_loops(path, loops):
+    """Several closed polylines in one OBJ."""
+    lines, first = [], 1
+    for loop in loops:
+        lines += [f"v {x} {y} 0" for x, y in loop]
+        lines.append("l " + " ".join(str(first + i) for i in range(len(loop))) + f" {first}")
+        first += len(loop)
+    path.write_text("\n".join(lines) + "\n")
+
+
+def test_an_inner_loop_is_a_hole_and_a_loop_inside_it_an_island(tmp_path):
+    square = lambda lo, hi: [(lo, lo), (hi, lo), (hi, hi), (lo, hi)]
+    # By hand: 10 x 10 frame with a 6 x 6 hole: 100 - 36 = 64; a 2 x 2 island in the hole: + 4.
+    for loops, area in (([square(0, 10), square(2, 8)], 64.0), ([square(0, 10), square(2, 8), square(4, 6)], 68.0)):
+        write_loops(tmp_path / "frame.obj", loops)
+        mesh = load_mesh(tmp_path / "frame.obj")
+        corners = mesh.vertices[mesh.faces]
+        e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+        np.testing.assert_allclose((0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])).sum(), area, rtol=1e-12)
+        centroids = corners.mean(axis=1)
+        in_hole = (np.abs(centroids - 5.0).max(axis=1) < 3.0) & (np.abs(centroids - 5.0).max(axis=1) > 1.0)
+        assert not in_hole.any()
+        assert len(np.unique(mesh.faces)) == len(mesh.vertices)  # no vertex left behind in the hole
