@@ -88,6 +88,8 @@ def _parse_json(text: str, path) -> tuple[list, list]:
         raise HandleError(f"handles file {path} has no list of handles", fix)
     starts, ends = [], []
     for i, item in enumerate(items):
+        if isinstance(item, dict) and "point" in item and "bone" in item:
+            raise HandleError(f"handle {i} in {path} has both a 'point' and a 'bone'", "give each handle one of them")
         if isinstance(item, dict) and "point" in item:
             a = b = item["point"]
         elif isinstance(item, dict) and "bone" in item and isinstance(item["bone"], list) and len(item["bone"]) == 2:
@@ -96,6 +98,10 @@ def _parse_json(text: str, path) -> tuple[list, list]:
             a = b = item
         else:
             raise HandleError(f"handle {i} in {path} is neither a point nor a bone", fix)
+        for corner in (a, b):
+            # json gives true/false and "6" as such; numpy would quietly read them as 1.0 and 6.0.
+            if not isinstance(corner, list) or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in corner):
+                raise HandleError(f"handle {i} in {path} has coordinates that are not numbers: {json.dumps(corner)}", fix)
         starts.append(a)
         ends.append(b)
     return starts, ends
@@ -117,10 +123,14 @@ def _parse_tgf(text: str, path) -> tuple[list, list]:
     vertex_rows = sections[0]
     bone_rows = sections[1] if len(sections) > 1 else []
     try:
-        points = {int(r[0]): [float(v) for v in r[1:4]] for r in vertex_rows}
+        indices = [int(r[0]) for r in vertex_rows]
+        points = {i: [float(v) for v in r[1:4]] for i, r in zip(indices, vertex_rows)}
         bones = [(int(r[0]), int(r[1])) for r in bone_rows]
     except (ValueError, IndexError):
         raise HandleError(f"handles file {path} is not a valid .tgf file", fix) from None
+    if len(points) < len(indices):
+        repeated = next(i for i in indices if indices.count(i) > 1)
+        raise HandleError(f"handles file {path} defines vertex {repeated} twice", "give every vertex line its own index")
     if any(len(p) < 2 for p in points.values()):
         raise HandleError(f"handles file {path} has a vertex line with fewer than 2 coordinates", fix)
     missing = [i for bone in bones for i in bone if i not in points]

@@ -145,7 +145,12 @@ def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volu
     labels, _ = simplex_components(len(vertices), faces)
     used = np.unique(faces)
     parts = np.unique(labels[used])
-    if len(parts) == 1:
+    # A cavity's shell (wound inward by the loader: negative volume) bounds no material of its own.
+    corners = vertices[faces] - vertices.mean(axis=0)
+    signed = np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2]))
+    enclosed = np.bincount(labels[faces[:, 0]], weights=signed, minlength=labels.max() + 1)
+    parts = parts[enclosed[parts] >= 0]
+    if len(parts) <= 1:
         return
     centroids = solid.vertices[solid.elements].mean(axis=1)
     slack = 1e-9 * solid.diagonal

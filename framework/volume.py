@@ -216,9 +216,10 @@ def interpolate_weights(
     """Weights at arbitrary points from the volume mesh's vertex weights.
 
     Barycentric interpolation in the containing element; a point outside the
-    volume mesh (the proxy is coarser than the input surface) takes the
-    element whose boundary facet is nearest, with its barycentric coordinates
-    clamped to the element and renormalised.
+    volume mesh (the proxy is coarser than the input surface) takes, among
+    the 16 elements with the nearest centroids, the one it is least outside
+    (largest smallest barycentric coordinate), with its barycentric
+    coordinates clamped to the element and renormalised.
 
     Parameters
     ----------
@@ -257,7 +258,14 @@ def containing_element(solid: Solid, points: np.ndarray) -> np.ndarray:
     from matplotlib.tri import Triangulation
 
     tri = Triangulation(solid.vertices[:, 0], solid.vertices[:, 1], solid.elements)
-    return np.asarray(tri.get_trifinder()(points[:, 0], points[:, 1]), dtype=np.int64)
+    try:
+        finder = tri.get_trifinder()
+    except RuntimeError:  # matplotlib: "Triangulation is invalid"
+        raise MeshError(
+            "the 2D mesh has overlapping or crossing triangles (some of the plane is covered twice)",
+            "repair the mesh so that its triangles meet only at shared edges, or give its outline instead",
+        ) from None
+    return np.asarray(finder(points[:, 0], points[:, 1]), dtype=np.int64)
 
 
 def barycentric(corners: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -94,6 +94,20 @@ endsolid broken
 """
 
 
+def _overlapping_grids() -> str:
+    """Two 4 x 4 grids of triangles on unit squares, the second shifted by (0.5, 0.3): an OBJ
+    whose triangles cover part of the plane twice, which is not a valid 2D mesh."""
+    lines, faces = [], []
+    for dx, dy in ((0.0, 0.0), (0.5, 0.3)):
+        base = len(lines)
+        lines += [f"v {dx + i / 4} {dy + j / 4} 0" for i in range(5) for j in range(5)]
+        for i in range(4):
+            for j in range(4):
+                a = base + 5 * i + j + 1
+                faces += [f"f {a} {a + 5} {a + 6}", f"f {a} {a + 6} {a + 1}"]
+    return "\n".join(lines + faces) + "\n"
+
+
 def make_files(folder: Path) -> dict[str, Path]:
     """Every input file of the cases, written without the code under test."""
     rng = np.random.default_rng(0)
@@ -124,6 +138,11 @@ def make_files(folder: Path) -> dict[str, Path]:
         "outside_2d": _write(folder, "outside.json", json.dumps({"handles": [{"point": [1000.0, 1000.0]}, {"point": [2.0, 2.0]}]})),
         "z_handles_2d": _write(folder, "z.json", json.dumps({"handles": [[2.0, 2.0, 5.0]]})),
         "same_vertex_2d": _write(folder, "twins.json", json.dumps({"handles": [[2.0, 2.0], [2.0, 2.0]]})),
+        "tgf_repeated": _write(folder, "twice.tgf", "1 2 2 0\n2 10 2 0\n1 20 2 0\n#\n1 2\n"),
+        "json_strings": _write(folder, "strings.json", json.dumps({"handles": [["2", "2"]]})),
+        "json_booleans": _write(folder, "booleans.json", json.dumps({"handles": [[True, False]]})),
+        "json_point_and_bone": _write(folder, "both.json", json.dumps({"handles": [{"point": [2, 2], "bone": [[2, 2], [8, 2]]}]})),
+        "overlap_2d": _write(folder, "overlap.obj", _overlapping_grids()),
         "checkpoint": _write(folder, "checkpoint.pkl", b"this is not a pickle"),
     }
     # A user's config folder whose energy YAML misspells a term's name.
@@ -155,6 +174,9 @@ def make_files(folder: Path) -> dict[str, Path]:
     # Two triangles folded along an edge: an open, non-planar sheet enclosing nothing.
     files["folded"] = _write(folder, "folded.obj", "v 0 0 0\nv 10 0 0\nv 10 10 0\nv 0 10 0\nv 0 0 10\nv 10 0 10\nf 1 2 3\nf 1 3 4\nf 1 2 6\nf 1 6 5\n")
     files["dense"] = _write(folder, "dense.stl", _stl(trimesh.creation.icosphere(subdivisions=4, radius=10.0)))
+    # A 20 mm box with a closed 8 mm cavity, both shells wound outward as some exporters do.
+    hollow = trimesh.util.concatenate([_box((20, 20, 20), (0, 0, 10)), _box((8, 8, 8), (0, 0, 10))])
+    files["hollow"] = _write(folder, "hollow.stl", _stl(hollow))
     return files
 
 
@@ -228,6 +250,12 @@ REFUSED = [
     Case("malformed tgf", handles_file("bad_tgf"), ("is not a valid .tgf file", "'#' line")),
     Case("tgf bone with an undefined vertex", handles_file("tgf_undefined"), ("undefined vertex 3", "'#' line")),
     Case("malformed handles json", handles_file("bad_json"), ("is not valid json", "line 1", '{"handles"')),
+    Case("tgf vertex index used twice", handles_file("tgf_repeated"), ("defines vertex 1 twice", "its own index")),
+    Case("handle coordinates as strings", handles_file("json_strings"), ("are not numbers", '["2", "2"]')),
+    Case("handle coordinates as booleans", handles_file("json_booleans"), ("are not numbers", "[true, false]")),
+    Case("handle with a point and a bone", handles_file("json_point_and_bone"), ("both a 'point' and a 'bone'", "one of them")),
+    Case("overlapping triangles in a 2d mesh", mesh_file("overlap_2d", "handles=auto", "handles.count=2"),
+         ("overlapping or crossing triangles", "meet only at shared edges")),
     Case("handles json without handles", handles_file("empty_json"), ("defines no handles", "automatic handles")),
     Case("handles file of another format", handles_file("handles_txt"), ("neither .json nor .tgf", ".tgf")),
     Case("missing handles file", fixed("mesh=cantilever2d", "handles=file", "handles.path=/nonexistent/rig.tgf"),
@@ -292,6 +320,8 @@ HANDLED = [
             ("the surface is open (4 edges", "check the result")),
     Handled("folded open sheet is closed by fTetWild", mesh_file("folded", "handles=auto", "handles.count=2"),
             ("the surface is open (6 edges", "check the result")),
+    Handled("cavity wound outward is kept hollow", mesh_file("hollow", "volume.edge_length=0.1", "handles=auto", "handles.count=3"),
+            ("1 closed pieces lie inside others", "kept as cavities")),
     Handled("separate bodies with a handle each", mesh_file("bodies", "handles=auto", "handles.count=8"),
             ("6 separate parts", "its own handles")),
     Handled("dense surface is decimated first", mesh_file("dense", "volume.max_input_facets=1000", "handles=auto", "handles.count=3"),
