@@ -211,7 +211,9 @@ def _column_hits_3d(
     du_area = e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0]
     # Vertical facets are missed by vertical rays in the limit; skip them.
     candidates = np.flatnonzero(np.abs(du_area) > 1e-14 * cell * cell)
-    low = np.floor((corners[candidates].min(axis=1) - origin) / cell - 0.5).astype(np.int64) + 1
+    # Every column whose centre is in the facet's closed box: one exactly on the
+    # box's edge may still be the facet's by the tie-break below.
+    low = np.ceil((corners[candidates].min(axis=1) - origin) / cell - 0.5).astype(np.int64)
     high = np.floor((corners[candidates].max(axis=1) - origin) / cell - 0.5).astype(np.int64)
     low = np.maximum(low, 0)
     high = np.minimum(high, counts - 1)
@@ -344,6 +346,8 @@ def support_volume(
     else:
         rays, z, facet = _column_hits_2d(planar, heights, faces, origin, counts, cell)
         cell_measure = cell
+    if len(z) == 0:  # no column hits the surface (a coarse grid on a thin shape)
+        return 0.0
     order = np.lexsort((z, rays))
     rays, z, facet = rays[order], z[order], facet[order]
     below = np.empty_like(z)

@@ -93,6 +93,26 @@ def test_t_support_is_the_volume_under_its_cap():
     assert support_volume(moved, faces, R @ UP, 45.0, resolution=256) == pytest.approx(T_SUPPORT, rel=0.02)
 
 
+@pytest.mark.parametrize("resolution", [10, 20, 30, 40])
+def test_columns_on_facet_edges_are_counted_once(resolution):
+    # The built-in mushroom (a 12 x 12 column under a 40 x 40 cap at height 30) on a
+    # grid whose columns run exactly along its facets' edges: by hand (40^2 - 12^2) x 30.
+    from framework.shapes import builtin_shape
+
+    mesh = builtin_shape("mushroom").mesh
+    assert support_volume(mesh.vertices, mesh.faces, UP, 45.0, resolution=resolution) == pytest.approx(43_680.0, rel=1e-12)
+
+
+def test_a_grid_that_misses_the_shape_finds_no_support():
+    # One column through the centre of a ring: it passes through the hole.
+    ring = trimesh.creation.annulus(r_min=4.0, r_max=5.0, height=1.0)
+    ring.apply_translation([0.0, 0.0, 3.0])
+    floor = trimesh.creation.box([0.1, 0.1, 0.1])
+    floor.apply_translation([6.0, 6.0, 0.05])
+    both = trimesh.util.concatenate([ring, floor])
+    assert support_volume(both.vertices, both.faces, UP, 45.0, resolution=1) == 0.0
+
+
 def test_upside_down_t_needs_no_support():
     vertices, faces = upside_down(*t_shape())
     assert support_volume(vertices, faces, UP) == 0.0
