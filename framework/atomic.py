@@ -21,10 +21,22 @@ def atomic_path(path) -> Iterator[Path]:
         # On disk before the rename: after a crash the name holds the old or the new file, never a truncated one.
         with open(tmp, "rb+") as written:
             os.fsync(written.fileno())
+        # mkstemp makes the file 0600; give it the permissions open() would (0666 less the umask),
+        # so that colleagues on a shared file system can read results and reports.
+        os.chmod(tmp, 0o666 & ~_UMASK)
         os.replace(tmp, path)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
+
+
+def _read_umask() -> int:
+    mask = os.umask(0)  # the only portable way to read it is to set it, so once, at import
+    os.umask(mask)
+    return mask
+
+
+_UMASK = _read_umask()
 
 
 def atomic_write_text(path, text: str) -> None:

@@ -480,3 +480,12 @@ def test_builtin_specs_load():
     assert load_mesh("builtin:cantilever", dim=2).dim == 2
     with pytest.raises(MeshError, match="is a 2D shape but dim=3"):
         load_mesh("builtin:cantilever2d", dim=3)
+
+
+def test_atomic_files_get_the_usual_permissions(tmp_path):
+    # mkstemp creates 0600 files; an atomic write must look like an ordinary one.
+    from framework.atomic import atomic_write_text
+
+    atomic_write_text(tmp_path / "atomic.txt", "x")
+    (tmp_path / "plain.txt").write_text("x")
+    assert (tmp_path / "atomic.txt").stat().st_mode & 0o777 == (tmp_path / "plain.txt").stat().st_mode & 0o777
