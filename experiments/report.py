@@ -177,6 +177,13 @@ def _read_json(path: Path) -> dict | None:
         return None
 
 
+def _mtime(path: Path) -> float:
+    try:
+        return path.stat().st_mtime
+    except OSError:
+        return float("-inf")
+
+
 def load_run(path: Path) -> RunRow:
     """Read one run directory; a failure becomes a row with status "failed" and its error."""
     from experiments.render import read_history
@@ -184,6 +191,10 @@ def load_run(path: Path) -> RunRow:
     result = _read_json(path / "result.json")
     error = _read_json(path / "error.json")
     overrides = _read_overrides(path)
+    if result is not None and error is not None and _mtime(path / "result.json") > _mtime(path / "error.json"):
+        # A folder reused by a run that succeeded after one that failed (runs since the
+        # change clear the folder first; older ones did not).
+        error = None
     if error is not None:
         status = "interrupted" if error.get("status") == "interrupted" and result is not None else "failed"
         message = str(error.get("error") or error.get("type") or "unknown error")
@@ -584,6 +595,21 @@ class Report:
         return [r for r in self.rows if not r.ok]
 
 
+def _check_writable(folder: Path) -> None:
+    """Create ``folder`` and make sure files can be written there, before any work."""
+    import tempfile
+
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=folder):
+            pass
+    except OSError as err:
+        raise ConfigError(
+            f"the report folder {folder} cannot be written ({err.strerror or type(err).__name__})",
+            "give a writable folder with --out",
+        ) from None
+
+
 def write_report(directories: Sequence[str | Path], out: str | Path | None = None) -> Report:
     """Write report.md, report.html and report.csv for the runs under ``directories``."""
     from framework.atomic import atomic_write_bytes, atomic_write_text
@@ -595,7 +621,7 @@ def write_report(directories: Sequence[str | Path], out: str | Path | None = Non
             "give the output folder of a run (outputs/DATE/TIME) or of a sweep (multirun/DATE/TIME)",
         )
     out_dir = Path(out) if out is not None else (Path(directories[0]) if len(directories) == 1 else Path("report"))
-    out_dir.mkdir(parents=True, exist_ok=True)
+    _check_writable(out_dir)
     rows = [load_run(p) for p in paths]
     base = Path(os.path.commonpath([str(p) for p in paths])) if len(paths) > 1 else paths[0].parent
     header, body = table(rows, base)

@@ -716,8 +716,14 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
 
     out_dir.mkdir(parents=True, exist_ok=True)
     record = RunRecord(out_dir, cfg)
+    # SIGTERM (a cluster's preemption) becomes an interrupted run in every phase,
+    # the tetrahedralization and the weight solve included, not only the optimisation.
+    signals = contextlib.ExitStack()
+    signals.enter_context(sigterm_as_interrupt())
     try:
         settings = validate(cfg)
+        # Any checkpoint to resume from is in memory now.
+        _clear_previous_outputs(out_dir)
         started = time.perf_counter()
         prepared = prepare(settings.mesh_spec, handles=settings.handles, volume=settings.volume, cache=settings.cache)
         for notice in prepared.notices:
@@ -743,12 +749,18 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         x_rest = np.clip(np.zeros(problem.num_parameters), problem.lower, problem.upper)
         total0, terms0 = problem.evaluate_terms(x_rest[None])
         orientation = None
+        termination = settings.termination
+        orientation_seconds = 0.0
         if settings.mode != schema.Mode.deform:
             from framework.pipeline import orient
 
+            clock = time.perf_counter()
             prepared, orientation = orient(prepared, printer, terms=settings.terms, seed=settings.seed)
+            orientation_seconds = time.perf_counter() - clock
             log.info("%s: %s (%d evaluations)", settings.mesh_name, prepared.notices[-1], orientation.evaluations)
             problem = problem_for(prepared)
+            if settings.mode == schema.Mode.orient_deform:
+                termination = _after_orientation(termination, orientation.evaluations)
         prepare_seconds = time.perf_counter() - started
         rig = problem.rig
         log.info(
@@ -782,12 +794,12 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             terms={"before": {k: float(v[0]) for k, v in terms0.items()}},
             notices=list(prepared.notices),
             mode=settings.mode.value,
-            orientation=None if orientation is None else orientation.as_dict(),
+            orientation=None if orientation is None else {**orientation.as_dict(), "seconds": orientation_seconds},
         )
 
         label = f"{settings.mesh_name}/{settings.optimizer_label}/seed {settings.seed}"
         mode = schema.Progress(cfg.output.progress).value
-        progress = ProgressReporter(settings.termination.max_evaluations, mode, cfg.output.log_seconds, label)
+        progress = ProgressReporter(termination.max_evaluations, mode, cfg.output.log_seconds, label)
         history: list[dict] = []
 
         def remember(info) -> None:
@@ -802,22 +814,21 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         ]
         if settings.optimizer.supports_resume:
             callbacks.insert(1, CheckpointWriter(out_dir / "checkpoint.pkl", every=cfg.output.checkpoint_every))
-        with sigterm_as_interrupt():
-            if settings.mode == schema.Mode.orient:
-                result = _orientation_only(problem, orientation)
-            else:
-                result = settings.optimizer.minimize(
-                    problem,
-                    problem.lower,
-                    problem.upper,
-                    termination=settings.termination,
-                    seed=settings.seed,
-                    callbacks=callbacks,
-                    resume=settings.resume,
-                )
+        if settings.mode == schema.Mode.orient:
+            result = _orientation_only(problem, orientation, orientation_seconds)
+        else:
+            result = settings.optimizer.minimize(
+                problem,
+                problem.lower,
+                problem.upper,
+                termination=termination,
+                seed=settings.seed,
+                callbacks=callbacks,
+                resume=settings.resume,
+            )
 
         with deferred_interrupts() as pending:
-            outcome = _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V)
+            outcome = _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V, orientation)
         if result.status == Status.INTERRUPTED or pending:
             raise KeyboardInterrupt(f"interrupted; the best result so far is in {out_dir}")
         if result.status == Status.ERROR and result.exception is not None:
@@ -826,9 +837,41 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     except BaseException as error:
         record.write_error(error)
         raise
+    finally:
+        signals.close()
 
 
-def _orientation_only(problem, orientation):
+# The files a run writes into its folder; those of an earlier run there go first.
+RUN_FILES = (
+    "result.json", "error.json", "history.jsonl", "checkpoint.pkl", "handles.json", "rest.stl",
+    "deformed.stl", "deformed.obj", "before.png", "after.png", "convergence.png",
+)
+
+
+def _clear_previous_outputs(out_dir: Path) -> None:
+    """Remove another run's files from a reused folder (a fixed hydra.run.dir, or two
+    runs started within one second), so none of them passes for this run's."""
+    for name in RUN_FILES:
+        (out_dir / name).unlink(missing_ok=True)
+
+
+def _after_orientation(termination, used: int):
+    """The deformation's share of the budget once the orientation search has used ``used``
+    evaluations: ``budget`` counts every evaluation of the run, in every mode."""
+    import dataclasses
+
+    if termination.max_evaluations is None:
+        return termination
+    left = termination.max_evaluations - used
+    if left < 1:
+        raise ConfigError(
+            f"budget = {termination.max_evaluations} is spent by the orientation search alone ({used} evaluations)",
+            f"raise budget above {used}, or use mode=orient",
+        )
+    return dataclasses.replace(termination, max_evaluations=left)
+
+
+def _orientation_only(problem, orientation, seconds: float):
     """The result of mode=orient: the turned shape itself, x = 0 on the turned rig."""
     from optimizers.base import OptimizeResult, Status
 
@@ -836,19 +879,19 @@ def _orientation_only(problem, orientation):
     total, terms = problem.evaluate_terms(x[None])
     return OptimizeResult(
         x=x, fun=float(total[0]), terms={k: float(v[0]) for k, v in terms.items()},
-        nfev=orientation.evaluations, nit=0, seconds=0.0, status=Status.CONVERGED,
+        nfev=orientation.evaluations, nit=0, seconds=seconds, status=Status.CONVERGED,
         message="orientation only: the best rigid rotation, no deformation", success=True,
     )
 
 
-def _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V) -> dict[str, Any]:
+def _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V, orientation=None) -> dict[str, Any]:
     """Evaluate, measure, draw and write everything about the result."""
     from experiments import render
 
     x = np.asarray(result.x, float)
     total, terms = problem.evaluate_terms(x[None])
     deformed_V, faces = problem.deform(x)
-    files = ["result.json", "history.jsonl", "handles.json"]
+    files = [name for name in ("result.json", "history.jsonl", "handles.json") if name == "result.json" or (out_dir / name).exists()]
     if cfg.output.meshes:
         write_stl(out_dir / "deformed.stl", deformed_V, faces, header=f"supportless deformed {settings.mesh_name}")
         write_obj(out_dir / "deformed.obj", deformed_V, faces, comment=f"supportless deformed {settings.mesh_name}")
@@ -898,9 +941,10 @@ def _finish(cfg, out_dir, record, settings, problem, result, history, weights, r
         message=result.message,
         success=bool(result.success),
         x=x,
-        evaluations=result.nfev,
+        # Every evaluation and second of the search, the orientation's included (mode orient_deform).
+        evaluations=result.nfev + (orientation.evaluations if settings.mode == schema.Mode.orient_deform else 0),
         iterations=result.nit,
-        seconds=result.seconds,
+        seconds=result.seconds + (record.base["orientation"]["seconds"] if settings.mode == schema.Mode.orient_deform else 0.0),
         objective={**record.base["objective"], "after": float(total[0])},
         terms={**record.base["terms"], "after": {k: float(v[0]) for k, v in terms.items()}},
         metrics=metrics,

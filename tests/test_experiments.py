@@ -301,3 +301,26 @@ def test_orientation_modes_measure_against_the_given_shape(tmp_path):
     assert result["metrics"]["after"]["support_volume"] == pytest.approx(0.0, abs=1e-9)
     assert result["metrics"]["after"]["hausdorff_rel"] < 1e-9  # a rigid turn is no distortion
     assert result["objective"]["after"] < result["objective"]["before"]
+    searched = result["orientation"]["evaluations"]
+    assert result["evaluations"] == searched > 0 and result["seconds"] == result["orientation"]["seconds"] > 0
+    assert "history.jsonl" not in result["files"]  # no optimiser ran, so no history was written
+
+    # orient_deform: `budget` counts the orientation's evaluations too, as in every mode.
+    both = tmp_path / "both"
+    proc = subprocess.run(
+        [sys.executable, "-m", "experiments.run", "mesh=cantilever2d", "mode=orient_deform", "budget=1000",
+         "output.renders=false", f"hydra.run.dir={both}"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr
+    combined = json.loads((both / "result.json").read_text())
+    assert combined["evaluations"] == 1000 and 0 < combined["orientation"]["evaluations"] < 1000
+    history = [json.loads(line) for line in (both / "history.jsonl").read_text().splitlines()]
+    assert history[-1]["nfev"] == 1000 - combined["orientation"]["evaluations"]  # the deformation's share
+    # A budget the orientation alone spends is refused in one line.
+    proc = subprocess.run(
+        [sys.executable, "-m", "experiments.run", "mesh=cantilever2d", "mode=orient_deform", "budget=5",
+         "output.renders=false", f"hydra.run.dir={tmp_path / 'tiny'}"],
+        capture_output=True, text=True, timeout=300,
+    )
+    assert proc.returncode == 2 and "spent by the orientation search alone" in proc.stderr

@@ -154,6 +154,21 @@ def test_command_line(sweep, tmp_path, capsys):
     assert "report of 6 runs (3 failed)" in capsys.readouterr().out
     assert cli.main(["report", str(tmp_path / "nope")]) == 2
     assert capsys.readouterr().err.startswith("error: report folder")
+    # An --out that cannot be a folder (a file is in the way): one line, exit 2.
+    (tmp_path / "a_file").write_text("")
+    assert cli.main(["report", str(sweep), "--out", str(tmp_path / "a_file")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "cannot be written" in err and "--out" in err and "\n" not in err and "Traceback" not in err
+
+
+def test_a_folder_reused_after_a_failure_reports_the_later_success(sweep, tmp_path):
+    import os
+
+    run = next(p for p in sorted(sweep.iterdir()) if (p / "result.json").exists() and not (p / "error.json").exists())
+    (run / "error.json").write_text('{"status": "failed", "error": "an earlier run in this folder"}')
+    old = os.stat(run / "result.json").st_mtime - 10.0
+    os.utime(run / "error.json", (old, old))
+    assert report.load_run(run).status != "failed"
 
 
 def embedded_images(html: str) -> list[bytes]:

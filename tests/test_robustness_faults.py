@@ -109,6 +109,48 @@ def test_a_signal_keeps_the_best_so_far_and_resume_is_bit_identical(signum, tmp_
     assert resumed["iterations"] == uninterrupted["iterations"]
 
 
+def test_sigterm_while_preparing_is_an_interrupted_run(tmp_path):
+    # A cluster may preempt a job while it tetrahedralizes: that too is an interrupted run.
+    path = tmp_path / "ball.stl"
+    trimesh.creation.icosphere(subdivisions=3, radius=10.0).export(path)
+    env = dict(app_environment(), SUPPORTLESS_CACHE_DIR=str(tmp_path / "cache"))  # a cold cache: fTetWild runs
+    run_dir = tmp_path / "run"
+    process = start(
+        ["mesh=file", f"mesh.path={path}", "handles=auto", "handles.count=3", "budget=100", "output.renders=false",
+         f"hydra.run.dir={run_dir}"],
+        tmp_path, env,
+    )
+    log = run_dir / "supportless.log"
+    deadline = time.monotonic() + 120
+    while not (log.exists() and "tetrahedralizing" in log.read_text()):
+        assert process.poll() is None, process.communicate()[1][-2000:]
+        assert time.monotonic() < deadline, "the run never started tetrahedralizing"
+        time.sleep(0.02)
+    process.send_signal(signal.SIGTERM)
+    stdout, stderr = process.communicate(timeout=120)
+    assert process.returncode == 130, stderr
+    assert "Traceback" not in stdout + stderr
+    assert json.loads((run_dir / "error.json").read_text())["status"] == "interrupted"
+    assert not (run_dir / "result.json").exists()
+
+
+def test_a_reused_run_folder_holds_only_the_last_runs_files(tmp_path):
+    folder = tmp_path / "run"
+    first = run(["mesh=cantilever2d", "budget=60", "output.renders=false", f"hydra.run.dir={folder}"], tmp_path)
+    assert first.returncode == 0, first.stderr
+    assert (folder / "checkpoint.pkl").exists() and (folder / "deformed.stl").exists()
+    (folder / "error.json").write_text("{}")  # as a failed run in this folder would have left it
+    second = run(
+        ["mesh=cantilever2d", "budget=60", "optimizer=bobyqa", "output.meshes=false", "output.renders=false",
+         f"hydra.run.dir={folder}"],
+        tmp_path,
+    )
+    assert second.returncode == 0, second.stderr
+    left = {p.name for p in folder.iterdir() if p.is_file()}
+    assert not left & {"checkpoint.pkl", "deformed.stl", "rest.stl", "error.json"}, left
+    assert set(result(folder)["files"]) <= left
+
+
 # --------------------------------------------------------------------------- a killed joblib job
 
 
