@@ -503,6 +503,7 @@ def outcome_metrics(
     rest_volume_vertices: np.ndarray | None = None,
     deformed_volume_vertices: np.ndarray | None = None,
     self_intersection: float | Callable[[np.ndarray, np.ndarray], float] | None = None,
+    rest_self_intersection: float | None = None,
     resolution: int = 256,
 ) -> dict[str, float]:
     """Every outcome metric of one run, for the rest and the deformed shape.
@@ -531,7 +532,8 @@ def outcome_metrics(
         rest_risky_area, risky_area, rest_risky_facets, risky_facets,
         hausdorff, hausdorff_rel (to the rest bounding-box diagonal),
         rest_volume, volume, volume_change_rel, inverted_elements,
-        self_intersection_volume, diagonal
+        self_intersection_volume (and rest_self_intersection_volume when
+        given), diagonal
     """
     rest, faces = _check_surface(rest_vertices, faces)
     deformed = np.asarray(deformed_vertices, dtype=float)
@@ -562,6 +564,8 @@ def outcome_metrics(
         out["self_intersection_volume"] = float(self_intersection(deformed, faces))
     else:
         out["self_intersection_volume"] = float("nan") if self_intersection is None else float(self_intersection)
+    if rest_self_intersection is not None:  # an input that overlaps itself already
+        out["rest_self_intersection_volume"] = float(rest_self_intersection)
     out["diagonal"] = float(np.linalg.norm(np.ptp(rest[np.unique(faces)], axis=0)))
     return out
 

@@ -671,12 +671,13 @@ def outcome_flat(problem, x: np.ndarray, alpha_max: float, resolution: int = 256
     rest_V = problem.rest()[0] if rest_V is None else rest_V
     deformed_V, _ = problem.deform(x)
     facets = faces if problem.dim == 3 else boundary_facets(faces)
-    overlap = None
+    overlap = rest_overlap = None
     if "intersection" in ENERGIES:
-        # The deformed proxy surface's self-overlap, unnormalised (a volume), also
-        # when the intersection term is not part of the objective.
+        # The proxy surface's self-overlap, unnormalised (a volume), of the result and
+        # of the rest pose, also when the intersection term is not part of the objective.
         meter = ENERGIES.create("intersection", problem.context, normalize=False)
-        overlap = float(meter(problem.batch(np.asarray(x)[None]))[0])
+        rest_x = np.clip(np.zeros(problem.num_parameters), problem.lower, problem.upper)
+        overlap, rest_overlap = (float(v) for v in meter(problem.batch(np.stack([np.asarray(x, float), rest_x]))))
     solid = problem.rig.solid
     flat = outcome_metrics(
         rest_V,
@@ -688,6 +689,7 @@ def outcome_flat(problem, x: np.ndarray, alpha_max: float, resolution: int = 256
         rest_volume_vertices=solid.vertices,
         deformed_volume_vertices=problem.deform_volume(x),
         self_intersection=overlap,
+        rest_self_intersection=rest_overlap,
         resolution=resolution,
     )
     return flat

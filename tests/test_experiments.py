@@ -100,6 +100,8 @@ def test_result_json_records_the_run(sweeps):
         assert total == pytest.approx(result["objective"]["after"], rel=1e-9, abs=1e-15)
         for side in ("before", "after"):
             assert result["metrics"][side]["support_volume"] > 0
+            assert result["metrics"][side]["volume"] > 0
+        assert result["metrics"]["before"]["self_intersection_volume"] == 0.0  # the cantilever does not overlap itself
         assert result["metrics"]["after"]["support_reduction"] == pytest.approx(
             1 - result["metrics"]["after"]["support_volume"] / result["metrics"]["before"]["support_volume"]
         )
