@@ -25,17 +25,21 @@ def is_obj_outline(text: str) -> bool:
 
 def read_obj_outline(text: str, label: str) -> tuple[np.ndarray, np.ndarray]:
     """Vertices (n, 3) and segments (s, 2) of an OBJ made of ``l`` polylines."""
+    points: list[list[float]] = []
+    segments = []
     try:
-        vertices = np.array(
-            [[float(a), float(b), float(c or 0.0)] for a, b, c in _OBJ_VERTEX.findall(text)], dtype=float
-        )
-        segments = []
-        for line in _OBJ_LINE.findall(text):
+        # One pass in file order: a negative index counts back from the vertices defined so far.
+        for match in re.finditer(f"{_OBJ_VERTEX.pattern}|{_OBJ_LINE.pattern}", text, re.MULTILINE):
+            x, y, z, line = match.groups()
+            if line is None:
+                points.append([float(x), float(y), float(z or 0.0)])
+                continue
             ids = [int(tok.split("/")[0]) for tok in line.split()]
-            ids = [i - 1 if i > 0 else len(vertices) + i for i in ids]
+            ids = [i - 1 if i > 0 else len(points) + i for i in ids]
             segments += list(zip(ids[:-1], ids[1:]))
     except ValueError:
         raise MeshError(f"{label} has an outline line that is not numbers", "write 'v x y 0' and 'l i j k ...' lines") from None
+    vertices = np.array(points, dtype=float).reshape(-1, 3)
     segments = np.array(segments, dtype=np.int64).reshape(-1, 2)
     if len(vertices) < 3 or len(segments) < 3:
         raise MeshError(f"{label} outline has fewer than 3 segments", "give a closed polyline around the shape")

@@ -455,15 +455,17 @@ class RayGrid:
     def __init__(self, direction, resolution, twist: float = GRID_TWIST):
         self.frame = print_frame(direction, twist)
         self.dim = self.frame.shape[0]
+        asked = resolution
         if np.isscalar(resolution):
-            resolution = (int(resolution),) * (self.dim - 1)
-        counts = np.asarray(resolution, dtype=np.int64).ravel()
-        if counts.size != self.dim - 1 or np.any(counts < 1):
+            resolution = (resolution,) * (self.dim - 1)
+        given = np.asarray(resolution).ravel()
+        counts = given.astype(np.int64) if given.dtype.kind in "iuf" else np.zeros(0, np.int64)
+        if counts.size != self.dim - 1 or np.any(counts < 1) or np.any(counts != given) or given.dtype.kind == "b":
             from .errors import ConfigError
 
             raise ConfigError(
-                f"ray grid resolution {list(counts)} does not fit a {self.dim}D shape",
-                f"give {self.dim - 1} positive ray count(s), e.g. {[64] * (self.dim - 1)}",
+                f"ray grid resolution {asked!r} does not fit a {self.dim}D shape",
+                f"give {self.dim - 1} positive whole ray count(s), e.g. {[64] * (self.dim - 1)}",
             )
         self.counts = counts
 

@@ -219,3 +219,10 @@ def test_hits_agree_with_embree_on_a_deformed_shape():
     for r in np.flatnonzero(same):
         mine = hits.heights[hits.offsets[r] : hits.offsets[r + 1]]
         np.testing.assert_allclose(mine, embree_sorted[r], atol=1e-5 * solid.diagonal)
+
+
+def test_a_ray_count_must_be_a_whole_positive_number():
+    assert RayGrid((0, 0, 1), 64.0).counts.tolist() == [64, 64]
+    for bad in (64.9, 0, -3, "64", True, (32,), (32, 16, 8)):
+        with pytest.raises(ConfigError, match="does not fit a 3D shape"):
+            RayGrid((0, 0, 1), bad)

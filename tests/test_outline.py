@@ -64,3 +64,15 @@ def test_an_inner_loop_is_a_hole_and_a_loop_inside_it_an_island(tmp_path):
         in_hole = (np.abs(centroids - 5.0).max(axis=1) < 3.0) & (np.abs(centroids - 5.0).max(axis=1) > 1.0)
         assert not in_hole.any()
         assert len(np.unique(mesh.faces)) == len(mesh.vertices)  # no vertex left behind in the hole
+
+
+def test_negative_indices_count_back_from_the_vertices_read_so_far(tmp_path):
+    # Two squares, each closed with relative indices right after its own vertices (OBJ's rule):
+    # counting from the end of the file would join the first loop to the second square's corners.
+    loop = "l -4 -3 -2 -1 -4\n"
+    text = "v 0 0 0\nv 10 0 0\nv 10 10 0\nv 0 10 0\n" + loop + "v 20 0 0\nv 24 0 0\nv 24 4 0\nv 20 4 0\n" + loop
+    (tmp_path / "relative.obj").write_text(text)
+    mesh = load_mesh(tmp_path / "relative.obj")
+    corners = mesh.vertices[mesh.faces]
+    e1, e2 = corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]
+    np.testing.assert_allclose((0.5 * (e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])).sum(), 100.0 + 16.0, rtol=1e-12)
