@@ -88,9 +88,13 @@ def test_rays_through_vertices_and_along_edges_hit_one_facet(twist):
 def test_rest_meshes_give_zero(name):
     solid = tetrahedralize_file(shared_mesh(name))
     context, batch = rest_batch(solid)
-    assert IntersectionEnergy(context)(batch)[0] == 0.0
+    # Zero up to the test mesh's own slivers: fTetWild (unoptimised, different every
+    # run) once gave fandisk a boundary folded over itself by 1.8e-10 (of a volume
+    # of 20), found alike along both directions below.
+    tiny = 1e-8 * solid.volume
+    assert IntersectionEnergy(context, normalize=False)(batch)[0] <= tiny
     # Also along a direction no face of the mesh is aligned with.
-    assert RayGrid((0.3, 0.5, 0.8), 64).overlap(solid.vertices[None], solid.boundary)[0] == 0.0
+    assert RayGrid((0.3, 0.5, 0.8), 64).overlap(solid.vertices[None], solid.boundary)[0] <= tiny
 
 
 @pytest.mark.parametrize("dim", [2, 3])

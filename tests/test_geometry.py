@@ -147,7 +147,7 @@ def test_handles_json_and_tgf_round_trip(tmp_path):
         ("b.json", json.dumps({"handles": []}), "defines no handles"),
         ("c.json", json.dumps({"handles": [{"pt": [1, 2, 3]}]}), "handle 0 .* neither a point nor a bone"),
         ("d.json", json.dumps([[1, 2], [3, 4]]), "have 2 coordinates but the shape is 3D"),
-        ("e.json", json.dumps([[1, 2, "x"]]), "are not lists of numbers"),
+        ("e.json", json.dumps([[1, 2, "x"]]), "coordinates that are not numbers"),
         ("f.tgf", "1 0 0 0\n#\n1 7\n", "undefined vertex 7"),
         ("g.tgf", "one two three\n", "not a valid .tgf"),
         ("h.yaml", "x", "unsupported extension"),
