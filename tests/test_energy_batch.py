@@ -54,6 +54,7 @@ def test_batch_equals_separate_calls_for_overhang_variants(variant):
     energy = ENERGIES.create("overhang", context, variant=variant)
     X = random_batch(context, seed=1)
     together = energy(DeformationBatch(context, X))
+    assert np.count_nonzero(together) >= 2, together  # the check compares real values
     alone = np.concatenate([energy(DeformationBatch(context, x)) for x in X])
     np.testing.assert_allclose(together, alone, rtol=1e-12, atol=1e-15)
 

@@ -78,10 +78,19 @@ def test_rays_through_vertices_and_along_edges_hit_one_facet(twist):
         used, local = np.unique(solid.boundary, return_inverse=True)
         V, F = solid.vertices[used], local.reshape(solid.boundary.shape)
         for resolution in (3, 7, 12, 15, 21, 33, 65):
-            grid = RayGrid((0, 0, 1), resolution, twist=GRID_TWIST if twist is None else twist)
-            hits = grid.hits(V, F)
-            odd = int((np.diff(hits.offsets) % 2).sum())
-            assert odd == 0 and grid.overlap(V[None], F)[0] == 0.0, (resolution, odd)
+            angle = GRID_TWIST if twist is None else twist
+            grid = RayGrid((0, 0, 1), resolution, twist=angle)
+            per_ray = np.diff(grid.hits(V, F).offsets)
+            assert grid.overlap(V[None], F)[0] == 0.0, resolution
+            # Both shapes are prisms over a square footprint: a ray inside it enters
+            # once and leaves once, a ray outside misses.
+            assert set(per_ray.tolist()) <= {0, 2}, (resolution, np.unique(per_ray))
+            if angle == 0.0:
+                assert (per_ray == 2).all()  # the unturned grid covers the footprint exactly
+            elif resolution >= 33:
+                # Turned by the angle, the square fills 1 / (cos + sin)^2 of the grid's box.
+                share = 1.0 / (np.cos(angle) + np.sin(angle)) ** 2
+                assert (per_ray == 2).mean() == pytest.approx(share, abs=4.0 / resolution)
 
 
 @pytest.mark.parametrize("name", ["cow.obj", "fandisk.obj"])

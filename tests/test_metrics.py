@@ -265,7 +265,9 @@ def test_inverted_elements_counts_non_positive_tetrahedra():
 def test_outcome_metrics_of_turning_the_t_upside_down():
     rest, faces = t_shape()
     flipped = rest @ Rotation.from_euler("x", 180, degrees=True).as_matrix().T
-    out = outcome_metrics(rest, flipped, faces, UP, 45.0, self_intersection=lambda V, F: 0.0)
+    seen = []
+    out = outcome_metrics(rest, flipped, faces, UP, 45.0, self_intersection=lambda V, F: seen.append(V) or 7.0,
+                          rest_self_intersection=3.0)
     json.loads(json.dumps(out))  # plain floats
     assert all(isinstance(v, float) for v in out.values())
     assert out["rest_support_volume"] == pytest.approx(T_SUPPORT, rel=0.02)
@@ -275,7 +277,9 @@ def test_outcome_metrics_of_turning_the_t_upside_down():
     assert out["risky_area"] == 0.0 and out["risky_facets"] == 0.0
     assert out["hausdorff_rel"] < 1e-9  # a reorientation is not a distortion
     assert out["volume_change_rel"] == pytest.approx(0.0, abs=1e-12)
-    assert out["self_intersection_volume"] == 0.0
+    # A callable is called on the deformed surface and its value passed on, as is the rest's.
+    assert out["self_intersection_volume"] == 7.0 and out["rest_self_intersection_volume"] == 3.0
+    np.testing.assert_array_equal(seen[0], flipped)
     assert math.isnan(out["inverted_elements"])  # no elements given
 
 
@@ -303,7 +307,7 @@ def test_chunking_does_not_change_the_result():
 def test_column_casting_agrees_with_the_energies_ray_grid():
     """Two independent column casters (this module's, and the compiled one the
     self-intersection energy uses) on a real mesh, each on its own grid."""
-    raygrid = pytest.importorskip("framework.raygrid", reason="framework/raygrid.py is not there yet")
+    from framework import raygrid
     from conftest import shared_mesh
 
     mesh = trimesh.load(shared_mesh("cow.obj"), force="mesh")

@@ -119,9 +119,12 @@ class TwoTerms:
         return self.evaluate_terms(X)[0]
 
 
-# Budgets and tolerances per method on the 10-D problems (seed 0). They are what
-# each method reaches with about a 10x margin; ISRES, an evolution strategy, is
-# slow on smooth problems and is given a larger budget and a loose tolerance.
+# Budgets and tolerances per method on the 10-D problems (seed 0). The tolerances
+# are what each method reached with about a 10x margin, so they guard against a
+# method getting worse; that it optimises at all is checked against an
+# independent yardstick, uniform random search with the same budget (below).
+# ISRES, an evolution strategy, is slow on smooth problems and is given a larger
+# budget and a loose tolerance.
 SPHERE = {  # id -> (budget, tolerance on f)
     "pso": (5000, 1e-6),
     "LN_BOBYQA": (5000, 1e-10),
@@ -149,6 +152,12 @@ ROSENBROCK = {
 UNKNOWN_PLUGIN = (10000, 1e-2)  # an optimizer registered by a plugin gets a generic target
 
 
+def random_search_best(objective, lower, upper, budget: int, seed: int = 0) -> float:
+    """The best of ``budget`` uniform samples of the box: what no search at all achieves."""
+    X = np.random.default_rng(seed).uniform(lower, upper, size=(budget, len(lower)))
+    return float(objective(X).min())
+
+
 def run(config, objective, lower, upper, budget, seed=0, **kwargs):
     name, options = config
     return minimize(
@@ -166,6 +175,8 @@ def test_sphere_reaches_tolerance_within_budget(config):
     result = run(config, objective, -5.0 * np.ones(DIM), 5.0 * np.ones(DIM), budget)
     assert result.success
     assert result.fun <= tolerance
+    # Random search with this budget gets 10-16 here; every method must be far below.
+    assert result.fun <= 0.1 * random_search_best(shifted_sphere, -5.0 * np.ones(DIM), 5.0 * np.ones(DIM), budget)
     assert result.nfev == objective.rows <= budget
     # The reported best is the best the objective itself saw, at the reported x.
     x_seen, f_seen = objective.best()
@@ -183,6 +194,8 @@ def test_shifted_rosenbrock_reaches_tolerance_within_budget(config):
     result = run(config, objective, -2.048 * np.ones(DIM), 2.048 * np.ones(DIM), budget)
     assert result.fun <= tolerance
     assert result.nfev == objective.rows <= budget
+    # At least three times better than random search with the same budget (which gets 100-300 here).
+    assert result.fun <= random_search_best(shifted_rosenbrock, -2.048 * np.ones(DIM), 2.048 * np.ones(DIM), budget) / 3.0
 
 
 @pytest.mark.parametrize("config", CONFIGS, ids=config_id)
@@ -550,8 +563,12 @@ def test_target_and_iteration_and_time_limits():
         time.sleep(0.002)
         return shifted_sphere(X)
 
-    result = minimize(slow, -np.ones(DIM), np.ones(DIM), "pso", termination=Termination(max_seconds=0.05), seed=0)
-    assert result.status == Status.MAX_SECONDS and 0.05 <= result.seconds < 1.0
+    clock = []
+    result = minimize(slow, -np.ones(DIM), np.ones(DIM), "pso", termination=Termination(max_seconds=0.05), seed=0,
+                      callbacks=[lambda info: clock.append(info.seconds)])
+    # It stops at the first iteration that ends past the limit, however slow the machine.
+    assert result.status == Status.MAX_SECONDS and result.seconds >= 0.05
+    assert clock[-1] >= 0.05 and (len(clock) == 1 or clock[-2] < 0.05)
 
 
 @pytest.mark.parametrize("config", [("pso", {}), ("nlopt", {"algorithm": "LN_BOBYQA"})], ids=config_id)

@@ -101,11 +101,31 @@ def test_dense_scan_deforms_at_full_resolution():
     assert len(prepared.output.faces) > 69000
     assert len(prepared.rig.solid.elements) < 15000
     problem = build_problem(prepared, printer=Printer((0, 1, 0)))
+    V0 = prepared.output.vertices
+    import trimesh
+
+    from framework.skinning import rotation_matrices
+    from solids import rigid_parameters
+
+    # The output is the input file's own surface (trimesh's reading of it), placed on the plate.
+    raw = trimesh.load(str(shared_mesh("stanford-bunny.obj")), force="mesh", process=False)
+    assert len(raw.faces) == len(prepared.output.faces)
+    rest, _ = problem.deform(np.zeros(problem.num_parameters))
+    np.testing.assert_allclose(rest - rest.mean(0), V0 - V0.mean(0), atol=1e-12 * problem.diagonal)
+    # The same rigid motion for every handle moves every full-resolution vertex rigidly
+    # (weights interpolated from the proxy still sum to 1), up to the move onto the plate.
+    angles = np.array([0.1, -0.2, 0.15])
+    x = rigid_parameters(prepared.rig.handles.centroids, angles, [0.01, 0.0, -0.02])
+    moved, F = problem.deform(x)
+    expected = V0 @ rotation_matrices(angles, 3).T
+    np.testing.assert_allclose(moved - moved.mean(0), expected - expected.mean(0), atol=1e-9 * problem.diagonal)
+    # One handle turned alone: the surface bends (not rigid), smoothly (finite, nothing flies off).
     x = np.zeros(problem.num_parameters)
-    x[3] = 0.2  # rotate one handle
-    V, F = problem.deform(x)
-    assert V.shape == prepared.output.vertices.shape
-    assert np.isfinite(V).all()
+    x[3] = 0.2
+    bent, _ = problem.deform(x)
+    assert np.isfinite(bent).all() and bent.shape == V0.shape
+    assert np.abs(bent - bent.mean(0) - (V0 - V0.mean(0))).max() > 1e-3 * problem.diagonal
+    assert np.abs(bent - rest).max() < 0.5 * problem.diagonal
 
 
 def test_orient_turns_rig_and_output_together():

@@ -168,7 +168,7 @@ def test_a_folder_reused_after_a_failure_reports_the_later_success(sweep, tmp_pa
     (run / "error.json").write_text('{"status": "failed", "error": "an earlier run in this folder"}')
     old = os.stat(run / "result.json").st_mtime - 10.0
     os.utime(run / "error.json", (old, old))
-    assert report.load_run(run).status != "failed"
+    assert report.load_run(run).status == "max_evaluations"
 
 
 def embedded_images(html: str) -> list[bytes]:

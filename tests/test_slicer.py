@@ -229,13 +229,11 @@ def test_end_to_end_deformed_t_needs_less_slicer_support(tmp_path):
     """A short optimisation of the built-in T (``builtin:mushroom``) through the
     full pipeline lowers the support PrusaSlicer prints.
 
-    Runs when the pipeline (framework.pipeline, framework.problem) and the
-    optimizers exist; otherwise it is skipped with the reason. Every setting
+    Every setting
     that matters is pinned here (terms, weights, bounds, budget, seed), so a
     change of defaults elsewhere does not change what this checks.
     """
-    pipeline = pytest.importorskip("framework.pipeline", reason="the end-to-end pipeline (framework.pipeline) is not there yet")
-    pytest.importorskip("optimizers", reason="the optimizers package is not there yet")
+    from framework import pipeline
     from framework.cache import Cache
     from framework.registry import OPTIMIZERS
     from optimizers import Termination
