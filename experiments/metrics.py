@@ -17,10 +17,11 @@ measurement:
 * :func:`enclosed_volume`, :func:`inverted_elements`;
 * :func:`outcome_metrics` -- all of them in one JSON-able dict.
 
-What a run writes to ``result.json`` is meant to be
-``{**outcome_metrics(...), **experiments.slicer.slicer_metrics(...)}`` (the
-slicer part is slow and optional) plus the energy terms (E_arap) that the
-problem reports itself.
+A run writes them to ``result.json`` split by shape: ``metrics.before`` (the
+``rest_`` values, prefix dropped) and ``metrics.after`` (the rest), and the
+optional, slow slicer figures likewise under ``slicer.before`` /
+``slicer.after`` (with ``slicer.message`` when the slicer was unavailable);
+the energy terms (E_arap among them) come from the problem itself.
 
 2D shapes (vertices (n, 2), boundary edges (f, 2), counter-clockwise so that
 the outward normal is the edge turned right) get the 2D analogue of each
@@ -101,8 +102,9 @@ def facet_normals_and_areas(vertices: np.ndarray, faces: np.ndarray) -> tuple[np
 
 
 PLATE_TOLERANCE = 1e-6
-"""Facets within this fraction of the bounding-box diagonal of the plate lie on it
-(the same rule as the overhang energy's default)."""
+"""Facets whose corners all lie within this fraction of the surface's bounding-box
+diagonal of the plate lie on it (the overhang energy's default tolerance, with a
+stricter test: it looks at the facet's centroid, on the rest solid's diagonal)."""
 
 
 def _on_plate(vertices: np.ndarray, faces: np.ndarray, up: np.ndarray) -> np.ndarray:

@@ -16,7 +16,7 @@ handles.json      the handles used (framework.handles format)
 before.png        the rest shape, risky facets red; after.png the result
 convergence.png   objective and terms against evaluations
 checkpoint.pkl    (pso) resume with ``resume=<this run's directory>``
-error.json        only when the run failed: the error, so a report lists it
+error.json        only when the run failed or was interrupted: the error, so a report lists it
 ================  ==============================================================
 
 While optimising, result.json holds the best point so far (status ``running``),

@@ -32,7 +32,8 @@ class MeshConf:
     """What to deform.
 
     spec : ``builtin:NAME`` (``builtin:NAME2d`` in 2D) or a mesh file path.
-    name : a short label for reports (defaults to the spec).
+    name : a short label for reports (defaults to the file's stem, or the
+        built-in shape's name with "2d" for its 2D variant).
     path : only for ``mesh=file``; ``spec`` interpolates it (null there is an
         error reported by the app: a YAML ``???`` would not override the schema).
     """

@@ -14,7 +14,7 @@ defaults:
 mode: deform       # deform | orient (best rigid orientation only) | orient_deform (orient, then deform)
 seed: 0            # all randomness derives from it
 budget: 6000       # objective evaluations, the same unit for every optimizer
-max_seconds: null  # optional wall-clock limit per run
+max_seconds: null  # optional wall-clock limit on the optimisation (not on loading and meshing)
 resume: null       # a checkpoint.pkl (or the run directory holding it) to continue (pso)
 
 bounds:
