@@ -201,3 +201,58 @@ def test_digest_depends_on_every_input():
 def test_errors_are_one_line():
     err = SupportlessError("file\nis bad", "do\nthis")
     assert str(err) == "file is bad. Fix: do this"
+
+
+def _cotangent_laplacian_and_voronoi_areas(V, T):
+    """By hand, for a 2D triangle mesh with no obtuse angle: L (n, n) with
+    L_ij = (cot a_ij + cot b_ij) / 2, and each vertex's Voronoi area."""
+    import scipy.sparse as sp
+
+    n = len(V)
+    rows, cols, vals, area = [], [], [], np.zeros(n)
+
+    def cot(o, p, q):  # cotangent of the angle at corner o of triangle (o, p, q)
+        e1, e2 = V[p] - V[o], V[q] - V[o]
+        return float(np.dot(e1, e2) / abs(e1[0] * e2[1] - e1[1] * e2[0]))
+
+    for t in T:
+        for k in range(3):
+            i, j, o = t[k], t[(k + 1) % 3], t[(k + 2) % 3]
+            c = 0.5 * cot(o, i, j)
+            rows += [i, j, i, j]
+            cols += [j, i, i, j]
+            vals += [c, c, -c, -c]
+            # Meyer et al.'s Voronoi area of corner i: |ij|^2 cot(o) + |io|^2 cot(j), over 8.
+            area[i] += (np.sum((V[j] - V[i]) ** 2) * cot(o, i, j) + np.sum((V[o] - V[i]) ** 2) * cot(j, i, o)) / 8.0
+    return sp.csr_matrix((vals, (rows, cols)), shape=(n, n)), area
+
+
+def test_bbw_weights_solve_the_bounded_biharmonic_problem():
+    """igl.bbw against an independent solve of its problem: minimise w^T L M^-1 L w per
+    handle with w in [0, 1] and w fixed on the handles (scipy's L-BFGS-B on a Laplacian
+    and mass matrix written out here), then rows normalised as bbw_weights does. On this
+    bar the unconstrained biharmonic solution overshoots [0, 1] by 0.018, so the bounds matter."""
+    import scipy.sparse as sp
+    from scipy.optimize import minimize
+
+    g = np.linspace(0.0, 1.0, 13)
+    P = np.array([(x, y) for x in g for y in g]) * [3.0, 1.0]
+    solid = solid_from_elements(P, Delaunay(P).simplices)
+    handles = Handles.from_points([[0.25, 0.5], [2.75, 0.5]])
+    W = bbw_weights(solid, handles)
+    L, area = _cotangent_laplacian_and_voronoi_areas(solid.vertices, solid.elements)
+    Q = (L.T @ sp.diags(1.0 / area) @ L).tocsr()
+    ids = handle_vertices(solid, handles)
+    fixed = np.concatenate(ids)
+    free = np.setdiff1d(np.arange(len(P)), fixed)
+    reference = np.zeros_like(W)
+    for j in range(2):
+        known = np.repeat([1.0 if k == j else 0.0 for k in range(2)], [len(c) for c in ids])
+        Qff, linear = Q[free][:, free], Q[free][:, fixed] @ known
+        solution = minimize(
+            lambda w: (0.5 * w @ (Qff @ w) + linear @ w, Qff @ w + linear), np.full(len(free), 0.5), jac=True,
+            method="L-BFGS-B", bounds=[(0.0, 1.0)] * len(free), options={"ftol": 1e-15, "gtol": 1e-12, "maxiter": 10_000},
+        )
+        reference[free, j], reference[fixed, j] = solution.x, known
+    reference /= reference.sum(axis=1, keepdims=True)
+    np.testing.assert_allclose(W, reference, atol=1e-5)
