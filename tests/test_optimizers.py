@@ -331,7 +331,8 @@ def test_non_finite_coordinates_come_back_inside(strategy):
         return np.sum(X**2, axis=1)
 
     pso = ParticleSwarm(swarm_size=10, inertia="constant", w=1.5, velocity_clamp=None, bounds=strategy)
-    pso.minimize(record, -np.ones(3), np.ones(3), termination=Termination(max_iterations=3000), seed=0)
+    with np.errstate(over="ignore", invalid="ignore"):  # the velocities overflow on purpose
+        pso.minimize(record, -np.ones(3), np.ones(3), termination=Termination(max_iterations=3000), seed=0)
     assert all(seen)
 
 
