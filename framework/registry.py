@@ -71,15 +71,32 @@ class Registry(Generic[F]):
             for module in self._builtin_modules:
                 importlib.import_module(module)
             for entry_point in metadata.entry_points(group=self.entry_point_group):
-                obj = entry_point.load()
-                # An entry point may name a factory (registered under the entry
-                # point's name; a name taken by another factory is an error, never
-                # a silent skip) or a module that registers itself on import.
-                if callable(obj):
-                    self.add(entry_point.name, obj)
+                self._load_plugin(entry_point)
         except Exception as error:
             self._load_error = error
             raise
+
+    def _load_plugin(self, entry_point) -> None:
+        """One installed plugin's entry point; its failures are the user's to fix, in one line."""
+        where = f"{entry_point.name} = {entry_point.value} (group {self.entry_point_group})"
+        try:
+            obj = entry_point.load()
+        except Exception as err:
+            raise ConfigError(
+                f"the plugin entry point {where} cannot be loaded ({type(err).__name__}: {' '.join(str(err).split())})",
+                "install what the plugin needs, or uninstall it",
+            ) from None
+        # An entry point may name a factory (registered under the entry point's
+        # name; a name taken by another factory is an error, never a silent skip)
+        # or a module that registers itself on import.
+        if callable(obj):
+            try:
+                self.add(entry_point.name, obj)
+            except ValueError as err:
+                raise ConfigError(
+                    f"the plugin entry point {where} clashes: {err}",
+                    "rename the entry point in the plugin, or uninstall one of the two",
+                ) from None
 
     def reload(self) -> None:
         """Scan entry points again (after installing a plugin at run time)."""

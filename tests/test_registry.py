@@ -98,6 +98,20 @@ def test_entry_point_cannot_shadow_a_builtin(tmp_path, monkeypatch):
     from energies.arap import ArapEnergy
 
     reg.add("arap", ArapEnergy)
-    with pytest.raises(ValueError, match="'arap' is already registered"):
-        reg.names()
+    # One line naming the entry point and the fix, on this lookup and every later one.
+    for _ in range(2):
+        with pytest.raises(ConfigError, match=r"entry point arap = shadow_plugin:Impostor .* clashes: .*'arap' is already registered") as caught:
+            reg.names()
+        assert "rename the entry point" in str(caught.value) and "\n" not in str(caught.value)
     sys.modules.pop("shadow_plugin", None)
+
+
+def test_a_plugin_that_cannot_be_imported_is_one_line(tmp_path, monkeypatch):
+    dist = tmp_path / "broken_plugin-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: broken-plugin\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[supportless.test-broken]\nthing = no_such_module_anywhere:Thing\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    reg = Registry("widget", "supportless.test-broken")
+    with pytest.raises(ConfigError, match=r"thing = no_such_module_anywhere:Thing .* cannot be loaded \(ModuleNotFoundError"):
+        reg.names()
