@@ -724,12 +724,18 @@ class Run:
         mean : float
             Mean objective value of this iteration's batch.
         """
-        self.nit += 1
-        self.state = state
         counter = self.counter
         termination = self.termination
-        self.stall.update(counter.best_fun, self.nit, termination.stall_tolerance)
-        self._boundary = self._progress_fields()
+        nit = self.nit + 1
+        stall = dataclasses.replace(self.stall)
+        stall.update(counter.best_fun, nit, termination.stall_tolerance)
+        boundary = (counter.nfev, nit, counter.best_x, counter.best_fun, dict(counter.best_terms), stall, state)
+        # Published by plain attribute stores with no call in between, where CPython
+        # never runs a signal handler: a Ctrl-C arriving anywhere in this method
+        # leaves the previous iteration's boundary whole, never this state paired
+        # with the last iteration's counters (a resume would then diverge).
+        self._boundary = boundary
+        self.nit, self.state, self.stall = nit, state, stall
         seconds = self.seconds()
         if self.callbacks:
             info = IterationInfo(
@@ -781,20 +787,20 @@ class Run:
 
     def _progress_fields(self) -> tuple:
         c = self.counter
-        return (c.nfev, self.nit, c.best_x, c.best_fun, dict(c.best_terms), dataclasses.replace(self.stall))
+        return (c.nfev, self.nit, c.best_x, c.best_fun, dict(c.best_terms), dataclasses.replace(self.stall), self.state)
 
     def checkpoint(self) -> Checkpoint | None:
         """Snapshot at the last completed iteration, or None when the optimizer cannot resume."""
-        if not self.optimizer.supports_resume or self.state is None:
+        nfev, nit, best_x, best_fun, best_terms, stall, state = self._boundary
+        if not self.optimizer.supports_resume or state is None:
             return None
-        nfev, nit, best_x, best_fun, best_terms, stall = self._boundary
         return Checkpoint(
             optimizer=self.optimizer.registry_name,
             options=self.optimizer.options_dict(),
             lower=self.bounds.lower,
             upper=self.bounds.upper,
             seed=self.seed,
-            state=self.state,
+            state=state,
             nfev=nfev,
             nit=nit,
             seconds=self.seconds(),
