@@ -66,8 +66,31 @@ def test_renders_count_the_risky_facets(tmp_path):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_convergence_plot_with_and_without_history(tmp_path):
+def test_convergence_plot_with_and_without_history(tmp_path, monkeypatch):
+    import matplotlib.figure
+    import matplotlib.image
+
+    drawn = []  # what each saved figure shows: per axes, (label, x, y) of every line, and its texts
+    savefig = matplotlib.figure.Figure.savefig
+
+    def spy(figure, *args, **kwargs):
+        drawn.append([
+            ([(line.get_label(), list(line.get_xdata()), list(line.get_ydata())) for line in axes.get_lines()],
+             [text.get_text() for text in axes.texts])
+            for axes in figure.axes
+        ])
+        return savefig(figure, *args, **kwargs)
+
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", spy)
     history = [{"nfev": 10 * i, "best": 1.0 / i, "mean": 2.0 / i, "terms": {"arap": 0.1 * i}} for i in range(1, 6)]
     render.plot_convergence(tmp_path / "c.png", history, "t", {"arap": 1.0})
     render.plot_convergence(tmp_path / "e.png", [], "empty")
-    assert (tmp_path / "c.png").stat().st_size > 1000 and (tmp_path / "e.png").stat().st_size > 1000
+    (objective, _), (terms, _) = drawn[0]
+    x = [10.0 * i for i in range(1, 6)]
+    assert objective[0] == ("best", x, pytest.approx([1.0 / i for i in range(1, 6)]))
+    assert objective[1] == ("batch mean", x, pytest.approx([2.0 / i for i in range(1, 6)]))
+    assert terms == [("arap (w=1)", x, pytest.approx([0.1 * i for i in range(1, 6)]))]
+    (empty_lines, empty_texts), _ = drawn[1]
+    assert empty_lines == [] and empty_texts == ["no iterations recorded"]
+    for name in ("c.png", "e.png"):
+        assert matplotlib.image.imread(tmp_path / name).ndim == 3  # a real picture that decodes
