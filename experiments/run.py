@@ -318,11 +318,18 @@ def validate(cfg: DictConfig) -> Settings:
     direction = None
     if cfg.printer.direction is not None:
         direction = Printer(tuple(float(v) for v in cfg.printer.direction), alpha_max).direction
-        if builtin is not None and len(direction) != builtin[1]:
-            # A file's dimension is known once it is read; a built-in's now.
+        if builtin is not None:
+            dim = builtin[1]
+        else:
+            # A file's dimension is known once it is read: read it now (a second, cheap
+            # read, only when a direction is given) rather than after its volume mesh.
+            from framework.mesh import load_mesh
+
+            dim = load_mesh(mesh_spec).dim
+        if len(direction) != dim:
             raise ConfigError(
-                f"printer.direction {list(cfg.printer.direction)} has {len(direction)} components but {mesh_spec} is {builtin[1]}D",
-                f"give printer.direction {builtin[1]} components, or printer.direction=null for the default",
+                f"printer.direction {list(cfg.printer.direction)} has {len(direction)} components but {mesh_spec} is {dim}D",
+                f"give printer.direction {dim} components, or printer.direction=null for the default",
             )
     max_angle = _number(cfg.bounds.max_angle_deg, "bounds.max_angle_deg", low=0, high=180, fix="use an angle in [0, 180] degrees")
     max_translation = _number(

@@ -221,6 +221,16 @@ def test_corrupt_checkpoint_fails_before_any_work(tmp_path, capsys, no_work):
     assert status == 2 and line.startswith(f"error: resume checkpoint {checkpoint} is not readable")
 
 
+def test_a_file_mesh_with_a_direction_of_the_wrong_size_fails_before_any_work(tmp_path, capsys, no_work):
+    import trimesh
+
+    part = tmp_path / "cube.stl"
+    trimesh.creation.box((10.0, 10.0, 10.0)).export(part)  # 3D
+    status = cli.main(["run", "mesh=file", f"mesh.path={part}", "printer.direction=[0,1]", f"hydra.run.dir={tmp_path / 'run'}"])
+    line = capsys.readouterr().err.strip()
+    assert status == 2 and line.startswith("error: printer.direction [0.0, 1.0] has 2 components but") and "cube.stl is 3D" in line
+
+
 def test_unsupported_mesh_format_fails_before_reading(tmp_path, capsys, no_work):
     part = tmp_path / "part.step"
     part.write_text("ISO-10303-21;")
