@@ -263,8 +263,16 @@ def main(argv=None) -> None:
     up = np.asarray(context.printer.up)
     faces = np.ascontiguousarray(rig.surface_faces, dtype=np.int64)
     Vs = DeformationBatch(context, X).surface_vertices
-    print(row("proposal: fused facet kernel (areas, normals, n.d, heights)", P, *timed(lambda: _fused_facets(Vs, faces, up), repeats)))
-    print(row("today: the same quantities via numpy", P, *timed(lambda: shared(context, X), repeats)))
+
+    def today_given_vertices():
+        # Like for like: the same deformed vertices given, only the facet quantities computed.
+        batch = DeformationBatch(context, X)
+        batch.surface_vertices = Vs  # a cached_property: setting it skips the skinning
+        batch.up_dot_normals, batch.facet_areas, batch.facet_heights, batch.vertex_heights
+        return batch
+
+    print(row("proposal: fused facet kernel (areas, normals, n.d, heights), given V", P, *timed(lambda: _fused_facets(Vs, faces, up), repeats)))
+    print(row("today: the same quantities, given V (DeformationBatch)", P, *timed(today_given_vertices, repeats)))
 
     print("\n## scaling with the surface size (inverse-distance weights)\n")
     print("| proxy (edge length, input facets) | tets | facets | " + " | ".join(f"{t} evals/s" for t in TERMS) + " | shared evals/s | full evals/s |")

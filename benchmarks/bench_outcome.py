@@ -234,10 +234,23 @@ class SliceCache:
 
     @staticmethod
     def key(V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float) -> str:
+        """The mesh, the scale and threshold, and what slices it: the slicer binary (its
+        path, size and date) and the settings and code of experiments.slicer, so a new
+        slicer or a changed option never reuses an old figure."""
+        import inspect
+
+        from experiments import slicer
+
         digest = hashlib.sha1()
         for array in (np.round(np.asarray(V, float), 10), np.asarray(F, np.int64), np.asarray(up, float)):
             digest.update(np.ascontiguousarray(array).tobytes())
         digest.update(f"{scale:.9g} {alpha_max:g}".encode())
+        executable = slicer.slicer_executable()
+        if executable:
+            stat = os.stat(executable)
+            digest.update(f"{os.path.realpath(executable)} {stat.st_size} {stat.st_mtime_ns}".encode())
+        digest.update(repr(slicer.SlicerSettings()).encode())
+        digest.update(inspect.getsource(slicer._slice_one).encode())
         return digest.hexdigest()
 
     def slice(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float, name: str) -> dict:
@@ -256,9 +269,10 @@ class SliceCache:
         entry = {**result.as_dict(), "slice_seconds": time.perf_counter() - started}
         if result.ok and not math.isclose(result.scale, scale, rel_tol=1e-6):
             raise RuntimeError(f"slicer scale {result.scale} differs from the requested {scale}")
-        self.entries[key] = entry
-        if self.path is not None:
-            self.path.write_text(json.dumps(self.entries))
+        if result.ok:  # a failure (a timeout under load, a crash) is tried again next time
+            self.entries[key] = entry
+            if self.path is not None:
+                self.path.write_text(json.dumps(self.entries))
         return entry
 
 
@@ -409,9 +423,10 @@ def valid(row: Row) -> bool:
 
 
 def _progress_line(r: Row) -> str:
-    s = f"{slicer_reduction(r) + 0.0:+.1%}" if r.slicer else "n/a"
+    # Changes against the rest shape, as in the tables: negative is less support.
+    s = f"{-slicer_reduction(r) + 0.0:+.1%}" if r.slicer else "n/a"
     return (
-        f"{r.mesh:12s} {r.mode:14s} column {column_reduction(r) + 0.0:+7.1%}  slicer {s:>7s}  "
+        f"{r.mesh:12s} {r.mode:14s} column {-column_reduction(r) + 0.0:+7.1%}  slicer {s:>7s}  "
         f"hausdorff {r.metrics['hausdorff_rel']:.2%}  overlap {r.metrics['self_intersection_rel']:.2e}  "
         f"{r.seconds:6.1f} s  {r.settings}"
     )
@@ -487,7 +502,9 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
         three = [r for r in chosen if r.dim == 3]
         two = [r for r in chosen if r.dim == 2]
         raw = _median([slicer_reduction(r) for r in three])
-        constrained = _median([slicer_reduction(r) if valid(r) else 0.0 for r in three if r.slicer])
+        # Over the meshes the slicer measured, valid or not; an invalid result counts as no change.
+        measured = [r for r in three if r.slicer and math.isfinite(slicer_reduction(r))]
+        constrained = _median([slicer_reduction(r) if valid(r) else 0.0 for r in measured])
         col3 = _median([column_reduction(r) for r in three])
         col2 = _median([column_reduction(r) for r in two])
         ok = sum(valid(r) for r in chosen)
@@ -505,6 +522,9 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
     for mode in ("deform", "orient+deform"):
         if mode in summary:
             value = summary[mode]["slicer_valid"]
+            if not math.isfinite(value):
+                goals.append(f"- Goal 1, mode {mode}: not measured (no slicer results).")
+                continue
             holds = value >= 0.5
             goals.append(
                 f"- Goal 1 (median slicer-measured support reduction >= 50 % with Hausdorff <= 5 % and no "
@@ -512,7 +532,10 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
                 f"counted as 0) -> **{'holds' if holds else 'NOT reached'}**."
             )
             summary[f"goal1 {mode}"] = holds
-    if "orient" in summary and "orient+deform" in summary:
+    measured_both = all(math.isfinite(summary.get(m, {}).get("slicer_valid", math.nan)) for m in ("orient", "orient+deform"))
+    if "orient" in summary and "orient+deform" in summary and not measured_both:
+        goals.append("- Goal 2: not measured (no slicer results).")
+    elif "orient" in summary and "orient+deform" in summary:
         gap = summary["orient+deform"]["slicer_valid"] - summary["orient"]["slicer_valid"]
         holds = gap >= 0.15
         goals.append(

@@ -92,6 +92,6 @@ def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray, comment
     """
     buffer = io.StringIO()
     buffer.write(f"# {comment}\n")
-    np.savetxt(buffer, as_3d(vertices), fmt="v %.9g %.9g %.9g")
+    np.savetxt(buffer, as_3d(vertices), fmt="v %.17g %.17g %.17g")  # every float64 reads back exactly
     np.savetxt(buffer, np.asarray(faces, dtype=np.int64) + 1, fmt="f %d %d %d")
     atomic_write_text(path, buffer.getvalue())

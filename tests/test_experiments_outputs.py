@@ -41,6 +41,10 @@ def test_obj_keeps_vertex_order_and_2d_lies_in_z0(tmp_path):
     outputs.write_obj(tmp_path / "s.obj", square, np.array([[0, 1, 2], [0, 2, 3]]))
     flat = trimesh.load(tmp_path / "s.obj", process=False, force="mesh")
     assert flat.area == pytest.approx(2.0) and np.all(flat.vertices[:, 2] == 0)
+    # Full float64 precision: the coordinates read back bit for bit.
+    precise = TET_V * 123.456789 + np.pi
+    outputs.write_obj(tmp_path / "p.obj", precise, TET_F)
+    np.testing.assert_array_equal(trimesh.load(tmp_path / "p.obj", process=False, force="mesh").vertices, precise)
 
 
 def test_json_has_no_nan_and_no_temporary_files(tmp_path):
