@@ -39,6 +39,7 @@ times vary 2-3x with the other engineers' load.
 from __future__ import annotations
 
 import argparse
+import functools
 import hashlib
 import itertools
 import json
@@ -222,6 +223,21 @@ def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[di
     return metrics, V, faces
 
 
+@functools.lru_cache(maxsize=1)
+def _slicer_identity() -> str:
+    """The slicer binary (path, size, date), its settings and the code that calls it."""
+    import inspect
+
+    from experiments import slicer
+
+    executable = slicer.slicer_executable()
+    binary = ""
+    if executable:
+        stat = os.stat(executable)
+        binary = f"{os.path.realpath(executable)} {stat.st_size} {stat.st_mtime_ns}"
+    return f"{binary} {slicer.SlicerSettings()!r} {inspect.getsource(slicer._slice_one)}"
+
+
 class SliceCache:
     """Slicer results by mesh content and scale, kept in a JSON file so that each
     shape is sliced once across runs of this script."""
@@ -237,20 +253,11 @@ class SliceCache:
         """The mesh, the scale and threshold, and what slices it: the slicer binary (its
         path, size and date) and the settings and code of experiments.slicer, so a new
         slicer or a changed option never reuses an old figure."""
-        import inspect
-
-        from experiments import slicer
-
         digest = hashlib.sha1()
         for array in (np.round(np.asarray(V, float), 10), np.asarray(F, np.int64), np.asarray(up, float)):
             digest.update(np.ascontiguousarray(array).tobytes())
         digest.update(f"{scale:.9g} {alpha_max:g}".encode())
-        executable = slicer.slicer_executable()
-        if executable:
-            stat = os.stat(executable)
-            digest.update(f"{os.path.realpath(executable)} {stat.st_size} {stat.st_mtime_ns}".encode())
-        digest.update(repr(slicer.SlicerSettings()).encode())
-        digest.update(inspect.getsource(slicer._slice_one).encode())
+        digest.update(_slicer_identity().encode())
         return digest.hexdigest()
 
     def slice(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float, name: str) -> dict:

@@ -837,7 +837,9 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             )
 
         with deferred_interrupts() as pending:
-            outcome = _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V, orientation)
+            # orient_deform: the orientation search is part of the run's evaluations and time.
+            searched = (orientation.evaluations, orientation_seconds) if settings.mode == schema.Mode.orient_deform else (0, 0.0)
+            outcome = _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V, searched)
         if result.status == Status.INTERRUPTED or pending:
             raise KeyboardInterrupt(f"interrupted; the best result so far is in {out_dir}")
         if result.status == Status.ERROR and result.exception is not None:
@@ -893,7 +895,7 @@ def _orientation_only(problem, orientation, seconds: float):
     )
 
 
-def _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V, orientation=None) -> dict[str, Any]:
+def _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V, searched=(0, 0.0)) -> dict[str, Any]:
     """Evaluate, measure, draw and write everything about the result."""
     from experiments import render
 
@@ -950,10 +952,10 @@ def _finish(cfg, out_dir, record, settings, problem, result, history, weights, r
         message=result.message,
         success=bool(result.success),
         x=x,
-        # Every evaluation and second of the search, the orientation's included (mode orient_deform).
-        evaluations=result.nfev + (orientation.evaluations if settings.mode == schema.Mode.orient_deform else 0),
+        # Every evaluation and second of the search, with those spent before the optimiser (``searched``).
+        evaluations=result.nfev + searched[0],
         iterations=result.nit,
-        seconds=result.seconds + (record.base["orientation"]["seconds"] if settings.mode == schema.Mode.orient_deform else 0.0),
+        seconds=result.seconds + searched[1],
         objective={**record.base["objective"], "after": float(total[0])},
         terms={**record.base["terms"], "after": {k: float(v[0]) for k, v in terms.items()}},
         metrics=metrics,

@@ -40,6 +40,7 @@ import scipy.sparse
 import scipy.sparse.csgraph
 
 from .errors import MeshError
+from .solid import facet_signed_volumes
 
 SURFACE_SUFFIXES = (".obj", ".stl", ".ply", ".off")
 VOLUME_SUFFIXES = (".mesh",)
@@ -569,8 +570,7 @@ def orient_outward(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray,
     oriented[flip] = oriented[flip][:, ::-1]
 
     # Signed volume per piece about the mesh centre (origin-independent when closed).
-    corners = vertices[oriented] - vertices.mean(axis=0)
-    signed = np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])) / 6.0
+    signed = facet_signed_volumes(vertices, oriented)
     piece_volume = np.bincount(piece, weights=signed, minlength=pieces)
     open_piece = np.zeros(pieces, dtype=bool)
     open_piece[piece[owner[uses[edge_id] == 1]]] = True

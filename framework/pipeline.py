@@ -20,7 +20,7 @@ from .handles import Handles, farthest_point_handles, read_handles
 from .problem import OutputSurface, Problem
 from .registry import ENERGIES
 from .rig import Rig
-from .solid import Solid, simplex_components
+from .solid import Solid, facet_signed_volumes, simplex_components
 from .volume import VolumeOptions, check_element_limit, estimated_elements, interpolate_weights, solid_from_elements, tetrahedralize
 from .weights import bbw_weights, connected_parts
 
@@ -146,9 +146,7 @@ def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volu
     used = np.unique(faces)
     parts = np.unique(labels[used])
     # A cavity's shell (wound inward by the loader: negative volume) bounds no material of its own.
-    corners = vertices[faces] - vertices.mean(axis=0)
-    signed = np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2]))
-    enclosed = np.bincount(labels[faces[:, 0]], weights=signed, minlength=labels.max() + 1)
+    enclosed = np.bincount(labels[faces[:, 0]], weights=facet_signed_volumes(vertices, faces), minlength=labels.max() + 1)
     parts = parts[enclosed[parts] >= 0]
     if len(parts) <= 1:
         return

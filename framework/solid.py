@@ -54,6 +54,14 @@ def simplex_volumes(vertices: np.ndarray, elements: np.ndarray) -> np.ndarray:
     return np.linalg.det(edges) / factor
 
 
+def facet_signed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """(f,) signed volume of the tetrahedron each triangle spans with the vertices'
+    centroid; summed over a closed piece, its enclosed volume (positive when
+    wound outward), by the divergence theorem."""
+    corners = np.asarray(vertices, dtype=float)[np.asarray(faces, dtype=np.int64)] - np.mean(vertices, axis=0)
+    return np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])) / 6.0
+
+
 def boundary_facets(elements: np.ndarray) -> np.ndarray:
     """Outward-oriented boundary facets of a positively oriented simplex mesh.
 

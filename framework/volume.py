@@ -20,7 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import MeshError
-from .solid import Solid, boundary_facets, simplex_volumes
+from .solid import Solid, boundary_facets, facet_signed_volumes, simplex_volumes
 
 log = logging.getLogger(__name__)
 
@@ -112,8 +112,7 @@ def estimated_elements(vertices: np.ndarray, faces: np.ndarray, edge_length: flo
     vertices = np.asarray(vertices, dtype=float)
     span = vertices.max(axis=0) - vertices.min(axis=0)
     diagonal = float(np.linalg.norm(span))
-    corners = vertices[np.asarray(faces, dtype=np.int64)] - vertices.mean(axis=0)
-    enclosed = float(np.einsum("ij,ij->i", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum()) / 6.0
+    enclosed = float(facet_signed_volumes(vertices, faces).sum())
     box = float(np.prod(span))
     volume = enclosed if 0.0 < enclosed <= box else box
     edge = edge_length * diagonal
