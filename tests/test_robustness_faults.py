@@ -61,6 +61,17 @@ def wait_for_lines(path: Path, count: int, process: subprocess.Popen, timeout: f
     raise AssertionError(f"{path} did not reach {count} lines in {timeout} s")
 
 
+def wait_for_file(path: Path, process: subprocess.Popen, timeout: float = 120) -> None:
+    """Wait until ``path`` exists (written atomically, so existing means complete)."""
+    deadline = time.monotonic() + timeout
+    while not path.exists():
+        if process.poll() is not None:
+            raise AssertionError(f"the run ended before {path.name} was written: {process.communicate()[1][-2000:]}")
+        if time.monotonic() > deadline:
+            raise AssertionError(f"{path} was not written in {timeout} s")
+        time.sleep(0.05)
+
+
 def result(run_dir: Path) -> dict:
     return json.loads((run_dir / "result.json").read_text())
 
@@ -179,6 +190,9 @@ def test_a_joblib_sweep_survives_a_killed_job_and_the_report_marks_it(tmp_path):
     )
     history = sweep / "1" / "history.jsonl"
     wait_for_lines(history, 10, process)
+    # The checkpoint is written after the history line of its iteration; a kill
+    # between the two (seen once on CI) would leave no checkpoint to assert on.
+    wait_for_file(sweep / "1" / "checkpoint.pkl", process)
     # The process writing job 1's history is the one doing its work (the HistoryWriter keeps the file open).
     (victim,) = processes_holding(history)
     os.kill(victim, signal.SIGKILL)
