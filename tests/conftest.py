@@ -6,9 +6,10 @@ from pathlib import Path
 
 import pytest
 
-# One disk cache for the whole test session (never the user's own cache):
+# One fresh disk cache for the whole test session (never the user's own cache,
+# nor one exported in the shell, whose fTetWild meshes would carry over):
 # a volume mesh or weights solved by one test are reused by the next.
-os.environ.setdefault("SUPPORTLESS_CACHE_DIR", tempfile.mkdtemp(prefix="supportless-test-cache-"))
+os.environ["SUPPORTLESS_CACHE_DIR"] = tempfile.mkdtemp(prefix="supportless-test-cache-")
 
 ROOT = Path(__file__).resolve().parents[1]
 SHARED_MESHES = ROOT.parent / "shared" / "meshes"

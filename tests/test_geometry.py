@@ -103,13 +103,26 @@ def test_interpolated_weights_at_vertices_equal_vertex_weights(which, request):
     np.testing.assert_allclose(interpolate_weights(solid, W, solid.vertices[picks]), W[picks], atol=1e-9)
 
 
-def test_interpolation_outside_uses_nearby_element(box_solid):
-    W = bbw_weights(box_solid, farthest_point_handles(box_solid.vertices, 3))
+def test_interpolation_outside_uses_nearby_element(grid_box):
+    # On the structured grid, not fTetWild's box: how far the weights at the
+    # nearest vertex are from those of the point depends on the mesh, and
+    # fTetWild's coarse boxes (75 to 142 elements) put that over 0.2 in about
+    # 3 % of fresh meshes.
+    from framework.volume import barycentric
+
+    W = bbw_weights(grid_box, farthest_point_handles(grid_box.vertices, 3))
     outside = np.array([[2.0 + 1e-3, 0.3, 0.1]])
-    w = interpolate_weights(box_solid, W, outside)
+    w = interpolate_weights(grid_box, W, outside)
     np.testing.assert_allclose(w.sum(), 1.0)
     assert (w >= 0).all()
-    nearest = np.argmin(np.linalg.norm(box_solid.vertices - outside, axis=1))
+    # Reference: the documented rule by brute force over every element (the
+    # least-outside one, its barycentric coordinates clamped and renormalised).
+    bary = barycentric(grid_box.vertices[grid_box.elements], np.repeat(outside, len(grid_box.elements), axis=0))
+    best = np.argmax(bary.min(axis=1))
+    clamped = np.clip(bary[best], 0.0, None)
+    reference = (clamped / clamped.sum()) @ W[grid_box.elements[best]]
+    np.testing.assert_allclose(w[0], reference, atol=1e-12)
+    nearest = np.argmin(np.linalg.norm(grid_box.vertices - outside, axis=1))
     assert np.abs(w[0] - W[nearest]).max() < 0.2
 
 

@@ -171,7 +171,9 @@ def test_3d_shape_tetrahedralizes(name):
 
     with scratch_directory():  # fTetWild drops a debug file into the working directory
         vertices, tets = pytetwild.tetrahedralize(mesh.vertices, mesh.faces.astype(np.int32), edge_length_fac=0.1)
-    assert len(tets) > 100
+    # No bound on the count: fTetWild's is not repeatable (383 to 557 for the figure
+    # over 20 runs here, and CI once saw it coarsen a box eightfold); the volume is.
+    assert len(tets) > 0
     corners = vertices[tets]
     volumes = np.linalg.det(corners[:, 1:] - corners[:, :1]) / 6
     # fTetWild keeps the surface within its envelope (1e-3 of the diagonal): the volume matches closely.
