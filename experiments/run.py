@@ -683,7 +683,7 @@ def outcome_flat(problem, x: np.ndarray, alpha_max: float, resolution: int = 256
         # The proxy surface's self-overlap, unnormalised (a volume), of the result and
         # of the rest pose, also when the intersection term is not part of the objective.
         meter = ENERGIES.create("intersection", problem.context, normalize=False)
-        rest_x = np.clip(np.zeros(problem.num_parameters), problem.lower, problem.upper)
+        rest_x = problem.rest_point()
         overlap, rest_overlap = (float(v) for v in meter(problem.batch(np.stack([np.asarray(x, float), rest_x]))))
     solid = problem.rig.solid
     flat = outcome_metrics(
@@ -755,7 +755,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         problem = problem_for(prepared)
         # Outcomes (and the objective "before") are of the shape as given, whatever the mode.
         reference_V = problem.rest()[0]
-        x_rest = np.clip(np.zeros(problem.num_parameters), problem.lower, problem.upper)
+        x_rest = problem.rest_point()
         total0, terms0 = problem.evaluate_terms(x_rest[None])
         orientation = None
         termination = settings.termination

@@ -108,6 +108,10 @@ class Problem:
         """Full-resolution rest surface on the build plate."""
         return self._placed(self.output.vertices), self.output.faces
 
+    def rest_point(self) -> np.ndarray:
+        """(k,) the rest pose ``x = 0``, clipped into the box when 0 lies outside it."""
+        return np.clip(np.zeros(self.num_parameters), self.lower, self.upper)
+
     def deform_volume(self, x: np.ndarray) -> np.ndarray:
         """Deformed volume-mesh vertices (n, d) on the plate."""
         return self._placed(self.batch(x).volume_vertices[0])

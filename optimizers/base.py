@@ -697,7 +697,7 @@ class Run:
             self.stall = dataclasses.replace(resume.stall)
             self.state = resume.state
             self._seconds_before = resume.seconds
-        self._boundary = self._progress_fields()
+        self._boundary = self._boundary_fields(self.nit, dataclasses.replace(self.stall), self.state)
         self._start = time.perf_counter()
 
     # -- used by optimizers
@@ -729,7 +729,7 @@ class Run:
         nit = self.nit + 1
         stall = dataclasses.replace(self.stall)
         stall.update(counter.best_fun, nit, termination.stall_tolerance)
-        boundary = (counter.nfev, nit, counter.best_x, counter.best_fun, dict(counter.best_terms), stall, state)
+        boundary = self._boundary_fields(nit, stall, state)
         # Published by plain attribute stores with no call in between, where CPython
         # never runs a signal handler: a Ctrl-C arriving anywhere in this method
         # leaves the previous iteration's boundary whole, never this state paired
@@ -785,9 +785,10 @@ class Run:
 
     # -- snapshots and result
 
-    def _progress_fields(self) -> tuple:
+    def _boundary_fields(self, nit: int, stall: "_StallTracker", state: Any) -> tuple:
+        """What a checkpoint holds of an iteration boundary, with the counter's best so far."""
         c = self.counter
-        return (c.nfev, self.nit, c.best_x, c.best_fun, dict(c.best_terms), dataclasses.replace(self.stall), self.state)
+        return (c.nfev, nit, c.best_x, c.best_fun, dict(c.best_terms), stall, state)
 
     def checkpoint(self) -> Checkpoint | None:
         """Snapshot at the last completed iteration, or None when the optimizer cannot resume."""
