@@ -37,10 +37,10 @@ from pathlib import Path
 import numpy as np
 from numba import njit, prange
 
-from framework.energy import DeformationBatch, EnergyContext, Printer
-from framework.raygrid import RayGrid
-from framework.registry import ENERGIES
-from framework.rig import Rig
+from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
+from supportless.framework.raygrid import RayGrid
+from supportless.framework.registry import ENERGIES
+from supportless.framework.rig import Rig
 
 BUNNY = Path(__file__).resolve().parents[2] / "shared" / "meshes" / "stanford-bunny.obj"
 TERMS = ("arap", "overhang", "intersection")
@@ -64,7 +64,7 @@ def row(label: str, P: int, wall: float, cpu: float) -> str:
 
 
 def bunny_problem():
-    from framework.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
 
     prepared = prepare(str(BUNNY), handles=HandleSpec("auto", 11))
     return build_problem(prepared)
@@ -73,10 +73,10 @@ def bunny_problem():
 def proxy_context(edge_length: float, max_input_facets: int, handles: int = 11) -> EnergyContext:
     """A bunny proxy (tet edge length, input decimated to ``max_input_facets``)
     with inverse-distance weights."""
-    from framework.cache import Cache
-    from framework.mesh import load_mesh
-    from framework.pipeline import HandleSpec, build_solid, choose_handles
-    from framework.volume import VolumeOptions
+    from supportless.framework.cache import Cache
+    from supportless.framework.mesh import load_mesh
+    from supportless.framework.pipeline import HandleSpec, build_solid, choose_handles
+    from supportless.framework.volume import VolumeOptions
 
     solid, _ = build_solid(load_mesh(str(BUNNY)), VolumeOptions(edge_length=edge_length, max_input_facets=max_input_facets), Cache())
     chosen = choose_handles(HandleSpec("auto", handles), solid, None)
@@ -86,7 +86,7 @@ def proxy_context(edge_length: float, max_input_facets: int, handles: int = 11) 
 
 
 def random_parameters(context: EnergyContext, P: int, seed: int = 0) -> np.ndarray:
-    from framework.skinning import parameter_bounds
+    from supportless.framework.skinning import parameter_bounds
 
     lower, upper = parameter_bounds(
         len(context.rig.handles), 3, max_angle=np.radians(30), max_translation=0.1, diagonal=context.rig.solid.diagonal
@@ -214,7 +214,7 @@ def _box_surface(lo, hi):
 def overlap_accuracy(pairs: int = 40, seed: int = 0) -> list[str]:
     """Relative error of the two-box overlap volume (max and median over
     random pairs), aligned grid (twist 0) against the default twist."""
-    from framework.raygrid import GRID_TWIST
+    from supportless.framework.raygrid import GRID_TWIST
 
     rng = np.random.default_rng(seed)
     shapes = []

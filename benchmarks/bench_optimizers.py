@@ -29,8 +29,8 @@ from typing import Callable
 
 import numpy as np
 
-from optimizers import NLOPT_ALGORITHMS, CheckpointWriter, HistoryWriter, Termination, minimize
-from optimizers.pso import ParticleSwarm
+from supportless.optimizers import NLOPT_ALGORITHMS, CheckpointWriter, HistoryWriter, Termination, minimize
+from supportless.optimizers.pso import ParticleSwarm
 
 DIM = 66
 SEEDS = (0, 1, 2, 3, 4)

@@ -171,7 +171,7 @@ class Settings:
 
 
 def _terms(settings: Settings):
-    from framework.pipeline import TermSpec
+    from supportless.framework.pipeline import TermSpec
 
     return (
         TermSpec("arap", settings.w_arap),
@@ -181,7 +181,7 @@ def _terms(settings: Settings):
 
 
 def _problem(prepared, printer, settings: Settings):
-    from framework.pipeline import build_problem
+    from supportless.framework.pipeline import build_problem
 
     return build_problem(
         prepared,
@@ -193,7 +193,7 @@ def _problem(prepared, printer, settings: Settings):
 
 
 def _optimise(problem, settings: Settings):
-    from optimizers.base import Termination, minimize
+    from supportless.optimizers.base import Termination, minimize
 
     return minimize(
         problem,
@@ -209,7 +209,7 @@ def _optimise(problem, settings: Settings):
 def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
     """Outcome metrics of ``problem`` at ``x`` against the rest shape of ``rest_problem``
     (same vertices and faces; the oriented problem only turns them)."""
-    from experiments.run import outcome_flat
+    from supportless.experiments.run import outcome_flat
 
     rest_V, faces = rest_problem.rest()
     V, _ = problem.deform(x)
@@ -228,7 +228,7 @@ def _slicer_identity() -> str:
     """The slicer binary (path, size, date), its settings and the code that calls it."""
     import inspect
 
-    from experiments import slicer
+    from supportless.experiments import slicer
 
     executable = slicer.slicer_executable()
     binary = ""
@@ -262,7 +262,7 @@ class SliceCache:
 
     def slice(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float, name: str) -> dict:
         """Support filament of (V, F) printed along ``up`` at ``scale`` mm per unit."""
-        from experiments.slicer import SlicerSettings, common_scale, slice_meshes
+        from supportless.experiments.slicer import SlicerSettings, common_scale, slice_meshes
 
         key = self.key(V, F, up, scale, alpha_max)
         if key in self.entries:
@@ -314,9 +314,9 @@ def run_mesh(
     -------
     list of :class:`Row`; the rest row carries the reference values every other row is compared to
     """
-    from experiments.slicer import common_scale
-    from framework.energy import Printer
-    from framework.pipeline import HandleSpec, TermSpec, orient, prepare
+    from supportless.experiments.slicer import common_scale
+    from supportless.framework.energy import Printer
+    from supportless.framework.pipeline import HandleSpec, TermSpec, orient, prepare
 
     rows: list[Row] = []
     prepared_by_handles: dict[int | None, Any] = {}
@@ -662,7 +662,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.max_translation, args.handles, args.evaluations, args.swarm, args.energy_alpha,
             )
         ]
-        from experiments.slicer import slicer_available
+        from supportless.experiments.slicer import slicer_available
 
         slicer = None if args.no_slicer or not slicer_available() else SliceCache(args.slice_cache)
         if slicer is None and not args.no_slicer:

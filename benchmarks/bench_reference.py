@@ -18,11 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from framework.cache import Cache
-from framework.energy import Printer
-from framework.mesh import save_mesh
-from framework.pipeline import HandleSpec, build_problem, prepare
-from optimizers.base import Termination, minimize
+from supportless.framework.cache import Cache
+from supportless.framework.energy import Printer
+from supportless.framework.mesh import save_mesh
+from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+from supportless.optimizers.base import Termination, minimize
 
 from .common import machine, require_bunny, table
 

@@ -37,9 +37,9 @@ from numba import njit, prange
 
 import igl
 
-from framework.energy import DeformationBatch, EnergyContext
-from framework.errors import ConfigError
-from framework.registry import ENERGIES
+from supportless.framework.energy import DeformationBatch, EnergyContext
+from supportless.framework.errors import ConfigError
+from supportless.framework.registry import ENERGIES
 
 # igl.cotmatrix_entries' column order: the element-local edges (i, j) it weighs.
 _EDGES = {

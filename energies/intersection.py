@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from framework.energy import DeformationBatch, EnergyContext
-from framework.errors import ConfigError
-from framework.raygrid import RayGrid
-from framework.registry import ENERGIES
+from supportless.framework.energy import DeformationBatch, EnergyContext
+from supportless.framework.errors import ConfigError
+from supportless.framework.raygrid import RayGrid
+from supportless.framework.registry import ENERGIES
 
 #: Default rays per side of the grid, 3D and 2D.
 DEFAULT_RESOLUTION = {3: 64, 2: 256}

@@ -29,9 +29,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from framework.energy import DeformationBatch, EnergyContext
-from framework.errors import ConfigError
-from framework.registry import ENERGIES
+from supportless.framework.energy import DeformationBatch, EnergyContext
+from supportless.framework.errors import ConfigError
+from supportless.framework.registry import ENERGIES
 
 VARIANTS = ("count", "area", "prism", "smooth")
 

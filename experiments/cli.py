@@ -58,7 +58,7 @@ def _schema_keys() -> list[str]:
     """Every dotted key of the config schema (experiments.schema.Config)."""
     import dataclasses
 
-    from experiments.schema import Config
+    from supportless.experiments.schema import Config
 
     keys: list[str] = []
 
@@ -122,7 +122,7 @@ def _config_errors() -> tuple[type[BaseException], ...]:
 
 def run_command(args: Sequence[str]) -> int:
     """``supportless run``: the Hydra app, with one-line errors and exit status 2."""
-    from framework.errors import SupportlessError
+    from supportless.framework.errors import SupportlessError
 
     import logging
 
@@ -139,7 +139,7 @@ def run_command(args: Sequence[str]) -> int:
     # Python warnings (numpy, trimesh, an unwritable cache) go to the run's log
     # (stdout and supportless.log), so stderr holds only the error line.
     logging.captureWarnings(True)
-    from experiments import run as app
+    from supportless.experiments import run as app
 
     try:
         app.main()
@@ -199,13 +199,13 @@ def run_command(args: Sequence[str]) -> int:
 
 
 def report_command(args: Sequence[str]) -> int:
-    from experiments.report import main as report_main
+    from supportless.experiments.report import main as report_main
 
     return report_main(list(args))
 
 
 def slice_command(args: Sequence[str]) -> int:
-    from experiments.slicer import slice_command as slicer_main
+    from supportless.experiments.slicer import slice_command as slicer_main
 
     return slicer_main(list(args))
 
@@ -215,7 +215,7 @@ COMMANDS = {"run": run_command, "report": report_command, "slice": slice_command
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``supportless`` console script; returns the exit status."""
-    from framework.errors import SupportlessError
+    from supportless.framework.errors import SupportlessError
 
     args = list(sys.argv[1:] if argv is None else argv)
     if not args or args[0] in ("-h", "--help", "help"):

@@ -35,7 +35,7 @@ from typing import Callable
 
 import numpy as np
 
-from framework.solid import simplex_volumes
+from supportless.framework.solid import simplex_volumes
 
 __all__ = [
     "support_volume",
@@ -57,7 +57,7 @@ def _unit(direction: np.ndarray) -> np.ndarray:
     direction = np.asarray(direction, dtype=float)
     norm = np.linalg.norm(direction)
     if direction.ndim != 1 or not np.isfinite(norm) or norm < 1e-12:
-        from framework.errors import ConfigError
+        from supportless.framework.errors import ConfigError
 
         raise ConfigError(f"print direction {direction.tolist()} is not a non-zero vector", "give e.g. [0, 0, 1]")
     return direction / norm

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from framework.atomic import atomic_write_bytes, atomic_write_text
+from supportless.framework.atomic import atomic_write_bytes, atomic_write_text
 
 __all__ = ["jsonable", "write_json", "read_json", "write_stl", "write_obj", "as_3d"]
 

@@ -32,7 +32,7 @@ def _pyplot():
 
 def figure_to_png(figure, path: str | Path, dpi: int = 110) -> None:
     """Save a figure as PNG atomically and close it."""
-    from framework.atomic import atomic_path
+    from supportless.framework.atomic import atomic_path
 
     with atomic_path(path) as tmp:
         figure.savefig(tmp, format="png", dpi=dpi)
@@ -40,7 +40,7 @@ def figure_to_png(figure, path: str | Path, dpi: int = 110) -> None:
 
 
 def _boundary_edges(faces: np.ndarray) -> np.ndarray:
-    from framework.solid import boundary_facets
+    from supportless.framework.solid import boundary_facets
 
     return boundary_facets(faces)
 
@@ -52,7 +52,7 @@ def risky_mask(vertices: np.ndarray, facets: np.ndarray, up: np.ndarray, alpha_m
     ----------
     vertices : (n, d); facets : (f, d) surface facets (triangles in 3D, edges in 2D)
     """
-    from experiments.metrics import risky_facets
+    from supportless.experiments.metrics import risky_facets
 
     return risky_facets(vertices, facets, up, alpha_max)
 
@@ -107,7 +107,7 @@ def render_shape(
     if len(F) > max_facets:
         # Draw a decimated copy (mplot3d slows down with the facet count); the
         # counts in the title are those of the full mesh.
-        from framework.volume import decimate
+        from supportless.framework.volume import decimate
 
         V, F = decimate(V, F, max_facets)
         risky = risky_mask(V, F, up, alpha_max)

@@ -34,7 +34,7 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
-from framework.errors import ConfigError
+from supportless.framework.errors import ConfigError
 
 __all__ = ["RunRow", "Group", "Report", "find_runs", "load_run", "summarise", "pareto_front", "write_report", "main"]
 
@@ -186,7 +186,7 @@ def _mtime(path: Path) -> float:
 
 def load_run(path: Path) -> RunRow:
     """Read one run directory; a failure becomes a row with status "failed" and its error."""
-    from experiments.render import read_history
+    from supportless.experiments.render import read_history
 
     result = _read_json(path / "result.json")
     error = _read_json(path / "error.json")
@@ -612,7 +612,7 @@ def _check_writable(folder: Path) -> None:
 
 def write_report(directories: Sequence[str | Path], out: str | Path | None = None) -> Report:
     """Write report.md, report.html and report.csv for the runs under ``directories``."""
-    from framework.atomic import atomic_write_bytes, atomic_write_text
+    from supportless.framework.atomic import atomic_write_bytes, atomic_write_text
 
     paths = find_runs(directories)
     if not paths:

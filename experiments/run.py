@@ -1,6 +1,6 @@
 """The Hydra app: one run is mesh -> problem -> optimisation -> files.
 
-``supportless run [overrides]`` (or ``python -m experiments.run``) runs it once;
+``supportless run [overrides]`` (or ``python -m supportless.experiments.run``) runs it once;
 ``supportless run -m [sweeps]`` runs a sweep through Hydra's launcher. Each run
 writes into its Hydra output directory, every file atomically (written aside,
 then renamed) except history.jsonl, which grows one flushed line per iteration
@@ -46,9 +46,9 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from experiments import schema
-from experiments.outputs import write_json, write_obj, write_stl
-from framework.errors import ConfigError, HandleError, MeshError, SupportlessError
+from supportless.experiments import schema
+from supportless.experiments.outputs import write_json, write_obj, write_stl
+from supportless.framework.errors import ConfigError, HandleError, MeshError, SupportlessError
 
 log = logging.getLogger("supportless")
 
@@ -167,10 +167,10 @@ def _unknown_keys(node: Any, schema_type: type, prefix: str = "") -> list[str]:
 
 def _tiny_context(dim: int, alpha_max: float):
     """An EnergyContext on one simplex with one handle, to try energy parameters on."""
-    from framework.energy import EnergyContext, Printer
-    from framework.handles import Handles
-    from framework.rig import Rig
-    from framework.solid import Solid, boundary_facets
+    from supportless.framework.energy import EnergyContext, Printer
+    from supportless.framework.handles import Handles
+    from supportless.framework.rig import Rig
+    from supportless.framework.solid import Solid, boundary_facets
 
     vertices = np.vstack([np.zeros(dim), np.eye(dim)])
     elements = np.arange(dim + 1)[None]
@@ -187,7 +187,7 @@ def _try_energy_params(terms: list, dim: int, alpha_max: float) -> None:
     default parameters: whatever a single simplex cannot represent is left to
     the real construction.
     """
-    from framework.registry import ENERGIES
+    from supportless.framework.registry import ENERGIES
 
     context = _tiny_context(dim, alpha_max)
     for term in terms:
@@ -215,14 +215,14 @@ def validate(cfg: DictConfig) -> Settings:
     SupportlessError
         (ConfigError, MeshError, HandleError) naming the key and the fix.
     """
-    from framework.cache import Cache
-    from framework.energy import Printer
-    from framework.mesh import parse_builtin_spec
-    from framework.pipeline import HandleSpec, TermSpec
-    from framework.registry import ENERGIES, OPTIMIZERS
-    from framework.shapes import builtin_names
-    from framework.volume import VolumeOptions
-    from optimizers.base import Termination
+    from supportless.framework.cache import Cache
+    from supportless.framework.energy import Printer
+    from supportless.framework.mesh import parse_builtin_spec
+    from supportless.framework.pipeline import HandleSpec, TermSpec
+    from supportless.framework.registry import ENERGIES, OPTIMIZERS
+    from supportless.framework.shapes import builtin_names
+    from supportless.framework.volume import VolumeOptions
+    from supportless.optimizers.base import Termination
 
     unknown = _unknown_keys(cfg, schema.Config)
     if unknown:
@@ -256,7 +256,7 @@ def validate(cfg: DictConfig) -> Settings:
                 f"use one of {', '.join(builtin_names())} (mesh=NAME, or mesh.spec=builtin:NAME2d in 2D)",
             )
     else:
-        from framework.mesh import SUPPORTED_SUFFIXES
+        from supportless.framework.mesh import SUPPORTED_SUFFIXES
 
         path = _absolute(mesh_spec)
         if path.is_dir():
@@ -323,7 +323,7 @@ def validate(cfg: DictConfig) -> Settings:
         else:
             # A file's dimension is known once it is read: read it now (a second, cheap
             # read, only when a direction is given) rather than after its volume mesh.
-            from framework.mesh import load_mesh
+            from supportless.framework.mesh import load_mesh
 
             dim = load_mesh(mesh_spec).dim
         if len(direction) != dim:
@@ -384,7 +384,7 @@ def validate(cfg: DictConfig) -> Settings:
 
 def _read_checkpoint(path: Path, optimizer) -> Any:
     """The checkpoint at ``path``, checked against the configured optimizer (a pickle: trusted files only)."""
-    from optimizers.base import load_checkpoint
+    from supportless.optimizers.base import load_checkpoint
 
     try:
         checkpoint = load_checkpoint(path)
@@ -670,9 +670,9 @@ def outcome_flat(problem, x: np.ndarray, alpha_max: float, resolution: int = 256
     """experiments.metrics.outcome_metrics of the result at ``x`` against the
     rest shape ``rest_V`` (default the problem's own; an oriented problem's
     shape as given), with the proxy's self-overlap volume."""
-    from experiments.metrics import outcome_metrics
-    from framework.registry import ENERGIES
-    from framework.solid import boundary_facets
+    from supportless.experiments.metrics import outcome_metrics
+    from supportless.framework.registry import ENERGIES
+    from supportless.framework.solid import boundary_facets
 
     faces = problem.output.faces
     rest_V = problem.rest()[0] if rest_V is None else rest_V
@@ -705,7 +705,7 @@ def outcome_flat(problem, x: np.ndarray, alpha_max: float, resolution: int = 256
 def slicer_metrics(problem, x: np.ndarray, alpha_max: float, rest_V: np.ndarray | None = None) -> dict[str, dict[str, Any]]:
     """PrusaSlicer's support filament for the rest shape and the result, at one scale
     (experiments.slicer); NaN values and a message when the slicer is missing."""
-    from experiments.slicer import slicer_metrics as measure_slicer
+    from supportless.experiments.slicer import slicer_metrics as measure_slicer
 
     faces = problem.output.faces
     rest_V = problem.rest()[0] if rest_V is None else rest_V
@@ -718,10 +718,10 @@ def slicer_metrics(problem, x: np.ndarray, alpha_max: float, rest_V: np.ndarray 
 
 def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     """Run one configuration and write its files into ``out_dir``."""
-    from framework.energy import Printer
-    from framework.handles import write_handles
-    from framework.pipeline import build_problem, prepare
-    from optimizers.base import CheckpointWriter, HistoryWriter, Status
+    from supportless.framework.energy import Printer
+    from supportless.framework.handles import write_handles
+    from supportless.framework.pipeline import build_problem, prepare
+    from supportless.optimizers.base import CheckpointWriter, HistoryWriter, Status
 
     out_dir.mkdir(parents=True, exist_ok=True)
     record = RunRecord(out_dir, cfg)
@@ -761,7 +761,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         termination = settings.termination
         orientation_seconds = 0.0
         if settings.mode != schema.Mode.deform:
-            from framework.pipeline import orient
+            from supportless.framework.pipeline import orient
 
             clock = time.perf_counter()
             prepared, orientation = orient(prepared, printer, terms=settings.terms, seed=settings.seed)
@@ -884,7 +884,7 @@ def _after_orientation(termination, used: int):
 
 def _orientation_only(problem, orientation, seconds: float):
     """The result of mode=orient: the turned shape itself, x = 0 on the turned rig."""
-    from optimizers.base import OptimizeResult, Status
+    from supportless.optimizers.base import OptimizeResult, Status
 
     x = np.zeros(problem.num_parameters)
     total, terms = problem.evaluate_terms(x[None])
@@ -897,7 +897,7 @@ def _orientation_only(problem, orientation, seconds: float):
 
 def _finish(cfg, out_dir, record, settings, problem, result, history, weights, rest_V, searched=(0, 0.0)) -> dict[str, Any]:
     """Evaluate, measure, draw and write everything about the result."""
-    from experiments import render
+    from supportless.experiments import render
 
     x = np.asarray(result.x, float)
     total, terms = problem.evaluate_terms(x[None])
@@ -1105,6 +1105,6 @@ def main(cfg: DictConfig) -> dict[str, Any] | None:
 
 
 if __name__ == "__main__":
-    from experiments.cli import main as cli_main
+    from supportless.experiments.cli import main as cli_main
 
     sys.exit(cli_main(["run", *sys.argv[1:]]))

@@ -20,7 +20,7 @@ from typing import Any, Dict, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from framework.volume import VolumeOptions
+from supportless.framework.volume import VolumeOptions
 
 SCHEMA_NAME = "supportless_schema"
 # One source of truth for the proxy's defaults: the cache key depends on them.

@@ -38,7 +38,7 @@ from typing import Iterable, Sequence
 
 import numpy as np
 
-from framework.errors import ConfigError, MeshError, SupportlessError
+from supportless.framework.errors import ConfigError, MeshError, SupportlessError
 
 __all__ = [
     "SUPPORT_TYPES",

@@ -1,9 +1,11 @@
 """Small, strict name -> factory registries with entry-point plugins.
 
-``ENERGIES`` and ``OPTIMIZERS`` are the two registries. Built-ins register with
-the decorator; third-party distributions register through the entry-point
-groups ``supportless.energies`` and ``supportless.optimizers``, whose objects
-are loaded the first time a name is looked up or listed.
+``ENERGIES`` and ``OPTIMIZERS`` are the two registries. Every factory, the
+built-ins included, is found through the entry-point groups
+``supportless.energies`` and ``supportless.optimizers`` (supportless's own
+pyproject.toml lists its built-ins there, like any plugin); the objects are
+loaded the first time a name is looked up or listed. The decorator adds a
+factory's metadata (``kind=...``) when its module is imported.
 """
 
 from __future__ import annotations
@@ -23,13 +25,11 @@ class Registry(Generic[F]):
         self,
         kind: str,
         entry_point_group: str,
-        builtin_modules: tuple[str, ...] = (),
         plural: str | None = None,
     ):
         self.kind = kind
         self.plural = plural or f"{kind}s"
         self.entry_point_group = entry_point_group
-        self._builtin_modules = builtin_modules
         self._factories: dict[str, F] = {}
         self._metadata: dict[str, dict[str, Any]] = {}
         self._loaded = False
@@ -54,7 +54,9 @@ class Registry(Generic[F]):
                 f"{existing.__module__}.{getattr(existing, '__qualname__', existing)}; choose another name"
             )
         self._factories[name] = factory
-        self._metadata[name] = dict(info)
+        # The same factory again (its entry point after its decorator) keeps the metadata it came with.
+        if info or name not in self._metadata:
+            self._metadata[name] = dict(info)
 
     def _load(self) -> None:
         if self._load_error is not None:
@@ -65,11 +67,7 @@ class Registry(Generic[F]):
             return
         # Set first so that a module which looks a name up while it registers does not recurse.
         self._loaded = True
-        import importlib
-
         try:
-            for module in self._builtin_modules:
-                importlib.import_module(module)
             for entry_point in metadata.entry_points(group=self.entry_point_group):
                 self._load_plugin(entry_point)
         except Exception as error:
@@ -134,9 +132,5 @@ class Registry(Generic[F]):
         return iter(self.names())
 
 
-ENERGIES: Registry = Registry(
-    "energy", "supportless.energies", builtin_modules=("energies",), plural="energies"
-)
-OPTIMIZERS: Registry = Registry(
-    "optimizer", "supportless.optimizers", builtin_modules=("optimizers",)
-)
+ENERGIES: Registry = Registry("energy", "supportless.energies", plural="energies")
+OPTIMIZERS: Registry = Registry("optimizer", "supportless.optimizers")

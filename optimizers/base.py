@@ -45,7 +45,7 @@ from typing import Any, Callable, ClassVar, Iterable, Protocol, runtime_checkabl
 
 import numpy as np
 
-from framework.errors import ConfigError
+from supportless.framework.errors import ConfigError
 
 __all__ = [
     "Bounds",
@@ -1046,7 +1046,7 @@ def minimize(
     See :meth:`Optimizer.minimize` for the other parameters.
     """
     if isinstance(optimizer, str):
-        from framework.registry import OPTIMIZERS
+        from supportless.framework.registry import OPTIMIZERS
 
         optimizer = OPTIMIZERS.create(optimizer, **options)
     elif options:
@@ -1071,7 +1071,7 @@ def resume(
     Example: ``resume(f, "outputs/swarm.pkl")`` after Ctrl-C, or
     ``resume(f, path, termination=Termination(max_evaluations=48_000))`` to extend it.
     """
-    from framework.registry import OPTIMIZERS
+    from supportless.framework.registry import OPTIMIZERS
 
     checkpoint = checkpoint if isinstance(checkpoint, Checkpoint) else load_checkpoint(checkpoint)
     optimizer = OPTIMIZERS.create(checkpoint.optimizer, **checkpoint.options)

@@ -30,8 +30,8 @@ from typing import Any, NamedTuple
 import nlopt
 import numpy as np
 
-from framework.errors import ConfigError
-from framework.registry import OPTIMIZERS
+from supportless.framework.errors import ConfigError
+from supportless.framework.registry import OPTIMIZERS
 
 from .base import Optimizer, Run, Status, StopRun, build_options
 

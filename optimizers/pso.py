@@ -25,8 +25,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from framework.errors import ConfigError
-from framework.registry import OPTIMIZERS
+from supportless.framework.errors import ConfigError
+from supportless.framework.registry import OPTIMIZERS
 
 from .base import AskTellOptimizer, Bounds, build_options, choose
 

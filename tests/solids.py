@@ -14,11 +14,11 @@ import itertools
 
 import numpy as np
 
-from framework.energy import EnergyContext, Printer
-from framework.handles import Handles
-from framework.rig import Rig
-from framework.skinning import dofs_per_handle, rotation_matrices
-from framework.solid import Solid, boundary_facets, simplex_volumes
+from supportless.framework.energy import EnergyContext, Printer
+from supportless.framework.handles import Handles
+from supportless.framework.rig import Rig
+from supportless.framework.skinning import dofs_per_handle, rotation_matrices
+from supportless.framework.solid import Solid, boundary_facets, simplex_volumes
 
 _KUHN_TETS = np.array(
     [[0, 1 << a, (1 << a) | (1 << b), 7] for a, b, _ in itertools.permutations(range(3))]
@@ -148,7 +148,7 @@ def tetrahedralize_file(path, edge_length_fac: float = 0.1) -> Solid:
     import pytetwild
     import trimesh
 
-    from framework.volume import scratch_directory
+    from supportless.framework.volume import scratch_directory
 
     mesh = trimesh.load(str(path), force="mesh")
     with scratch_directory():  # fTetWild drops a debug file into the working directory

@@ -15,9 +15,9 @@ import pytest
 from hydra import compose, initialize_config_module
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
-import experiments.schema  # noqa: F401  (stores the schema)
-from experiments import cli
-from experiments.run import validate
+import supportless.experiments.schema  # noqa: F401  (stores the schema)
+from supportless.experiments import cli
+from supportless.experiments.run import validate
 
 CONF = Path(__file__).resolve().parents[1] / "experiments" / "conf"
 GROUPS = ("mesh", "handles", "energy", "optimizer", "printer")
@@ -38,12 +38,12 @@ def required_files(tmp_path) -> dict[str, str]:
 
 
 def compose_app(overrides: list[str], hydra: bool = False):
-    with initialize_config_module("experiments.conf", version_base="1.3"):
+    with initialize_config_module("supportless.experiments.conf", version_base="1.3"):
         return compose("config", overrides=overrides, return_hydra_config=hydra)
 
 
 def test_groups_have_the_documented_options():
-    from framework.shapes import builtin_names
+    from supportless.framework.shapes import builtin_names
 
     meshes = set(options("mesh"))
     assert {*builtin_names(), *(n + "2d" for n in builtin_names()), "file"} <= meshes
@@ -71,7 +71,7 @@ def test_every_group_option_composes_and_validates(group, name, required_files):
 
 
 def test_nlopt_configs_name_their_algorithm():
-    from optimizers import NLOPT_ALGORITHMS
+    from supportless.optimizers import NLOPT_ALGORITHMS
 
     expected = {
         "bobyqa": "LN_BOBYQA", "cobyla": "LN_COBYLA", "neldermead": "LN_NELDERMEAD", "sbplx": "LN_SBPLX",
@@ -152,14 +152,14 @@ def test_alpha_sweep_spans_30_to_60_degrees():
 @pytest.fixture
 def no_work(monkeypatch):
     """Fail the test if the app gets as far as preparing the geometry."""
-    import framework.pipeline
-    import framework.volume
+    import supportless.framework.pipeline
+    import supportless.framework.volume
 
     def forbidden(*args, **kwargs):
         raise AssertionError("the geometry pipeline ran although the config is invalid")
 
-    monkeypatch.setattr(framework.pipeline, "prepare", forbidden)
-    monkeypatch.setattr(framework.volume, "tetrahedralize", forbidden)
+    monkeypatch.setattr(supportless.framework.pipeline, "prepare", forbidden)
+    monkeypatch.setattr(supportless.framework.volume, "tetrahedralize", forbidden)
 
 
 @pytest.fixture

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from energies.arap import ArapEnergy, cluster_elements, max_rotation_trace
-from framework.energy import DeformationBatch
-from framework.errors import ConfigError
-from framework.skinning import deform, transforms
+from supportless.energies.arap import ArapEnergy, cluster_elements, max_rotation_trace
+from supportless.framework.energy import DeformationBatch
+from supportless.framework.errors import ConfigError
+from supportless.framework.skinning import deform, transforms
 from solids import box_union, make_context, rigid_parameters
 
 

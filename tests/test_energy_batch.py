@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from framework.energy import DeformationBatch, WeightedSum
-from framework.registry import ENERGIES
+from supportless.framework.energy import DeformationBatch, WeightedSum
+from supportless.framework.registry import ENERGIES
 from solids import box_union, make_context
 
 

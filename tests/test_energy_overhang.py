@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from energies.overhang import OverhangEnergy
-from framework.energy import DeformationBatch
-from framework.errors import ConfigError
+from supportless.energies.overhang import OverhangEnergy
+from supportless.framework.energy import DeformationBatch
+from supportless.framework.errors import ConfigError
 from solids import box_union, make_context, rigid_parameters, tee
 
 

@@ -31,7 +31,7 @@ RUN_FILES = [
 
 def supportless_command() -> list[str]:
     script = Path(sys.executable).with_name("supportless")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "experiments.cli"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "supportless.experiments.cli"]
 
 
 @pytest.fixture(scope="session")
@@ -125,9 +125,9 @@ def test_meshes_are_full_resolution_on_the_plate_and_match_x(sweeps, app_env):
     """Read the files back with trimesh and compare with the deformation of the recorded x."""
     import trimesh
 
-    from framework.pipeline import HandleSpec, build_problem, prepare
-    from framework.cache import Cache
-    from framework.volume import VolumeOptions
+    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.cache import Cache
+    from supportless.framework.volume import VolumeOptions
 
     root, _, _ = sweeps
     job = job_dirs(root / "sweep")[0]
@@ -150,7 +150,7 @@ def test_meshes_are_full_resolution_on_the_plate_and_match_x(sweeps, app_env):
     rest = trimesh.load(job / "rest.stl", force="mesh")
     assert rest.volume == pytest.approx(40 * 12 * 12 + 32 * 12 * 8, rel=1e-4)  # the cantilever's column and arm
 
-    from framework.handles import read_handles
+    from supportless.framework.handles import read_handles
 
     handles = read_handles(job / "handles.json", 3)
     assert len(handles) == result["mesh"]["handles"]
@@ -238,7 +238,7 @@ def test_resume_continues_a_pso_run(tmp_path, app_env):
 
 def test_python_dash_m_runs_the_app(tmp_path, app_env):
     done = subprocess.run(
-        [sys.executable, "-m", "experiments.run", "mesh=mushroom2d", "budget=30", "output.renders=false", f"hydra.run.dir={tmp_path}"],
+        [sys.executable, "-m", "supportless.experiments.run", "mesh=mushroom2d", "budget=30", "output.renders=false", f"hydra.run.dir={tmp_path}"],
         env=app_env, cwd=ROOT, capture_output=True, text=True, timeout=300,
     )
     assert done.returncode == 0, done.stderr
@@ -248,9 +248,9 @@ def test_python_dash_m_runs_the_app(tmp_path, app_env):
 def test_an_energy_that_raises_mid_run_keeps_the_best_so_far(tmp_path, monkeypatch, app_env):
     """A bug in a term (here: it raises on its third batch) ends the run with status "error":
     result.json holds the best point so far, error.json the traceback, and the error propagates."""
-    from framework.registry import ENERGIES
+    from supportless.framework.registry import ENERGIES
 
-    from experiments import cli
+    from supportless.experiments import cli
 
     class Exploding:
         name = "exploding"
@@ -293,7 +293,7 @@ def test_orientation_modes_measure_against_the_given_shape(tmp_path):
 
     out = tmp_path / "orient"
     proc = subprocess.run(
-        [sys.executable, "-m", "experiments.run", "mesh=cantilever", "mode=orient", "output.renders=false", f"hydra.run.dir={out}"],
+        [sys.executable, "-m", "supportless.experiments.run", "mesh=cantilever", "mode=orient", "output.renders=false", f"hydra.run.dir={out}"],
         capture_output=True, text=True, timeout=300,
     )
     assert proc.returncode == 0, proc.stderr
@@ -310,7 +310,7 @@ def test_orientation_modes_measure_against_the_given_shape(tmp_path):
     # orient_deform: `budget` counts the orientation's evaluations too, as in every mode.
     both = tmp_path / "both"
     proc = subprocess.run(
-        [sys.executable, "-m", "experiments.run", "mesh=cantilever2d", "mode=orient_deform", "budget=1000",
+        [sys.executable, "-m", "supportless.experiments.run", "mesh=cantilever2d", "mode=orient_deform", "budget=1000",
          "output.renders=false", f"hydra.run.dir={both}"],
         capture_output=True, text=True, timeout=300,
     )
@@ -321,7 +321,7 @@ def test_orientation_modes_measure_against_the_given_shape(tmp_path):
     assert history[-1]["nfev"] == 1000 - combined["orientation"]["evaluations"]  # the deformation's share
     # A budget the orientation alone spends is refused in one line.
     proc = subprocess.run(
-        [sys.executable, "-m", "experiments.run", "mesh=cantilever2d", "mode=orient_deform", "budget=5",
+        [sys.executable, "-m", "supportless.experiments.run", "mesh=cantilever2d", "mode=orient_deform", "budget=5",
          "output.renders=false", f"hydra.run.dir={tmp_path / 'tiny'}"],
         capture_output=True, text=True, timeout=300,
     )

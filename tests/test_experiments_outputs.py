@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from experiments import outputs, render
+from supportless.experiments import outputs, render
 
 TET_V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
 TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # outward
@@ -54,7 +54,7 @@ def test_json_has_no_nan_and_no_temporary_files(tmp_path):
 
 
 def test_renders_count_the_risky_facets(tmp_path):
-    from framework.shapes import builtin_shape
+    from supportless.framework.shapes import builtin_shape
 
     shape = builtin_shape("mushroom")
     V, F = shape.mesh.vertices, shape.mesh.faces

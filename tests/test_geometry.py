@@ -8,12 +8,12 @@ import pytest
 import trimesh
 from scipy.spatial import Delaunay
 
-from framework.cache import Cache, digest
-from framework.errors import HandleError, SupportlessError
-from framework.handles import Handles, farthest_point_handles, read_handles, write_handles
-from framework.solid import simplex_volumes
-from framework.volume import VolumeOptions, interpolate_weights, solid_from_elements, tetrahedralize
-from framework.weights import bbw_weights, handle_vertices
+from supportless.framework.cache import Cache, digest
+from supportless.framework.errors import HandleError, SupportlessError
+from supportless.framework.handles import Handles, farthest_point_handles, read_handles, write_handles
+from supportless.framework.solid import simplex_volumes
+from supportless.framework.volume import VolumeOptions, interpolate_weights, solid_from_elements, tetrahedralize
+from supportless.framework.weights import bbw_weights, handle_vertices
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +108,7 @@ def test_interpolation_outside_uses_nearby_element(grid_box):
     # nearest vertex are from those of the point depends on the mesh, and
     # fTetWild's coarse boxes (75 to 142 elements) put that over 0.2 in about
     # 3 % of fresh meshes.
-    from framework.volume import barycentric
+    from supportless.framework.volume import barycentric
 
     W = bbw_weights(grid_box, farthest_point_handles(grid_box.vertices, 3))
     outside = np.array([[2.0 + 1e-3, 0.3, 0.1]])

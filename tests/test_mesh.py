@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 import trimesh
 
-from framework.errors import MeshError, SupportlessError
-from framework.mesh import InputMesh, load_mesh, orient_outward, parse_builtin_spec, save_mesh
+from supportless.framework.errors import MeshError, SupportlessError
+from supportless.framework.mesh import InputMesh, load_mesh, orient_outward, parse_builtin_spec, save_mesh
 
 from conftest import ROOT, shared_mesh
 
@@ -163,7 +163,7 @@ def test_obj_loads_without_pillow(tmp_path):
         f"""
         import sys
         sys.modules["PIL"] = None  # any "import PIL" now raises ImportError
-        from framework.mesh import load_mesh
+        from supportless.framework.mesh import load_mesh
         mesh = load_mesh({str(path)!r})
         assert mesh.vertices.shape == (8, 3), mesh.vertices.shape
         try:
@@ -484,7 +484,7 @@ def test_builtin_specs_load():
 
 def test_atomic_files_get_the_usual_permissions(tmp_path):
     # mkstemp creates 0600 files; an atomic write must look like an ordinary one.
-    from framework.atomic import atomic_write_text
+    from supportless.framework.atomic import atomic_write_text
 
     atomic_write_text(tmp_path / "atomic.txt", "x")
     (tmp_path / "plain.txt").write_text("x")

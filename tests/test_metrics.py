@@ -11,7 +11,7 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from experiments.metrics import (
+from supportless.experiments.metrics import (
     cell_union_surface,
     column_origins,
     enclosed_volume,
@@ -97,7 +97,7 @@ def test_t_support_is_the_volume_under_its_cap():
 def test_columns_on_facet_edges_are_counted_once(resolution):
     # The built-in mushroom (a 12 x 12 column under a 40 x 40 cap at height 30) on a
     # grid whose columns run exactly along its facets' edges: by hand (40^2 - 12^2) x 30.
-    from framework.shapes import builtin_shape
+    from supportless.framework.shapes import builtin_shape
 
     mesh = builtin_shape("mushroom").mesh
     assert support_volume(mesh.vertices, mesh.faces, UP, 45.0, resolution=resolution) == pytest.approx(43_680.0, rel=1e-12)
@@ -307,7 +307,7 @@ def test_chunking_does_not_change_the_result():
 def test_column_casting_agrees_with_the_energies_ray_grid():
     """Two independent column casters (this module's, and the compiled one the
     self-intersection energy uses) on a real mesh, each on its own grid."""
-    from framework import raygrid
+    from supportless.framework import raygrid
     from conftest import shared_mesh
 
     mesh = trimesh.load(shared_mesh("cow.obj"), force="mesh")

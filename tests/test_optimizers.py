@@ -14,9 +14,9 @@ import pickle
 import numpy as np
 import pytest
 
-from framework.errors import ConfigError
-from framework.registry import OPTIMIZERS
-from optimizers import (
+from supportless.framework.errors import ConfigError
+from supportless.framework.registry import OPTIMIZERS
+from supportless.optimizers import (
     NLOPT_ALGORITHMS,
     Bounds,
     CheckpointWriter,
@@ -30,7 +30,7 @@ from optimizers import (
     resume,
     save_checkpoint,
 )
-from optimizers.pso import (
+from supportless.optimizers.pso import (
     BoundsHandling,
     Topology,
     apply_bounds,
@@ -462,7 +462,7 @@ def test_ctrl_c_inside_the_iteration_bookkeeping_leaves_a_whole_checkpoint(monke
     """Ctrl-C can land anywhere, also while the driver records a finished iteration.
     The checkpoint must then be the previous iteration's, whole: once (in CI) it paired
     the new swarm state with the old counters, and the resume went its own way."""
-    import optimizers.base as base
+    import supportless.optimizers.base as base
 
     lower, upper = -2.0 * np.ones(DIM), 2.0 * np.ones(DIM)
     termination = Termination(max_evaluations=900)

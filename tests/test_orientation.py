@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from experiments.metrics import cell_union_surface, enclosed_volume, support_volume
-from framework import skinning
-from framework.energy import DeformationBatch, EnergyContext, Printer
-from framework.orientation import (
+from supportless.experiments.metrics import cell_union_surface, enclosed_volume, support_volume
+from supportless.framework import skinning
+from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
+from supportless.framework.orientation import (
     apply_orientation,
     best_orientation,
     fibonacci_sphere,
@@ -17,7 +17,7 @@ from framework.orientation import (
     rotation_to_angles,
     rotations_taking,
 )
-from framework.registry import ENERGIES
+from supportless.framework.registry import ENERGIES
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -145,9 +145,9 @@ def test_refinement_improves_on_sampling_alone():
 
 
 def test_rotate_rig_turns_solid_and_handles_and_keeps_weights():
-    from framework.handles import Handles
-    from framework.orientation import rotate_rig
-    from framework.rig import Rig
+    from supportless.framework.handles import Handles
+    from supportless.framework.orientation import rotate_rig
+    from supportless.framework.rig import Rig
 
     vertices, faces = t_standing_on_its_column()
     base = rigid_rig(vertices, faces)

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from framework.errors import MeshError
-from framework.mesh import load_mesh
+from supportless.framework.errors import MeshError
+from supportless.framework.mesh import load_mesh
 
 
 def write_outline(path, points, closed=True):

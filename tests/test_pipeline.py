@@ -3,11 +3,11 @@
 import numpy as np
 import pytest
 
-from framework.cache import Cache
-from framework.energy import Printer
-from framework.errors import ConfigError
-from framework.pipeline import HandleSpec, TermSpec, build_problem, prepare
-from framework.volume import VolumeOptions
+from supportless.framework.cache import Cache
+from supportless.framework.energy import Printer
+from supportless.framework.errors import ConfigError
+from supportless.framework.pipeline import HandleSpec, TermSpec, build_problem, prepare
+from supportless.framework.volume import VolumeOptions
 
 from conftest import shared_mesh
 
@@ -36,8 +36,8 @@ def test_evaluate_terms_and_deform(problem):
 
 
 def test_second_prepare_hits_the_cache(tmp_path):
-    from framework.mesh import save_mesh
-    from framework.shapes import builtin_shape
+    from supportless.framework.mesh import save_mesh
+    from supportless.framework.shapes import builtin_shape
 
     shape = builtin_shape("cantilever").mesh
     path = save_mesh(tmp_path / "cantilever.stl", shape.vertices, shape.faces)  # a file: meshed by fTetWild
@@ -51,8 +51,8 @@ def test_second_prepare_hits_the_cache(tmp_path):
 
 def test_a_recomputed_volume_mesh_gets_its_own_weights(tmp_path, monkeypatch):
     """fTetWild gives another mesh each time: weights cached for a lost volume mesh must not be reused."""
-    from framework.mesh import save_mesh
-    from framework.shapes import builtin_shape
+    from supportless.framework.mesh import save_mesh
+    from supportless.framework.shapes import builtin_shape
 
     shape = builtin_shape("cantilever").mesh
     path = save_mesh(tmp_path / "cantilever.stl", shape.vertices, shape.faces)
@@ -63,10 +63,10 @@ def test_a_recomputed_volume_mesh_gets_its_own_weights(tmp_path, monkeypatch):
     # Lose the volume mesh entry, and let "fTetWild" return another mesh (a finer one) this time.
     for entry in (tmp_path / "cache").glob("solid-*.npz"):
         entry.unlink()
-    import framework.pipeline
-    from framework.volume import tetrahedralize
+    import supportless.framework.pipeline
+    from supportless.framework.volume import tetrahedralize
 
-    monkeypatch.setattr(framework.pipeline, "tetrahedralize", lambda V, F, options: tetrahedralize(V, F, VolumeOptions(edge_length=0.07)))
+    monkeypatch.setattr(supportless.framework.pipeline, "tetrahedralize", lambda V, F, options: tetrahedralize(V, F, VolumeOptions(edge_length=0.07)))
     again = prepare(str(path), handles=HandleSpec(str(handles)), volume=VolumeOptions(edge_length=0.1), cache=Cache(tmp_path / "cache"))
     assert len(again.rig.solid.vertices) != len(coarse.rig.solid.vertices)
     assert again.rig.weights.shape == (len(again.rig.solid.vertices), 2)
@@ -104,7 +104,7 @@ def test_dense_scan_deforms_at_full_resolution():
     V0 = prepared.output.vertices
     import trimesh
 
-    from framework.skinning import rotation_matrices
+    from supportless.framework.skinning import rotation_matrices
     from solids import rigid_parameters
 
     # The output is the input file's own surface (trimesh's reading of it), placed on the plate.
@@ -129,7 +129,7 @@ def test_dense_scan_deforms_at_full_resolution():
 
 
 def test_orient_turns_rig_and_output_together():
-    from framework.pipeline import orient
+    from supportless.framework.pipeline import orient
 
     prepared = prepare("builtin:mushroom", volume=VolumeOptions(edge_length=0.08))
     turned, result = orient(prepared, samples=64, hull_candidates=16, refine=1)

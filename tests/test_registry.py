@@ -5,8 +5,8 @@ import textwrap
 
 import pytest
 
-from framework.errors import ConfigError
-from framework.registry import ENERGIES, OPTIMIZERS, Registry
+from supportless.framework.errors import ConfigError
+from supportless.framework.registry import ENERGIES, OPTIMIZERS, Registry
 
 
 def test_register_get_and_duplicate():
@@ -32,22 +32,26 @@ def test_unknown_name_lists_known_ones():
 
 
 def test_a_failed_load_fails_every_lookup_alike(tmp_path, monkeypatch):
-    # A module that registers one name, then fails (a missing optional dependency):
-    # the second lookup must not quietly find the half that was registered.
+    # An entry point whose module registers one name, then fails (a missing optional
+    # dependency): the second lookup must not quietly find the half that was registered.
     (tmp_path / "half_broken_widgets.py").write_text(textwrap.dedent("""
         from test_registry_target import REG
         REG.add("good", lambda: "G")
         raise ImportError("optional dependency missing")
     """))
     (tmp_path / "test_registry_target.py").write_text(textwrap.dedent("""
-        from framework.registry import Registry
-        REG = Registry("widget", "supportless.test-none", builtin_modules=("half_broken_widgets",))
+        from supportless.framework.registry import Registry
+        REG = Registry("widget", "supportless.test-half-broken")
     """))
+    dist = tmp_path / "half_broken-0.1.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: half-broken\nVersion: 0.1\n")
+    (dist / "entry_points.txt").write_text("[supportless.test-half-broken]\ngood = half_broken_widgets:Good\n")
     monkeypatch.syspath_prepend(str(tmp_path))
     from test_registry_target import REG
 
     for _ in range(2):
-        with pytest.raises(ImportError, match="optional dependency missing"):
+        with pytest.raises(ConfigError, match="optional dependency missing"):
             REG.get("good")
     sys.modules.pop("half_broken_widgets", None)
     sys.modules.pop("test_registry_target", None)
@@ -56,6 +60,18 @@ def test_a_failed_load_fails_every_lookup_alike(tmp_path, monkeypatch):
 def test_builtin_terms_and_optimizers_are_registered():
     assert {"arap", "overhang", "intersection"} <= set(ENERGIES.names())
     assert {"pso", "nlopt"} <= set(OPTIMIZERS.names())
+
+
+def test_builtins_come_through_the_entry_point_groups_plugins_use():
+    from importlib import metadata
+
+    energies = {ep.name: ep.value for ep in metadata.entry_points(group="supportless.energies")}
+    optimizers = {ep.name: ep.value for ep in metadata.entry_points(group="supportless.optimizers")}
+    assert energies["arap"] == "supportless.energies.arap:ArapEnergy"
+    assert optimizers["pso"] == "supportless.optimizers.pso:ParticleSwarm"
+    # The decorator's metadata survives the entry point registering the same factory.
+    assert ENERGIES.info("arap") == {"kind": "distortion"}
+    assert OPTIMIZERS.info("pso")["supports_resume"] is True
 
 
 @pytest.mark.parametrize("group", ["supportless.energies", "supportless.optimizers"])
@@ -94,8 +110,8 @@ def test_entry_point_cannot_shadow_a_builtin(tmp_path, monkeypatch):
     (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: shadow-plugin\nVersion: 0.1\n")
     (dist / "entry_points.txt").write_text("[supportless.energies]\narap = shadow_plugin:Impostor\n")
     monkeypatch.syspath_prepend(str(tmp_path))
-    reg = Registry("energy", "supportless.energies", builtin_modules=("energies",), plural="energies")
-    from energies.arap import ArapEnergy
+    reg = Registry("energy", "supportless.energies", plural="energies")
+    from supportless.energies.arap import ArapEnergy
 
     reg.add("arap", ArapEnergy)
     # One line naming the entry point and the fix, on this lookup and every later one.

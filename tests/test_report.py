@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from experiments import report
+from supportless.experiments import report
 
 
 def tiny_png(colour: str) -> bytes:
@@ -138,7 +138,7 @@ def test_pareto_front_by_hand():
 
 
 def test_missing_folder_and_empty_folder_are_errors(tmp_path):
-    from framework.errors import ConfigError
+    from supportless.framework.errors import ConfigError
 
     with pytest.raises(ConfigError, match="does not exist"):
         report.write_report([tmp_path / "nope"])
@@ -148,7 +148,7 @@ def test_missing_folder_and_empty_folder_are_errors(tmp_path):
 
 
 def test_command_line(sweep, tmp_path, capsys):
-    from experiments import cli
+    from supportless.experiments import cli
 
     assert cli.main(["report", str(sweep), "--out", str(tmp_path / "cli")]) == 0
     assert "report of 6 runs (3 failed)" in capsys.readouterr().out

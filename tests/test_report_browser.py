@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from experiments import report
+from supportless.experiments import report
 from test_report import make_run
 
 PROBE = """

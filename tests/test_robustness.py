@@ -47,7 +47,7 @@ WORKERS = 3
 
 def supportless_command() -> list[str]:
     script = Path(sys.executable).with_name("supportless")
-    return [str(script)] if script.exists() else [sys.executable, "-m", "experiments.cli"]
+    return [str(script)] if script.exists() else [sys.executable, "-m", "supportless.experiments.cli"]
 
 
 def app_environment() -> dict[str, str]:

@@ -15,8 +15,8 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from experiments.metrics import cell_union_surface
-from experiments.slicer import (
+from supportless.experiments.metrics import cell_union_surface
+from supportless.experiments.slicer import (
     INSTALL_HINT,
     SlicerSettings,
     parse_gcode_filament,
@@ -233,10 +233,10 @@ def test_end_to_end_deformed_t_needs_less_slicer_support(tmp_path):
     that matters is pinned here (terms, weights, bounds, budget, seed), so a
     change of defaults elsewhere does not change what this checks.
     """
-    from framework import pipeline
-    from framework.cache import Cache
-    from framework.registry import OPTIMIZERS
-    from optimizers import Termination
+    from supportless.framework import pipeline
+    from supportless.framework.cache import Cache
+    from supportless.framework.registry import OPTIMIZERS
+    from supportless.optimizers import Termination
 
     prepared = pipeline.prepare("builtin:mushroom", cache=Cache(tmp_path / "cache"))
     terms = (

@@ -12,8 +12,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from framework.errors import ConfigError
-from optimizers.base import AskTellOptimizer, Bounds, build_options
+from supportless.framework.errors import ConfigError
+from supportless.optimizers.base import AskTellOptimizer, Bounds, build_options
 
 
 @dataclass(frozen=True)
