@@ -193,7 +193,7 @@ def _problem(prepared, printer, settings: Settings):
 
 
 def _optimise(problem, settings: Settings):
-    from supportless.optimizers.base import Termination, minimize
+    from supportless.optimizers import Termination, minimize
 
     return minimize(
         problem,

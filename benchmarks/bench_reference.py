@@ -22,7 +22,7 @@ from supportless.framework.cache import Cache
 from supportless.framework.energy import Printer
 from supportless.framework.mesh import save_mesh
 from supportless.framework.pipeline import HandleSpec, build_problem, prepare
-from supportless.optimizers.base import Termination, minimize
+from supportless.optimizers import Termination, minimize
 
 from .common import machine, require_bunny, table
 

@@ -84,16 +84,16 @@ class Settings:
     cache: Any  # framework.cache.Cache
     terms: list  # [framework.pipeline.TermSpec]
     energy_label: str
-    optimizer: Any  # optimizers.base.Optimizer
+    optimizer: Any  # optimizers.optimizer.Optimizer
     optimizer_name: str
     optimizer_label: str
-    termination: Any  # optimizers.base.Termination
+    termination: Any  # optimizers.termination.Termination
     direction: tuple[float, ...] | None
     alpha_max: float
     max_angle_deg: float
     max_translation: float
     seed: int
-    resume: Any  # optimizers.base.Checkpoint or None
+    resume: Any  # optimizers.checkpoint.Checkpoint or None
     mode: Any = None  # experiments.schema.Mode
 
 
@@ -222,7 +222,7 @@ def validate(cfg: DictConfig) -> Settings:
     from supportless.framework.registry import ENERGIES, OPTIMIZERS
     from supportless.framework.shapes import builtin_names
     from supportless.framework.volume import VolumeOptions
-    from supportless.optimizers.base import Termination
+    from supportless.optimizers import Termination
 
     unknown = _unknown_keys(cfg, schema.Config)
     if unknown:
@@ -384,7 +384,7 @@ def validate(cfg: DictConfig) -> Settings:
 
 def _read_checkpoint(path: Path, optimizer) -> Any:
     """The checkpoint at ``path``, checked against the configured optimizer (a pickle: trusted files only)."""
-    from supportless.optimizers.base import load_checkpoint
+    from supportless.optimizers import load_checkpoint
 
     try:
         checkpoint = load_checkpoint(path)
@@ -721,7 +721,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     from supportless.framework.energy import Printer
     from supportless.framework.handles import write_handles
     from supportless.framework.pipeline import build_problem, prepare
-    from supportless.optimizers.base import CheckpointWriter, HistoryWriter, Status
+    from supportless.optimizers import CheckpointWriter, HistoryWriter, Status
 
     out_dir.mkdir(parents=True, exist_ok=True)
     record = RunRecord(out_dir, cfg)
@@ -884,7 +884,7 @@ def _after_orientation(termination, used: int):
 
 def _orientation_only(problem, orientation, seconds: float):
     """The result of mode=orient: the turned shape itself, x = 0 on the turned rig."""
-    from supportless.optimizers.base import OptimizeResult, Status
+    from supportless.optimizers import OptimizeResult, Status
 
     x = np.zeros(problem.num_parameters)
     total, terms = problem.evaluate_terms(x[None])

@@ -6,25 +6,13 @@ Public API: :func:`minimize`, :class:`Termination`, :class:`OptimizeResult`,
 (:class:`ParticleSwarm`) and ``"nlopt"`` (:class:`NloptOptimizer`).
 """
 
-from .base import (
-    DEFAULT_TERMINATION,
-    AskTellOptimizer,
-    Bounds,
-    Callback,
-    Checkpoint,
-    CheckpointWriter,
-    CountingObjective,
-    HistoryWriter,
-    IterationInfo,
-    OptimizeResult,
-    Optimizer,
-    Status,
-    Termination,
-    load_checkpoint,
-    minimize,
-    resume,
-    save_checkpoint,
-)
+from .bounds import Bounds
+from .callbacks import Callback, CheckpointWriter, HistoryWriter
+from .checkpoint import Checkpoint, load_checkpoint, save_checkpoint
+from .objective import CountingObjective
+from .optimizer import AskTellOptimizer, Optimizer, minimize, resume
+from .result import IterationInfo, OptimizeResult
+from .termination import DEFAULT_TERMINATION, Status, Termination
 from .nlopt_adapter import ALGORITHMS as NLOPT_ALGORITHMS
 from .nlopt_adapter import NloptOptimizer
 from .pso import ParticleSwarm, SwarmState

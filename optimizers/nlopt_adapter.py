@@ -1,7 +1,7 @@
 """nlopt baselines behind the common interface (registered as ``"nlopt"``).
 
 nlopt calls a function of one point; the adapter feeds that point through the
-batched objective as a (1, k) batch, so the shared :class:`~optimizers.base.Run`
+batched objective as a (1, k) batch, so the shared :class:`~optimizers.run.Run`
 counts it, keeps the best point and values of the terms, runs callbacks and
 checks termination. nlopt has no iterations of its own that all algorithms
 share, so one iteration here is one evaluation.
@@ -33,7 +33,10 @@ import numpy as np
 from supportless.framework.errors import ConfigError
 from supportless.framework.registry import OPTIMIZERS
 
-from .base import Optimizer, Run, Status, StopRun, build_options
+from .optimizer import Optimizer
+from .options import build_options
+from .run import Run, StopRun
+from .termination import Status
 
 __all__ = ["NloptOptimizer", "NloptOptions", "ALGORITHMS", "NloptAlgorithm"]
 

@@ -28,7 +28,9 @@ import numpy as np
 from supportless.framework.errors import ConfigError
 from supportless.framework.registry import OPTIMIZERS
 
-from .base import AskTellOptimizer, Bounds, build_options, choose
+from .bounds import Bounds
+from .optimizer import AskTellOptimizer
+from .options import build_options, choose
 
 __all__ = [
     "ParticleSwarm",

@@ -462,13 +462,13 @@ def test_ctrl_c_inside_the_iteration_bookkeeping_leaves_a_whole_checkpoint(monke
     """Ctrl-C can land anywhere, also while the driver records a finished iteration.
     The checkpoint must then be the previous iteration's, whole: once (in CI) it paired
     the new swarm state with the old counters, and the resume went its own way."""
-    import supportless.optimizers.base as base
+    from supportless.optimizers.termination import StallTracker
 
     lower, upper = -2.0 * np.ones(DIM), 2.0 * np.ones(DIM)
     termination = Termination(max_evaluations=900)
     pso = ParticleSwarm(swarm_size=30, inertia="linear")
     reference = pso.minimize(shifted_rosenbrock, lower, upper, termination=termination, seed=5)
-    update = base._StallTracker.update
+    update = StallTracker.update
     calls = []
 
     def interrupted_update(self, best, iteration, tolerance):
@@ -477,9 +477,9 @@ def test_ctrl_c_inside_the_iteration_bookkeeping_leaves_a_whole_checkpoint(monke
             raise KeyboardInterrupt  # as a signal handler would, in the middle of end_iteration
         return update(self, best, iteration, tolerance)
 
-    monkeypatch.setattr(base._StallTracker, "update", interrupted_update)
+    monkeypatch.setattr(StallTracker, "update", interrupted_update)
     stopped = pso.minimize(shifted_rosenbrock, lower, upper, termination=termination, seed=5)
-    monkeypatch.setattr(base._StallTracker, "update", update)
+    monkeypatch.setattr(StallTracker, "update", update)
     assert stopped.status == Status.INTERRUPTED
     checkpoint = stopped.checkpoint
     assert checkpoint.nit == checkpoint.state.iteration == 11 and checkpoint.nfev == 11 * 30

@@ -1,7 +1,7 @@
 """``random_search``: uniform random sampling of the box, as an ask/tell optimizer.
 
 A baseline every optimizer should beat. It shows the three methods a
-population method implements; the shared driver (optimizers.base) counts the
+population method implements; the shared driver (optimizers.optimizer / optimizers.run) counts the
 budget, keeps the best point, runs callbacks, checkpoints and handles Ctrl-C.
 """
 
@@ -13,7 +13,9 @@ from typing import NamedTuple
 import numpy as np
 
 from supportless.framework.errors import ConfigError
-from supportless.optimizers.base import AskTellOptimizer, Bounds, build_options
+from supportless.optimizers.bounds import Bounds
+from supportless.optimizers.optimizer import AskTellOptimizer
+from supportless.optimizers.options import build_options
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,118 @@
+"""The counted objective: evaluations against the budget, the best point seen, shape checks."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, Callable
+
+import numpy as np
+
+from supportless.framework.errors import ConfigError
+
+__all__ = ["CountingObjective", "BudgetExhausted"]
+
+
+class BudgetExhausted(Exception):
+    """Raised by :class:`CountingObjective` when asked to evaluate with no budget left."""
+
+
+class CountingObjective:
+    """Wraps a batched objective: counts rows, enforces the budget, keeps the best.
+
+    Parameters
+    ----------
+    objective : callable
+        ``objective(X (r, k)) -> (r,)``; if it has ``evaluate_terms(X) -> (total
+        (r,), {name: (r,)})``, that is called instead.
+    dim : int
+        k, the number of parameters.
+    max_evaluations : int, optional
+        Rows that may be evaluated in total; a batch is truncated to what remains.
+
+    Attributes
+    ----------
+    nfev : int
+        Rows evaluated (counted when the objective returns).
+    best_x : (k,) numpy array or None
+        Best row seen (a private copy), ``best_fun`` its value, ``best_terms`` its terms.
+    """
+
+    def __init__(self, objective: Callable[[np.ndarray], np.ndarray], dim: int, max_evaluations: int | None = None):
+        if not callable(objective):
+            raise ConfigError(f"objective {objective!r} is not callable", "pass a function f(X (P, k)) -> (P,)")
+        self.objective = objective
+        self._evaluate_terms = getattr(objective, "evaluate_terms", None)
+        self.dim = int(dim)
+        self.max_evaluations = max_evaluations
+        self.nfev = 0
+        self.best_x: np.ndarray | None = None
+        self.best_fun = math.inf
+        self.best_terms: dict[str, float] = {}
+
+    @property
+    def remaining(self) -> int | None:
+        """Rows the budget still allows (None when unlimited)."""
+        return None if self.max_evaluations is None else self.max_evaluations - self.nfev
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        """Evaluate the first ``r = min(P, remaining)`` rows of ``X``.
+
+        Parameters
+        ----------
+        X : (P, k) array-like
+
+        Returns
+        -------
+        (r,) float64 numpy array
+            Values of the evaluated rows, NaN replaced by +inf.
+
+        Raises
+        ------
+        BudgetExhausted
+            When no evaluation remains.
+        """
+        X = np.asarray(X, dtype=np.float64)
+        if X.ndim != 2 or X.shape[1] != self.dim:
+            raise ValueError(f"expected a batch of shape (P, {self.dim}), got {X.shape}")
+        rows = X.shape[0]
+        remaining = self.remaining
+        if remaining is not None:
+            if remaining <= 0:
+                raise BudgetExhausted(f"the budget of {self.max_evaluations} evaluations is spent")
+            rows = min(rows, remaining)
+        batch = X[:rows]
+        # A read-only view: an objective that writes into X would corrupt the
+        # optimizer's state silently; this makes it fail loudly instead, for free.
+        batch = batch.view()
+        batch.flags.writeable = False
+        if self._evaluate_terms is not None:
+            total, terms = self._evaluate_terms(batch)
+        else:
+            total, terms = self.objective(batch), None
+        values = self._check("objective", total, rows)
+        self.nfev += rows
+        if rows:
+            best = int(np.argmin(values))
+            if values[best] < self.best_fun or self.best_x is None:
+                self.best_fun = float(values[best])
+                self.best_x = np.array(batch[best])
+                self.best_x.flags.writeable = False
+                self.best_terms = (
+                    {name: float(self._check(f"term {name!r}", v, rows)[best]) for name, v in terms.items()}
+                    if terms
+                    else {}
+                )
+        return values
+
+    @staticmethod
+    def _check(what: str, values: Any, rows: int) -> np.ndarray:
+        values = np.asarray(values, dtype=np.float64)
+        if values.shape != (rows,):
+            raise ConfigError(
+                f"{what} returned shape {values.shape} for a batch of {rows} points",
+                f"return one value per row of X, an array of shape ({rows},)",
+            )
+        if np.isnan(values).any():
+            # NaN compares false with everything; as +inf it is simply never the best.
+            values = np.where(np.isnan(values), np.inf, values)
+        return values
