@@ -57,6 +57,7 @@ class IntersectionEnergy:
         if resolution is None:
             resolution = DEFAULT_RESOLUTION[dim]
         self.grid = RayGrid(context.printer.for_dim(dim).up, resolution)
+        self._key = ("overlap volume", tuple(int(n) for n in self.grid.counts))
         self.faces = context.rig.surface_faces
         volume = abs(context.rig.solid.volume)
         if normalize and volume <= 0:
@@ -64,4 +65,6 @@ class IntersectionEnergy:
         self.scale = 1.0 / volume if normalize else 1.0
 
     def __call__(self, batch: DeformationBatch) -> np.ndarray:
-        return self.grid.overlap(batch.surface_vertices, self.faces, batch.vertex_heights) * self.scale
+        # Shared on the batch: the overlap limit casts the same rays as this term.
+        volume = batch.shared(self._key, lambda: self.grid.overlap(batch.surface_vertices, self.faces, batch.vertex_heights))
+        return volume * self.scale

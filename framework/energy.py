@@ -105,6 +105,14 @@ class DeformationBatch:
         self.rig = context.rig
         self.printer = context.printer
         self.X = np.atleast_2d(np.asarray(X, dtype=float))
+        self._memo: dict = {}
+
+    def shared(self, key, compute):
+        """``compute()`` once per batch and key: what two terms (or a term and a
+        limit) need alike, such as one ray cast for the overlap, is computed once."""
+        if key not in self._memo:
+            self._memo[key] = compute()
+        return self._memo[key]
 
     def __len__(self) -> int:
         return len(self.X)

@@ -17,6 +17,7 @@ from .cache import Cache, digest
 from .energy import EnergyContext, Printer, WeightedSum
 from .errors import ConfigError, HandleError, MeshError
 from .handles import Handles, farthest_point_handles, read_handles
+from .limits import Limits, LimitSet
 from .problem import OutputSurface, Problem
 from .registry import ENERGIES
 from .rig import Rig
@@ -248,8 +249,10 @@ def build_problem(
     terms: tuple[TermSpec, ...] | list[TermSpec] = DEFAULT_TERMS,
     max_angle_deg: float = 15.0,
     max_translation: float = 0.05,
+    limits: Limits | None = None,
 ) -> Problem:
-    """A Problem over the prepared rig with box bounds for x."""
+    """A Problem over the prepared rig with box bounds for x, and the distortion
+    ``limits`` as its constraints (None: unconstrained)."""
     rig = prepared.rig
     printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
     context = EnergyContext(rig, printer)
@@ -261,7 +264,13 @@ def build_problem(
         max_translation=max_translation,
         diagonal=rig.solid.diagonal,
     )
-    return Problem(context, energy, lower, upper, prepared.output)
+    limit_set = None
+    if limits is not None and limits.active:
+        # The overlap limit measures what the intersection term measures; both read
+        # one ray cast per batch (DeformationBatch.shared).
+        overlap = ENERGIES.create("intersection", context) if limits.overlap is not None else None
+        limit_set = LimitSet(context, limits, overlap=overlap)
+    return Problem(context, energy, lower, upper, prepared.output, limits=limit_set)
 
 
 def orient(

@@ -9,6 +9,7 @@ import numpy as np
 
 from . import skinning
 from .energy import DeformationBatch, EnergyContext, WeightedSum
+from .limits import LimitSet
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,8 +48,10 @@ class Problem:
         lower: np.ndarray,
         upper: np.ndarray,
         output: OutputSurface,
+        limits: "LimitSet | None" = None,
     ):
         self.context = context
+        self.limits = limits
         self.energy = energy
         self.lower = np.asarray(lower, dtype=float)
         self.upper = np.asarray(upper, dtype=float)
@@ -87,6 +90,26 @@ class Problem:
 
     def evaluate(self, X: np.ndarray) -> np.ndarray:
         return self.evaluate_terms(X)[0]
+
+    @property
+    def constraint_names(self) -> tuple[str, ...]:
+        """Names of the columns of :meth:`violations` (the active limits)."""
+        return self.limits.names if self.limits is not None else ()
+
+    def evaluate_constrained(self, X: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray], np.ndarray]:
+        """Total (P,), each term (P,) and the limits' constraint values (P, c),
+        all from one skinned batch (0 on a limit, > 0 breaks it)."""
+        batch = self.batch(X)
+        total, terms = self.energy.evaluate_terms(batch)
+        if self.limits is None:
+            return total, terms, np.zeros((len(batch), 0))
+        return total, terms, self.limits(batch)
+
+    def violations(self, X: np.ndarray) -> np.ndarray:
+        """(P, c) constraint values of the active limits (0 on a limit, > 0 breaks it)."""
+        if self.limits is None:
+            return np.zeros((len(np.atleast_2d(X)), 0))
+        return self.limits(self.batch(X))
 
     __call__ = evaluate
 

@@ -44,6 +44,7 @@ class Checkpoint:
     best_terms: dict[str, float]
     stall: StallTracker
     termination: Termination | None = None
+    best_violation: float = 0.0
     format: int = CHECKPOINT_FORMAT
 
 

@@ -19,6 +19,19 @@ Things nlopt's Python interface leaves to the caller, handled here:
   global to the process);
 * ``set_maxeval`` is given exactly the evaluations the budget has left, and the
   counting wrapper refuses to evaluate past it.
+
+Constraints (the distortion limits, ``c(x) <= 0``), per algorithm (``ALGORITHMS[..].constraints``):
+
+* ``native``: LN_COBYLA and GN_ISRES take them as nlopt inequality constraints;
+* ``auglag``: LN_BOBYQA, LN_NELDERMEAD and LN_SBPLX run inside nlopt's augmented
+  Lagrangian (AUGLAG) as its local optimizer;
+* ``penalty``: GN_DIRECT_L, GN_CRS2_LM and the MLSL variants have no constraint
+  support in nlopt; they minimise the driver's penalised value
+  (:mod:`.constraints`).
+
+nlopt asks for the objective and the constraints in two calls at one point;
+both come from one evaluation of the batch (the constraints of the last point
+are kept), so the budget counts points, not calls.
 """
 
 from __future__ import annotations
@@ -48,16 +61,17 @@ class NloptAlgorithm(NamedTuple):
     uses_population: bool
     deterministic: bool
     summary: str
+    constraints: str = "penalty"  # "native", "auglag" or "penalty" (module docstring)
 
 
 ALGORITHMS: dict[str, NloptAlgorithm] = {
-    "LN_BOBYQA": NloptAlgorithm(nlopt.LN_BOBYQA, False, False, False, True, "quadratic trust-region model (Powell)"),
-    "LN_COBYLA": NloptAlgorithm(nlopt.LN_COBYLA, False, False, False, True, "linear trust-region model (Powell)"),
-    "LN_NELDERMEAD": NloptAlgorithm(nlopt.LN_NELDERMEAD, False, False, False, True, "Nelder-Mead simplex"),
-    "LN_SBPLX": NloptAlgorithm(nlopt.LN_SBPLX, False, False, False, True, "Nelder-Mead on subspaces (Subplex)"),
+    "LN_BOBYQA": NloptAlgorithm(nlopt.LN_BOBYQA, False, False, False, True, "quadratic trust-region model (Powell)", "auglag"),
+    "LN_COBYLA": NloptAlgorithm(nlopt.LN_COBYLA, False, False, False, True, "linear trust-region model (Powell)", "native"),
+    "LN_NELDERMEAD": NloptAlgorithm(nlopt.LN_NELDERMEAD, False, False, False, True, "Nelder-Mead simplex", "auglag"),
+    "LN_SBPLX": NloptAlgorithm(nlopt.LN_SBPLX, False, False, False, True, "Nelder-Mead on subspaces (Subplex)", "auglag"),
     "GN_DIRECT_L": NloptAlgorithm(nlopt.GN_DIRECT_L, True, False, False, True, "locally biased DIRECT"),
     "GN_CRS2_LM": NloptAlgorithm(nlopt.GN_CRS2_LM, True, False, True, False, "controlled random search, local mutation"),
-    "GN_ISRES": NloptAlgorithm(nlopt.GN_ISRES, True, False, True, False, "improved stochastic ranking evolution strategy"),
+    "GN_ISRES": NloptAlgorithm(nlopt.GN_ISRES, True, False, True, False, "improved stochastic ranking evolution strategy", "native"),
     # The Sobol sequence of the LDS variant does not depend on nlopt.srand (checked in the tests).
     "G_MLSL_LDS": NloptAlgorithm(nlopt.G_MLSL_LDS, True, True, False, True, "multi-level single linkage, low-discrepancy starts"),
     "G_MLSL": NloptAlgorithm(nlopt.G_MLSL, True, True, False, False, "multi-level single linkage, random starts"),
@@ -145,12 +159,23 @@ class NloptOptimizer(Optimizer):
         # Per-instance capabilities: they depend on the algorithm chosen.
         self.is_global = spec.is_global
         self.deterministic = spec.deterministic
+        self.handles_constraints = spec.constraints != "penalty"
 
-    def _build(self, run: Run) -> "nlopt.opt":
+    def _build(self, run: Run, constrained: bool) -> "nlopt.opt":
         o = self.options
         spec = ALGORITHMS[o.algorithm]
         bounds = run.bounds
-        opt = nlopt.opt(spec.code, bounds.dim)
+        if constrained and spec.constraints == "auglag":
+            # The local method minimises each augmented Lagrangian subproblem.
+            opt = nlopt.opt(nlopt.AUGLAG, bounds.dim)
+            inner = nlopt.opt(spec.code, bounds.dim)
+            inner.set_xtol_rel(o.local_xtol_rel)
+            inner.set_ftol_rel(o.local_ftol_rel)
+            if o.initial_step is not None:
+                inner.set_initial_step(np.where(bounds.width > 0, o.initial_step * bounds.width, 1.0).tolist())
+            opt.set_local_optimizer(inner)
+        else:
+            opt = nlopt.opt(spec.code, bounds.dim)
         opt.set_lower_bounds(bounds.lower.tolist())
         opt.set_upper_bounds(bounds.upper.tolist())
         remaining = run.counter.remaining
@@ -175,32 +200,64 @@ class NloptOptimizer(Optimizer):
     def _search(self, run: Run, state: Any) -> tuple[Status, str]:
         # nlopt's generator is process-global: seed it right before the run.
         nlopt.srand(run.seed % 2**32)
-        opt = self._build(run)
+        constrained = run.counter.constrained and self.handles_constraints
+        opt = self._build(run, constrained)
         bounds = run.bounds
         lower, upper = bounds.lower, bounds.upper
         stopped: list[BaseException] = []
+        # The last point evaluated, its value and its constraints: nlopt asks for
+        # the constraints of a point in a call of their own.
+        last: dict[str, Any] = {"x": None}
+
+        def evaluate(x: np.ndarray) -> float:
+            point = np.array(x, dtype=np.float64)
+            if not np.isfinite(point).all():
+                # COBYLA proposes NaN points once its steps underflow (seen
+                # with nlopt 2.11 on a sphere): it has converged, and the
+                # objective must never see such a point.
+                raise StopRun(Status.CONVERGED, "nlopt proposed a non-finite point: converged to roundoff")
+            point = np.clip(point, lower, upper)
+            if last["x"] is not None and np.array_equal(point, last["x"]):
+                return last["value"]
+            value = float(run.evaluate(point[None, :])[0])
+            last.update(x=point, value=value, c=None if run.counter.last_constraints is None else run.counter.last_constraints[0].copy())
+            run.end_iteration(None, value)
+            return value
 
         def objective(x: np.ndarray, grad: np.ndarray) -> float:
             if stopped:  # some algorithms evaluate once more after force_stop
                 return math.inf
             try:
-                point = np.array(x, dtype=np.float64)
-                if not np.isfinite(point).all():
-                    # COBYLA proposes NaN points once its steps underflow (seen
-                    # with nlopt 2.11 on a sphere): it has converged, and the
-                    # objective must never see such a point.
-                    raise StopRun(Status.CONVERGED, "nlopt proposed a non-finite point: converged to roundoff")
-                point = np.clip(point, lower, upper)[None, :]
-                value = float(run.evaluate(point)[0])
-                run.end_iteration(None, value)
-                return value
+                return evaluate(x)
             except BaseException as exc:  # also KeyboardInterrupt: handed to the driver below
                 stopped.append(exc)
                 opt.force_stop()
                 return math.inf
 
+        def constraints(result: np.ndarray, x: np.ndarray, grad: np.ndarray) -> None:
+            if stopped:
+                result[:] = math.inf
+                return
+            try:
+                evaluate(x)
+                c = last["c"]
+                result[:] = np.where(np.isnan(c), math.inf, c)
+            except BaseException as exc:
+                stopped.append(exc)
+                opt.force_stop()
+                result[:] = math.inf
+
         opt.set_min_objective(objective)
         x0 = bounds.rest_point()
+        if constrained:
+            # The number of constraints comes from one evaluation of the start point.
+            try:
+                evaluate(x0)
+            except StopRun as stop:
+                return stop.status, stop.message
+            q = 0 if last["c"] is None else len(last["c"])
+            if q:
+                opt.add_inequality_mconstraint(constraints, [0.0] * q)
         try:
             opt.optimize(x0.tolist())
         except nlopt.RoundoffLimited:

@@ -9,6 +9,8 @@ import numpy as np
 
 from supportless.framework.errors import ConfigError
 
+from .constraints import better, best_index, total_violation
+
 __all__ = ["CountingObjective", "BudgetExhausted"]
 
 
@@ -23,7 +25,9 @@ class CountingObjective:
     ----------
     objective : callable
         ``objective(X (r, k)) -> (r,)``; if it has ``evaluate_terms(X) -> (total
-        (r,), {name: (r,)})``, that is called instead.
+        (r,), {name: (r,)})``, that is called instead, and if it has
+        ``evaluate_constrained(X) -> (total, terms, c (r, q))`` that is called
+        (``c <= 0`` feasible; :mod:`.constraints`).
     dim : int
         k, the number of parameters.
     max_evaluations : int, optional
@@ -34,7 +38,11 @@ class CountingObjective:
     nfev : int
         Rows evaluated (counted when the objective returns).
     best_x : (k,) numpy array or None
-        Best row seen (a private copy), ``best_fun`` its value, ``best_terms`` its terms.
+        Best row seen by the feasibility rules (a private copy), ``best_fun`` its
+        value, ``best_terms`` its terms, ``best_violation`` its total violation
+        (0: feasible; always 0 without constraints).
+    constrained : bool
+        Whether the objective has constraints.
     """
 
     def __init__(self, objective: Callable[[np.ndarray], np.ndarray], dim: int, max_evaluations: int | None = None):
@@ -42,12 +50,17 @@ class CountingObjective:
             raise ConfigError(f"objective {objective!r} is not callable", "pass a function f(X (P, k)) -> (P,)")
         self.objective = objective
         self._evaluate_terms = getattr(objective, "evaluate_terms", None)
+        self._evaluate_constrained = getattr(objective, "evaluate_constrained", None)
+        self.constrained = self._evaluate_constrained is not None
         self.dim = int(dim)
         self.max_evaluations = max_evaluations
         self.nfev = 0
         self.best_x: np.ndarray | None = None
         self.best_fun = math.inf
         self.best_terms: dict[str, float] = {}
+        self.best_violation = 0.0
+        #: (r, q) constraint values of the last batch (None without constraints).
+        self.last_constraints: np.ndarray | None = None
 
     @property
     def remaining(self) -> int | None:
@@ -55,6 +68,10 @@ class CountingObjective:
         return None if self.max_evaluations is None else self.max_evaluations - self.nfev
 
     def __call__(self, X: np.ndarray) -> np.ndarray:
+        """Values of the first ``r = min(P, remaining)`` rows of ``X`` (see :meth:`evaluate`)."""
+        return self.evaluate(X)[0]
+
+    def evaluate(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Evaluate the first ``r = min(P, remaining)`` rows of ``X``.
 
         Parameters
@@ -63,8 +80,10 @@ class CountingObjective:
 
         Returns
         -------
-        (r,) float64 numpy array
+        values : (r,) float64 numpy array
             Values of the evaluated rows, NaN replaced by +inf.
+        violations : (r,) float64 numpy array
+            Total constraint violation of each row (zeros without constraints).
 
         Raises
         ------
@@ -85,16 +104,23 @@ class CountingObjective:
         # optimizer's state silently; this makes it fail loudly instead, for free.
         batch = batch.view()
         batch.flags.writeable = False
-        if self._evaluate_terms is not None:
+        constraints = None
+        if self._evaluate_constrained is not None:
+            total, terms, constraints = self._evaluate_constrained(batch)
+        elif self._evaluate_terms is not None:
             total, terms = self._evaluate_terms(batch)
         else:
             total, terms = self.objective(batch), None
         values = self._check("objective", total, rows)
+        violations = total_violation(constraints, rows)
+        if constraints is not None:
+            self.last_constraints = np.asarray(constraints, dtype=np.float64).reshape(rows, -1)
         self.nfev += rows
         if rows:
-            best = int(np.argmin(values))
-            if values[best] < self.best_fun or self.best_x is None:
+            best = best_index(values, violations)
+            if self.best_x is None or better(values[best], violations[best], self.best_fun, self.best_violation):
                 self.best_fun = float(values[best])
+                self.best_violation = float(violations[best])
                 self.best_x = np.array(batch[best])
                 self.best_x.flags.writeable = False
                 self.best_terms = (
@@ -102,7 +128,7 @@ class CountingObjective:
                     if terms
                     else {}
                 )
-        return values
+        return values, violations
 
     @staticmethod
     def _check(what: str, values: Any, rows: int) -> np.ndarray:

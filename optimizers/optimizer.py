@@ -65,9 +65,13 @@ class Optimizer(abc.ABC):
         Explores the whole box (True) or refines from the start point x = 0 (False).
     ``deterministic``
         Gives the same result whatever the seed.
+    ``handles_constraints``
+        Ranks points of a constrained objective itself (True); otherwise the
+        driver hands it penalised values (:mod:`.constraints`).
     """
 
     registry_name: ClassVar[str] = ""
+    handles_constraints: ClassVar[bool] = False
     batched: ClassVar[bool] = False
     supports_resume: ClassVar[bool] = False
     is_global: ClassVar[bool] = False
@@ -214,7 +218,9 @@ class AskTellOptimizer(Optimizer):
 
     ``init_state(bounds, seed) -> state``; ``ask(state) -> X (P, k)`` (the points to
     evaluate next); ``tell(state, values (P,), bounds, progress) -> state`` (values
-    of rows the budget did not allow are +inf). The loop lives here, once.
+    of rows the budget did not allow are +inf). The loop lives here, once. A
+    method with ``handles_constraints = True`` is told
+    ``tell(..., violations=(P,))`` too: each row's total constraint violation.
     """
 
     batched = True
@@ -232,14 +238,25 @@ class AskTellOptimizer(Optimizer):
     def _search(self, run: Run, state: Any) -> None:
         if state is None:
             state = self.init_state(run.bounds, run.seed)
+        ranked = self.handles_constraints and run.counter.constrained
         while True:
             X = self.ask(state)
-            values = run.evaluate(X)
-            if values.shape[0] < X.shape[0]:
-                values = np.concatenate([values, np.full(X.shape[0] - values.shape[0], np.inf)])
+            if ranked:
+                values, violations = run.evaluate_with_violations(X)
+            else:
+                values, violations = run.evaluate(X), None
+            missing = X.shape[0] - values.shape[0]
+            if missing:
+                values = np.concatenate([values, np.full(missing, np.inf)])
+                if violations is not None:
+                    violations = np.concatenate([violations, np.full(missing, np.inf)])
             finite = values[np.isfinite(values)]
             mean = float(finite.mean()) if finite.size else math.inf
-            state = self.tell(state, values, run.bounds, run.progress(iterations=run.nit + 1))
+            progress = run.progress(iterations=run.nit + 1)
+            if ranked:
+                state = self.tell(state, values, run.bounds, progress, violations=violations)
+            else:
+                state = self.tell(state, values, run.bounds, progress)
             run.end_iteration(state, mean)
 
 

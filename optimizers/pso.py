@@ -29,6 +29,7 @@ from supportless.framework.errors import ConfigError
 from supportless.framework.registry import OPTIMIZERS
 
 from .bounds import Bounds
+from .constraints import best_index, better, ranks
 from .optimizer import AskTellOptimizer
 from .options import build_options, choose
 
@@ -140,6 +141,9 @@ class SwarmState(NamedTuple):
         Swarm updates done.
     rng_state : dict
         ``numpy.random.PCG64().state`` of the generator the next update draws from.
+    best_violations : (P,) array or None
+        Total constraint violation at ``best_positions`` (None for an
+        unconstrained objective): personal bests are feasible-first.
     """
 
     positions: np.ndarray
@@ -148,6 +152,7 @@ class SwarmState(NamedTuple):
     best_values: np.ndarray
     iteration: int
     rng_state: dict
+    best_violations: np.ndarray | None = None
 
 
 # --------------------------------------------------------------------------- pure parts
@@ -306,18 +311,23 @@ def neighbourhood_best(
     topology: Topology,
     ring_radius: int = 1,
     neighbours: np.ndarray | None = None,
+    best_violations: np.ndarray | None = None,
 ) -> np.ndarray:
     """Best personal best each particle sees: (1, k) for the global topology, (P, k) for a ring.
 
     On a ring, particle i sees particles i - r .. i + r (indices modulo P);
-    ``neighbours`` is :func:`ring_neighbours` precomputed (optional).
+    ``neighbours`` is :func:`ring_neighbours` precomputed (optional). With
+    ``best_violations`` "best" follows the feasibility rules (:mod:`.constraints`).
     """
     if topology is Topology.GLOBAL:
-        return best_positions[int(np.argmin(best_values))][None, :]
+        if best_violations is None:
+            return best_positions[int(np.argmin(best_values))][None, :]
+        return best_positions[best_index(best_values, best_violations)][None, :]
     count = best_values.shape[0]
     if neighbours is None:
         neighbours = ring_neighbours(count, ring_radius)
-    winner = neighbours[np.arange(count), np.argmin(best_values[neighbours], axis=1)]
+    key = best_values if best_violations is None else ranks(best_values, best_violations)
+    winner = neighbours[np.arange(count), np.argmin(key[neighbours], axis=1)]
     return best_positions[winner]
 
 
@@ -362,6 +372,8 @@ class ParticleSwarm(AskTellOptimizer):
     supports_resume = True
     is_global = True
     deterministic = False
+    # Feasibility rules (Deb 2000) for personal and neighbourhood bests.
+    handles_constraints = True
 
     def __init__(self, **options: Any):
         self.options: PSOOptions = build_options(PSOOptions, self.registry_name, options)
@@ -408,21 +420,33 @@ class ParticleSwarm(AskTellOptimizer):
     def ask(self, state: SwarmState) -> np.ndarray:
         return state.positions
 
-    def tell(self, state: SwarmState, values: np.ndarray, bounds: Bounds, progress: float) -> SwarmState:
-        """Update personal bests with ``values`` (P,) of ``state.positions``, then move the swarm."""
+    def tell(
+        self, state: SwarmState, values: np.ndarray, bounds: Bounds, progress: float, violations: np.ndarray | None = None
+    ) -> SwarmState:
+        """Update personal bests with ``values`` (P,) of ``state.positions`` (and their
+        total constraint ``violations``, feasible first), then move the swarm."""
         o = self.options
         X = state.positions
-        improved = values < state.best_values
+        best_violations = state.best_violations
+        if violations is None:
+            improved = values < state.best_values
+        else:
+            if best_violations is None:
+                best_violations = np.full(values.shape, np.inf)
+            improved = better(values, violations, state.best_values, best_violations)
         if improved.any():
             best_values = state.best_values.copy()
             best_values[improved] = values[improved]
             best_positions = state.best_positions.copy()
             best_positions[improved] = X[improved]
+            if violations is not None:
+                best_violations = best_violations.copy()
+                best_violations[improved] = violations[improved]
         else:  # states are never modified in place, so sharing the arrays is safe
             best_values, best_positions = state.best_values, state.best_positions
         if o.topology is Topology.RING and (self._ring is None or self._ring.shape[0] != X.shape[0]):
             self._ring = ring_neighbours(X.shape[0], o.ring_radius)
-        neighbours = neighbourhood_best(best_positions, best_values, o.topology, o.ring_radius, self._ring)
+        neighbours = neighbourhood_best(best_positions, best_values, o.topology, o.ring_radius, self._ring, best_violations)
         rng = self._rng(state.rng_state)
         r1, r2 = rng.random((2,) + X.shape)
         v_max = None if o.velocity_clamp is None else o.velocity_clamp * bounds.width
@@ -447,4 +471,5 @@ class ParticleSwarm(AskTellOptimizer):
             best_values=best_values,
             iteration=state.iteration + 1,
             rng_state=rng.bit_generator.state,
+            best_violations=best_violations,
         )

@@ -47,6 +47,9 @@ class OptimizeResult:
         ``supports_resume``); save it with :func:`save_checkpoint`.
     exception : BaseException or None
         What the objective raised when ``status == "error"``.
+    violation : float
+        Total constraint violation at ``x`` (0: feasible, and always 0 for an
+        objective without constraints).
     """
 
     x: np.ndarray
@@ -62,7 +65,13 @@ class OptimizeResult:
     seed: int | None = None
     state: Any = field(default=None, repr=False)
     checkpoint: "Checkpoint | None" = field(default=None, repr=False)
+    best_violation: float = 0.0
     exception: BaseException | None = field(default=None, repr=False)
+    violation: float = 0.0
+
+    @property
+    def feasible(self) -> bool:
+        return self.violation == 0.0
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-able summary (non-finite floats become None, as JSON has no infinity)."""
@@ -78,6 +87,7 @@ class OptimizeResult:
             "success": bool(self.success),
             "optimizer": self.optimizer,
             "seed": self.seed,
+            "violation": json_float(self.violation),
         }
 
 
@@ -97,7 +107,8 @@ class IterationInfo:
     nfev : int
         Evaluations so far.
     best : float
-        Best value so far; ``best_x`` (k,) read-only array and ``best_terms`` at it.
+        Best value so far; ``best_x`` (k,) read-only array and ``best_terms`` at it,
+        ``best_violation`` its total constraint violation (0: feasible).
     mean : float
         Mean of the finite values evaluated in this iteration (+inf if none).
     seconds : float
@@ -117,3 +128,4 @@ class IterationInfo:
     best_x: np.ndarray = field(repr=False)
     state: Any = field(default=None, repr=False)
     checkpoint: "Checkpoint | None" = field(default=None, repr=False)
+    best_violation: float = 0.0

@@ -15,6 +15,7 @@ import numpy as np
 
 from .bounds import Bounds
 from .checkpoint import Checkpoint
+from .constraints import penalised
 from .objective import CountingObjective
 from .result import IterationInfo, OptimizeResult
 from .termination import StallTracker, Status, Termination
@@ -66,6 +67,7 @@ class Run:
             self.counter.best_x = resume.best_x
             self.counter.best_fun = resume.best_fun
             self.counter.best_terms = dict(resume.best_terms)
+            self.counter.best_violation = resume.best_violation
             self.nit = resume.nit
             self.stall = dataclasses.replace(resume.stall)
             self.state = resume.state
@@ -76,8 +78,21 @@ class Run:
     # -- used by optimizers
 
     def evaluate(self, X: np.ndarray) -> np.ndarray:
-        """(P, k) -> (r,) values of the first r <= P rows (the budget may truncate)."""
-        return self.counter(X)
+        """(P, k) -> (r,) values of the first r <= P rows (the budget may truncate).
+
+        For an optimizer that does not handle constraints (``handles_constraints``
+        False) the values of a constrained objective are penalised
+        (:func:`.constraints.penalised`); the best point is kept by the
+        feasibility rules either way.
+        """
+        values, violations = self.counter.evaluate(X)
+        if self.counter.constrained and not self.optimizer.handles_constraints:
+            return penalised(values, violations)
+        return values
+
+    def evaluate_with_violations(self, X: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(P, k) -> (values (r,), total violations (r,)) for optimizers that rank by feasibility."""
+        return self.counter.evaluate(X)
 
     def seconds(self) -> float:
         return self._seconds_before + (time.perf_counter() - self._start)
@@ -117,6 +132,7 @@ class Run:
                 best=counter.best_fun,
                 mean=float(mean),
                 best_terms=dict(counter.best_terms),
+                best_violation=counter.best_violation,
                 seconds=seconds,
                 best_x=counter.best_x,
                 state=state,
@@ -142,7 +158,7 @@ class Run:
         counter = self.counter
         termination = self.termination
         seconds = self.seconds() if seconds is None else seconds
-        if termination.target is not None and counter.best_fun <= termination.target:
+        if termination.target is not None and counter.best_violation == 0 and counter.best_fun <= termination.target:
             raise StopRun(Status.TARGET, f"best value {counter.best_fun:.6g} reached the target {termination.target:.6g}")
         if termination.max_evaluations is not None and counter.nfev >= termination.max_evaluations:
             raise StopRun(Status.MAX_EVALUATIONS, f"used the budget of {termination.max_evaluations} evaluations")
@@ -161,11 +177,11 @@ class Run:
     def _boundary_fields(self, nit: int, stall: "StallTracker", state: Any) -> tuple:
         """What a checkpoint holds of an iteration boundary, with the counter's best so far."""
         c = self.counter
-        return (c.nfev, nit, c.best_x, c.best_fun, dict(c.best_terms), stall, state)
+        return (c.nfev, nit, c.best_x, c.best_fun, dict(c.best_terms), c.best_violation, stall, state)
 
     def checkpoint(self) -> Checkpoint | None:
         """Snapshot at the last completed iteration, or None when the optimizer cannot resume."""
-        nfev, nit, best_x, best_fun, best_terms, stall, state = self._boundary
+        nfev, nit, best_x, best_fun, best_terms, best_violation, stall, state = self._boundary
         if not self.optimizer.supports_resume or state is None:
             return None
         return Checkpoint(
@@ -181,6 +197,7 @@ class Run:
             best_x=best_x,
             best_fun=best_fun,
             best_terms=best_terms,
+            best_violation=best_violation,
             stall=stall,
             termination=self.termination,
         )
@@ -192,6 +209,7 @@ class Run:
             x=np.array(x),
             fun=float(counter.best_fun),
             terms=dict(counter.best_terms),
+            violation=float(counter.best_violation),
             nfev=counter.nfev,
             nit=self.nit,
             seconds=self.seconds(),

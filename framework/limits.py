@@ -1,0 +1,397 @@
+"""Distortion limits as batched constraints: c(X) <= 0 means within every limit.
+
+A deformation that lowers the support by shrinking or squashing the part is not
+a result, so distortion is bounded, not only discouraged. Each limit is one
+constraint value per particle, normalised so that 0 is on the limit, negative
+is inside it and positive breaks it (``value / limit - 1``):
+
+``hausdorff``
+    The largest distance between corresponding proxy-surface vertices after
+    the best rigid alignment (Kabsch), over the rest bounding-box diagonal.
+    For vertex correspondences this bounds the point-to-surface Hausdorff
+    distance under the same alignment from above (a point of a deformed facet
+    is a convex combination of its corners, and so is its counterpart on the
+    rest facet).
+``volume``
+    |enclosed volume / rest volume - 1| (area in 2D), by the divergence
+    theorem over the proxy surface.
+``stretch``
+    The largest edge strain of the volume mesh, max over its edges of
+    |l' / l - 1|: an edge along any direction of an element sees a stretch
+    between that element's smallest and largest singular value, so this is
+    the local stretch along the mesh's own edges.
+``inverted``
+    No element turned inside out: the constraint is -min_e(vol'_e / vol_e),
+    0 when the flattest element is flat.
+``overlap``
+    The doubly covered volume over the rest volume (the intersection energy's
+    normalised value).
+
+``check_full_resolution`` measures the same limits on the written result (the
+full-resolution surface and the volume mesh), and ``step_back`` scales a
+result towards the rest pose until it keeps them.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+from typing import Callable, Mapping
+
+import numpy as np
+from numba import njit, prange
+
+from .errors import ConfigError
+from .solid import simplex_volumes
+
+#: Constraint names in the order of the columns of ``LimitSet.__call__``.
+NAMES = ("hausdorff", "volume", "stretch", "inverted", "overlap")
+
+
+@dataclass(frozen=True)
+class Limits:
+    """The largest distortion a result may have; ``None`` switches a limit off.
+
+    Attributes
+    ----------
+    hausdorff : fraction of the rest bounding-box diagonal (aligned deviation)
+    volume : |volume change| / rest volume
+    stretch : largest edge strain |l'/l - 1| of the volume mesh
+    inverted : forbid inverted elements
+    overlap : doubly covered volume / rest volume
+    """
+
+    hausdorff: float | None = 0.05
+    volume: float | None = 0.01
+    stretch: float | None = 0.10
+    inverted: bool = True
+    overlap: float | None = 1e-6
+
+    def __post_init__(self):
+        for name in ("hausdorff", "volume", "stretch", "overlap"):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+                raise ConfigError(f"limit {name} = {value!r} is not a positive number", f"give {name} a positive value, or null to switch it off")
+            object.__setattr__(self, name, float(value))
+        if not isinstance(self.inverted, bool):
+            raise ConfigError(f"limit inverted = {self.inverted!r} is not true or false", "set inverted to true (forbid inverted elements) or false")
+
+    @classmethod
+    def none(cls) -> "Limits":
+        """Every limit switched off."""
+        return cls(hausdorff=None, volume=None, stretch=None, inverted=False, overlap=None)
+
+    @property
+    def active(self) -> tuple[str, ...]:
+        """Names of the limits that are on, in ``NAMES`` order."""
+        return tuple(n for n in NAMES if (self.inverted if n == "inverted" else getattr(self, n) is not None))
+
+    def bound(self, name: str) -> float:
+        """The limit a measured value is compared with (0 for ``inverted``)."""
+        return 0.0 if name == "inverted" else float(getattr(self, name))
+
+    def as_dict(self) -> dict[str, float | bool | None]:
+        return {f.name: getattr(self, f.name) for f in fields(self)}
+
+
+# --------------------------------------------------------------------------- geometry kernels
+
+
+def aligned_deviation(rest: np.ndarray, deformed: np.ndarray) -> np.ndarray:
+    """Largest corresponding-point distance after the best rigid alignment.
+
+    Parameters
+    ----------
+    rest : (s, d) array; deformed : (P, s, d) array of corresponding points
+
+    Returns
+    -------
+    (P,) array, in the mesh's unit
+    """
+    rest = np.asarray(rest, dtype=float)
+    deformed = np.asarray(deformed, dtype=float)
+    A = rest - rest.mean(axis=0)
+    B = deformed - deformed.mean(axis=1, keepdims=True)
+    H = np.einsum("si,psj->pij", A, B)
+    U, _, Vt = np.linalg.svd(H)
+    # Kabsch without reflection: flip the last axis where the best orthogonal map is improper.
+    sign = np.sign(np.linalg.det(np.einsum("pji,pkj->pik", Vt, U)))
+    sign[sign == 0] = 1.0
+    Vt = Vt.copy()
+    Vt[:, -1, :] *= sign[:, None]
+    R = np.einsum("pji,pkj->pik", Vt, U)  # R = V D U^T: rotates rest onto deformed
+    residual = B - np.einsum("pij,sj->psi", R, A)
+    return np.sqrt(np.einsum("psi,psi->ps", residual, residual).max(axis=1))
+
+
+def enclosed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Signed enclosed volume (area in 2D) of each of P surfaces, divergence theorem.
+
+    Parameters
+    ----------
+    vertices : (P, s, d) array; faces : (f, d) outward triangles (3D) or CCW edges (2D)
+
+    Returns
+    -------
+    (P,) array
+    """
+    V = np.asarray(vertices, dtype=float)
+    F = np.asarray(faces, dtype=np.int64)
+    if V.shape[-1] == 3:
+        a, b, c = V[:, F[:, 0]], V[:, F[:, 1]], V[:, F[:, 2]]
+        return np.einsum("pfi,pfi->p", a, np.cross(b, c)) / 6.0
+    a, b = V[:, F[:, 0]], V[:, F[:, 1]]
+    return (a[..., 0] * b[..., 1] - b[..., 0] * a[..., 1]).sum(axis=1) / 2.0
+
+
+def mesh_edges(elements: np.ndarray) -> np.ndarray:
+    """(e, 2) unique edges of simplices (tetrahedra or triangles)."""
+    elements = np.asarray(elements, dtype=np.int64)
+    k = elements.shape[1]
+    pairs = np.concatenate([elements[:, [i, j]] for i in range(k) for j in range(i + 1, k)])
+    return np.unique(np.sort(pairs, axis=1), axis=0)
+
+
+@njit(parallel=True, cache=True)
+def _strain_and_flattest(V, edges, rest_lengths, elements, rest_volumes):
+    """Largest |l'/l - 1| over edges and smallest vol'/vol over elements, per shape.
+
+    One compiled pass per shape (numpy needs (P, e, d) temporaries for each);
+    ``prange`` is the loop over the batch.
+    """
+    P, d = V.shape[0], V.shape[2]
+    strain = np.zeros(P)
+    flattest = np.full(P, np.inf)
+    for p in prange(P):
+        worst = 0.0
+        for e in range(edges.shape[0]):
+            i, j = edges[e, 0], edges[e, 1]
+            s = 0.0
+            for k in range(d):
+                g = V[p, i, k] - V[p, j, k]
+                s += g * g
+            value = abs(np.sqrt(s) / rest_lengths[e] - 1.0)
+            if value > worst:
+                worst = value
+        strain[p] = worst
+        low = np.inf
+        for t in range(elements.shape[0]):
+            a = elements[t, 0]
+            if d == 3:
+                b, c, q = elements[t, 1], elements[t, 2], elements[t, 3]
+                ux, uy, uz = V[p, b, 0] - V[p, a, 0], V[p, b, 1] - V[p, a, 1], V[p, b, 2] - V[p, a, 2]
+                vx, vy, vz = V[p, c, 0] - V[p, a, 0], V[p, c, 1] - V[p, a, 1], V[p, c, 2] - V[p, a, 2]
+                wx, wy, wz = V[p, q, 0] - V[p, a, 0], V[p, q, 1] - V[p, a, 1], V[p, q, 2] - V[p, a, 2]
+                vol = (ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx)) / 6.0
+            else:
+                b, c = elements[t, 1], elements[t, 2]
+                ux, uy = V[p, b, 0] - V[p, a, 0], V[p, b, 1] - V[p, a, 1]
+                vx, vy = V[p, c, 0] - V[p, a, 0], V[p, c, 1] - V[p, a, 1]
+                vol = (ux * vy - uy * vx) / 2.0
+            ratio = vol / rest_volumes[t]
+            if ratio < low:
+                low = ratio
+        flattest[p] = low
+    return strain, flattest
+
+
+class ElementGauge:
+    """Edge strain and element inversion of a volume mesh, precomputed once.
+
+    Parameters
+    ----------
+    vertices : (n, d) rest positions; elements : (e, d+1) positively oriented simplices
+    """
+
+    def __init__(self, vertices: np.ndarray, elements: np.ndarray):
+        vertices = np.asarray(vertices, dtype=float)
+        self.elements = np.ascontiguousarray(elements, dtype=np.int64)
+        self.edges = np.ascontiguousarray(mesh_edges(self.elements))
+        self.rest_lengths = np.linalg.norm(vertices[self.edges[:, 0]] - vertices[self.edges[:, 1]], axis=1)
+        self.rest_volumes = simplex_volumes(vertices, self.elements)
+        # Zero-length edges and flat elements (fTetWild's rare slivers) carry no strain information.
+        keep = self.rest_lengths > 1e-12 * max(self.rest_lengths.max(initial=0.0), 1e-300)
+        self.edges, self.rest_lengths = self.edges[keep], self.rest_lengths[keep]
+        solid = self.rest_volumes > 1e-12 * max(np.abs(self.rest_volumes).max(initial=0.0), 1e-300)
+        self.elements, self.rest_volumes = self.elements[solid], self.rest_volumes[solid]
+
+    def __call__(self, deformed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(strain (P,), flattest volume ratio (P,)) of deformed positions (P, n, d)."""
+        V = np.ascontiguousarray(deformed, dtype=np.float64)
+        return _strain_and_flattest(V, self.edges, self.rest_lengths, self.elements, self.rest_volumes)
+
+
+# --------------------------------------------------------------------------- batched constraints
+
+
+class LimitSet:
+    """The active limits of one rig as batched constraints.
+
+    Parameters
+    ----------
+    context : EnergyContext
+    limits : Limits
+    overlap : callable ``batch -> (P,)`` doubly covered fraction, required when
+        ``limits.overlap`` is on (the problem builder passes the objective's own
+        intersection term, so a batch is ray-cast once for both)
+
+    Calling it on a DeformationBatch returns (P, c) normalised constraint values
+    (0 on the limit, > 0 breaks it), one column per ``names`` entry.
+    """
+
+    def __init__(self, context, limits: Limits, overlap: Callable | None = None):
+        self.limits = limits
+        self.names = limits.active
+        rig = context.rig
+        solid = rig.solid
+        self.rest_surface = np.asarray(rig.rest_surface, dtype=float)
+        self.surface_faces = rig.surface_faces
+        self.diagonal = float(solid.diagonal)
+        self.rest_volume = float(enclosed_volumes(self.rest_surface[None], self.surface_faces)[0])
+        if ("volume" in self.names) and not abs(self.rest_volume) > 0:
+            raise ConfigError("the solid encloses no volume, so its volume change has no meaning", "switch the volume limit off (limits.volume=null)")
+        self.gauge = ElementGauge(solid.vertices, solid.elements) if {"stretch", "inverted"} & set(self.names) else None
+        if "overlap" in self.names and overlap is None:
+            raise ValueError("the overlap limit needs an overlap measure")
+        self.overlap = overlap
+        # An input that already overlaps itself keeps its rest pose feasible: the
+        # limit bounds the overlap the deformation adds.
+        self.rest_overlap = 0.0
+        if "overlap" in self.names:
+            from .energy import DeformationBatch
+
+            self.rest_overlap = float(np.asarray(overlap(DeformationBatch(context, np.zeros((1, rig.num_parameters)))))[0])
+
+    def measure(self, batch) -> dict[str, np.ndarray]:
+        """Raw (P,) values of every active limit: deviation/diagonal, |dV|/V, strain,
+        -(flattest volume ratio), overlap fraction."""
+        out: dict[str, np.ndarray] = {}
+        if "hausdorff" in self.names:
+            out["hausdorff"] = aligned_deviation(self.rest_surface, batch.surface_vertices) / self.diagonal
+        if "volume" in self.names:
+            out["volume"] = np.abs(enclosed_volumes(batch.surface_vertices, self.surface_faces) / self.rest_volume - 1.0)
+        if self.gauge is not None:
+            strain, flattest = self.gauge(batch.volume_vertices)
+            if "stretch" in self.names:
+                out["stretch"] = strain
+            if "inverted" in self.names:
+                out["inverted"] = -flattest
+        if "overlap" in self.names:
+            out["overlap"] = np.asarray(self.overlap(batch), dtype=float)
+        return {n: out[n] for n in self.names}
+
+    def normalise(self, measured: Mapping[str, np.ndarray]) -> np.ndarray:
+        """(P, c) constraint values from raw measurements: value / limit - 1 (value itself for ``inverted``)."""
+        columns = []
+        for name in self.names:
+            value = np.asarray(measured[name], dtype=float)
+            if name == "inverted":
+                columns.append(value)
+            elif name == "overlap":
+                columns.append((value - self.rest_overlap) / self.limits.bound(name) - 1.0)
+            else:
+                columns.append(value / self.limits.bound(name) - 1.0)
+        if not columns:
+            return np.zeros((len(next(iter(measured.values()), ())), 0))
+        return np.stack(columns, axis=1)
+
+    def __call__(self, batch) -> np.ndarray:
+        values = self.normalise(self.measure(batch))
+        return values.reshape(len(batch), len(self.names))
+
+
+def total_violation(constraints: np.ndarray) -> np.ndarray:
+    """(P,) sum of the positive parts of (P, c) constraint values (0 when feasible)."""
+    c = np.asarray(constraints, dtype=float)
+    if c.ndim == 1:
+        c = c[:, None]
+    c = np.where(np.isnan(c), np.inf, c)
+    return np.maximum(c, 0.0).sum(axis=1)
+
+
+# --------------------------------------------------------------------------- the written result
+
+
+def measure_result(problem, x: np.ndarray) -> dict[str, float]:
+    """Every active limit measured on what is written: the full-resolution surface
+    (aligned deviation, volume) and the volume mesh (stretch, inversion, overlap).
+
+    The deviation is the largest corresponding-vertex distance after Kabsch over
+    all output vertices, an upper bound of the point-to-surface Hausdorff
+    distance after the same alignment. Returns raw values (as ``LimitSet.measure``).
+    """
+    limit_set: LimitSet = problem.limits
+    x = np.asarray(x, dtype=float)
+    rest_V, faces = problem.rest()
+    deformed_V, _ = problem.deform(x)
+    used = np.unique(faces)
+    out: dict[str, float] = {}
+    names = limit_set.names
+    if "hausdorff" in names:
+        diagonal = float(np.linalg.norm(np.ptp(rest_V[used], axis=0)))
+        out["hausdorff"] = float(aligned_deviation(rest_V[used], deformed_V[used][None])[0]) / diagonal
+    if "volume" in names:
+        out["volume"] = abs(float(_surface_volume(deformed_V, faces) / _surface_volume(rest_V, faces)) - 1.0)
+    if limit_set.gauge is not None:
+        strain, flattest = limit_set.gauge(problem.deform_volume(x)[None])
+        if "stretch" in names:
+            out["stretch"] = float(strain[0])
+        if "inverted" in names:
+            out["inverted"] = float(-flattest[0])
+    if "overlap" in names:
+        out["overlap"] = float(np.asarray(limit_set.overlap(problem.batch(x[None])))[0])
+    return out
+
+
+def _surface_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Enclosed volume of a 3D surface; area of a planar triangle mesh in 2D."""
+    if vertices.shape[1] == 2:
+        return float(simplex_volumes(vertices, faces).sum())
+    return float(enclosed_volumes(vertices[None], faces)[0])
+
+
+def within(limit_set: LimitSet, measured: Mapping[str, float], slack: float = 0.0) -> bool:
+    """Whether raw measurements keep every active limit."""
+    values = limit_set.normalise({k: np.atleast_1d(v) for k, v in measured.items()})[0]
+    return bool(np.all(values <= slack))
+
+
+@dataclass(frozen=True)
+class StepBack:
+    """What :func:`step_back` did: the scale ``t`` of the result kept (1 = as found),
+    the point ``t x``, and the limits measured on it."""
+
+    t: float
+    x: np.ndarray
+    measured: dict[str, float]
+    measured_found: dict[str, float]
+
+    @property
+    def stepped(self) -> bool:
+        return self.t < 1.0
+
+
+def step_back(problem, x: np.ndarray, *, iterations: int = 20) -> StepBack:
+    """The largest t in [0, 1] (by bisection) whose ``t x`` keeps every limit
+    on the written result.
+
+    The optimizer keeps the limits on the proxy; the full-resolution surface
+    follows it closely but not exactly, so a result on the edge of a limit may
+    break it there. The rest pose (t = 0) keeps every limit by construction.
+    """
+    x = np.asarray(x, dtype=float)
+    found = measure_result(problem, x)
+    if problem.limits is None or not problem.limits.names or within(problem.limits, found):
+        return StepBack(1.0, x, found, found)
+    low, high = 0.0, 1.0
+    best = measure_result(problem, 0.0 * x)
+    for _ in range(iterations):
+        t = 0.5 * (low + high)
+        measured = measure_result(problem, t * x)
+        if within(problem.limits, measured):
+            low, best = t, measured
+        else:
+            high = t
+    return StepBack(low, low * x, best, found)
