@@ -6,6 +6,7 @@ Public API: :func:`minimize`, :class:`Termination`, :class:`OptimizeResult`,
 (:class:`ParticleSwarm`) and ``"nlopt"`` (:class:`NloptOptimizer`).
 """
 
+from .archive import Archive
 from .bounds import Bounds
 from .callbacks import Callback, CheckpointWriter, HistoryWriter
 from .checkpoint import Checkpoint, load_checkpoint, save_checkpoint
@@ -19,6 +20,7 @@ from .pso import ParticleSwarm, SwarmState
 
 __all__ = [
     "DEFAULT_TERMINATION",
+    "Archive",
     "AskTellOptimizer",
     "Bounds",
     "Callback",

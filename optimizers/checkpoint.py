@@ -45,6 +45,7 @@ class Checkpoint:
     stall: StallTracker
     termination: Termination | None = None
     best_violation: float = 0.0
+    archive: Any = None
     format: int = CHECKPOINT_FORMAT
 
 

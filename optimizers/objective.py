@@ -9,6 +9,7 @@ import numpy as np
 
 from supportless.framework.errors import ConfigError
 
+from .archive import Archive
 from .constraints import better, best_index, total_violation
 
 __all__ = ["CountingObjective", "BudgetExhausted"]
@@ -45,7 +46,13 @@ class CountingObjective:
         Whether the objective has constraints.
     """
 
-    def __init__(self, objective: Callable[[np.ndarray], np.ndarray], dim: int, max_evaluations: int | None = None):
+    def __init__(
+        self,
+        objective: Callable[[np.ndarray], np.ndarray],
+        dim: int,
+        max_evaluations: int | None = None,
+        archive: "Archive | None" = None,
+    ):
         if not callable(objective):
             raise ConfigError(f"objective {objective!r} is not callable", "pass a function f(X (P, k)) -> (P,)")
         self.objective = objective
@@ -59,6 +66,8 @@ class CountingObjective:
         self.best_fun = math.inf
         self.best_terms: dict[str, float] = {}
         self.best_violation = 0.0
+        #: The best distinct feasible points seen (optional; :mod:`.archive`).
+        self.archive = archive
         #: (r, q) constraint values of the last batch (None without constraints).
         self.last_constraints: np.ndarray | None = None
 
@@ -116,6 +125,8 @@ class CountingObjective:
         if constraints is not None:
             self.last_constraints = np.asarray(constraints, dtype=np.float64).reshape(rows, -1)
         self.nfev += rows
+        if self.archive is not None and rows:
+            self.archive.update(batch, values, violations)
         if rows:
             best = best_index(values, violations)
             if self.best_x is None or better(values[best], violations[best], self.best_fun, self.best_violation):

@@ -41,6 +41,7 @@ import numpy as np
 
 from supportless.framework.errors import ConfigError
 
+from .archive import Archive
 from .bounds import Bounds
 from .checkpoint import Checkpoint, load_checkpoint
 from .objective import BudgetExhausted
@@ -111,6 +112,7 @@ class Optimizer(abc.ABC):
         seed: int | np.random.Generator | None = None,
         callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
         resume: Checkpoint | str | os.PathLike | None = None,
+        archive: Archive | None = None,
     ) -> OptimizeResult:
         """Minimise ``objective`` over the box ``[lower, upper]``.
 
@@ -130,6 +132,9 @@ class Optimizer(abc.ABC):
         resume : Checkpoint or path, optional
             Continue a run from a checkpoint (only with ``supports_resume``); its
             seed is used and ``seed`` is ignored.
+        archive : Archive, optional
+            Filled with the best distinct feasible points evaluated (returned as
+            ``result.archive``; a resumed run continues the checkpoint's).
 
         Returns
         -------
@@ -147,7 +152,7 @@ class Optimizer(abc.ABC):
             raise ConfigError(f"termination must be a Termination, got {type(termination).__name__}", "pass Termination(...)")
         termination.require_bound()
         run_seed = checkpoint.seed if checkpoint is not None else resolve_seed(seed)
-        run = Run(self, objective, bounds, termination, callbacks, run_seed, resume=checkpoint)
+        run = Run(self, objective, bounds, termination, callbacks, run_seed, resume=checkpoint, archive=archive)
         exception = None
         try:
             if checkpoint is not None:
@@ -270,6 +275,7 @@ def minimize(
     seed: int | np.random.Generator | None = None,
     callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
     resume: Checkpoint | str | os.PathLike | None = None,
+    archive: Archive | None = None,
     **options: Any,
 ) -> OptimizeResult:
     """Minimise with a registered optimizer by name (options go to its constructor) or an instance.
@@ -288,7 +294,7 @@ def minimize(
             "pass options to the optimizer's constructor, or give the optimizer by name",
         )
     return optimizer.minimize(
-        objective, lower, upper, termination=termination, seed=seed, callbacks=callbacks, resume=resume
+        objective, lower, upper, termination=termination, seed=seed, callbacks=callbacks, resume=resume, archive=archive
     )
 
 

@@ -50,6 +50,8 @@ class OptimizeResult:
     violation : float
         Total constraint violation at ``x`` (0: feasible, and always 0 for an
         objective without constraints).
+    archive : Archive or None
+        The best distinct feasible points, when one was asked for (:mod:`.archive`).
     """
 
     x: np.ndarray
@@ -68,6 +70,7 @@ class OptimizeResult:
     best_violation: float = 0.0
     exception: BaseException | None = field(default=None, repr=False)
     violation: float = 0.0
+    archive: Any = field(default=None, repr=False)
 
     @property
     def feasible(self) -> bool:

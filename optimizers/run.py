@@ -6,6 +6,7 @@ after each iteration; the latter raises :class:`StopRun` when the run must end.
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 import time
@@ -21,6 +22,7 @@ from .result import IterationInfo, OptimizeResult
 from .termination import StallTracker, Status, Termination
 
 if TYPE_CHECKING:
+    from .archive import Archive
     from .optimizer import Optimizer
 
 __all__ = ["Run", "StopRun"]
@@ -51,13 +53,16 @@ class Run:
         callbacks: Iterable[Callable[[IterationInfo], Any]],
         seed: int,
         resume: Checkpoint | None = None,
+        archive: "Archive | None" = None,
     ):
         self.optimizer = optimizer
         self.bounds = bounds
         self.termination = termination
         self.callbacks = tuple(callbacks)
         self.seed = seed
-        self.counter = CountingObjective(objective, bounds.dim, termination.max_evaluations)
+        if resume is not None and archive is not None and resume.archive is not None:
+            archive = copy.deepcopy(resume.archive)  # the candidates kept before the interruption
+        self.counter = CountingObjective(objective, bounds.dim, termination.max_evaluations, archive=archive)
         self.nit = 0
         self.stall = StallTracker()
         self.state: Any = None
@@ -177,11 +182,12 @@ class Run:
     def _boundary_fields(self, nit: int, stall: "StallTracker", state: Any) -> tuple:
         """What a checkpoint holds of an iteration boundary, with the counter's best so far."""
         c = self.counter
-        return (c.nfev, nit, c.best_x, c.best_fun, dict(c.best_terms), c.best_violation, stall, state)
+        archive = copy.deepcopy(c.archive) if c.archive is not None else None
+        return (c.nfev, nit, c.best_x, c.best_fun, dict(c.best_terms), c.best_violation, stall, state, archive)
 
     def checkpoint(self) -> Checkpoint | None:
         """Snapshot at the last completed iteration, or None when the optimizer cannot resume."""
-        nfev, nit, best_x, best_fun, best_terms, best_violation, stall, state = self._boundary
+        nfev, nit, best_x, best_fun, best_terms, best_violation, stall, state, archive = self._boundary
         if not self.optimizer.supports_resume or state is None:
             return None
         return Checkpoint(
@@ -198,6 +204,7 @@ class Run:
             best_fun=best_fun,
             best_terms=best_terms,
             best_violation=best_violation,
+            archive=archive,
             stall=stall,
             termination=self.termination,
         )
@@ -210,6 +217,7 @@ class Run:
             fun=float(counter.best_fun),
             terms=dict(counter.best_terms),
             violation=float(counter.best_violation),
+            archive=counter.archive,
             nfev=counter.nfev,
             nit=self.nit,
             seconds=self.seconds(),

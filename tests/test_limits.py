@@ -307,3 +307,51 @@ def test_measured_hausdorff_bounds_the_point_to_surface_distance(mushroom):
         _, relative = hausdorff_after_alignment(rest_V, problem.deform(x)[0], faces)
         assert relative <= bound + 1e-12
         assert bound > 0
+
+
+# --------------------------------------------------------------------------- the archive of candidates
+
+
+def test_the_archive_keeps_the_best_distinct_feasible_points_by_brute_force():
+    from supportless.optimizers import Archive
+
+    rng = np.random.default_rng(7)
+    k = 3
+    lower, upper = -np.ones(k), np.ones(k)
+    archive = Archive(lower, upper, size=5, radius=0.1)
+    offered = []
+    for _ in range(20):
+        X = rng.uniform(lower, upper, (30, k))
+        f = X.sum(axis=1)
+        v = np.maximum(np.einsum("pi,pi->p", X, X) - 1.0, 0.0)
+        archive.update(X, f, v)
+        offered += [(fv, x) for fv, x, vv in zip(f, X, v) if vv == 0]
+    values = np.array(archive.values)
+    points = np.array(archive.points)
+    assert len(archive) == 5 and np.all(np.diff(values) >= 0)
+    # The best feasible point offered heads it; every point was offered and feasible.
+    best_value, best_x = min(offered, key=lambda t: t[0])
+    assert values[0] == best_value and np.array_equal(points[0], best_x)
+    assert all(any(np.array_equal(p, x) and fv == v for fv, x in offered) for p, v in zip(points, values))
+    # Distinct: pairwise normalised distances at least the radius (brute force).
+    for i in range(len(points)):
+        for j in range(i):
+            assert np.linalg.norm((points[i] - points[j]) / 2.0) / np.sqrt(k) >= 0.1
+
+
+def test_a_run_fills_its_archive_and_a_resume_continues_it(tmp_path):
+    from supportless.optimizers import Archive, CheckpointWriter, load_checkpoint, resume
+
+    k = 4
+    lower, upper = -2 * np.ones(k), 2 * np.ones(k)
+    full = minimize(_Ball(k), lower, upper, "pso", termination=Termination(max_evaluations=1_500), seed=4, archive=Archive(lower, upper, size=8))
+    assert len(full.archive) == 8 and full.archive.values[0] == full.fun
+    assert np.array_equal(full.archive.points[0], full.x)
+    path = tmp_path / "c.pkl"
+    minimize(_Ball(k), lower, upper, "pso", termination=Termination(max_evaluations=1_500, max_iterations=20), seed=4,
+             callbacks=[CheckpointWriter(path, every=20)], archive=Archive(lower, upper, size=8))
+    resumed = resume(_Ball(k), load_checkpoint(path), termination=Termination(max_evaluations=1_500))
+    again = minimize(_Ball(k), lower, upper, "pso", resume=load_checkpoint(path), termination=Termination(max_evaluations=1_500),
+                     archive=Archive(lower, upper, size=8))
+    assert again.archive.values == full.archive.values
+    assert resumed.fun == full.fun
