@@ -1,0 +1,85 @@
+"""The final judge: candidates stepped back into the limits, the rest pose added,
+the least slicer support returned."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from supportless.experiments.select import Candidate, candidate_points, select
+from supportless.framework.limits import Limits, measure_result, within
+from supportless.framework.pipeline import build_problem, prepare
+from supportless.optimizers import Archive, Termination, minimize
+
+from supportless.experiments.slicer import slicer_available
+
+from solids import rigid_parameters
+
+needs_slicer = pytest.mark.skipif(not slicer_available(), reason="prusa-slicer is not installed (Debian package prusa-slicer)")
+
+
+@pytest.fixture(scope="module")
+def mushroom_run():
+    problem = build_problem(prepare("builtin:mushroom"), limits=Limits())
+    result = minimize(problem, problem.lower, problem.upper, "pso", termination=Termination(max_evaluations=1_500), seed=0,
+                      archive=Archive(problem.lower, problem.upper, size=8))
+    return problem, result
+
+
+def test_candidates_are_the_optimum_then_the_archive_by_objective(mushroom_run):
+    problem, result = mushroom_run
+    candidates = candidate_points(result, problem)
+    assert candidates[0].source == "optimum" and np.array_equal(candidates[0].x, result.x)
+    values = [c.objective for c in candidates[1:]]
+    assert values == sorted(values) and len(candidates) == len(result.archive)  # the optimum heads the archive
+
+
+def test_without_a_slicer_the_stepped_back_optimum_is_returned(mushroom_run):
+    problem, result = mushroom_run
+    selection = select(problem, candidate_points(result, problem), top_k=4, slice_fn=None)
+    assert selection.judged_by == "objective" and selection.chosen.source == "optimum"
+    assert within(problem.limits, measure_result(problem, selection.chosen.x))
+    assert selection.candidates[-1].source == "rest"
+
+
+def test_the_least_support_wins_and_nan_is_never_chosen(mushroom_run):
+    problem, result = mushroom_run
+    candidates = candidate_points(result, problem)
+    fake = [5.0, 3.0, math.nan, 4.0]  # three candidates and the rest pose
+
+    selection = select(problem, candidates, top_k=3, slice_fn=lambda meshes: fake[: len(meshes)])
+    assert [c.source for c in selection.candidates][-1] == "rest" and len(selection.candidates) == 4
+    assert selection.chosen is selection.candidates[1] and selection.judged_by == "slicer"
+    record = selection.as_dict()
+    assert record["chosen"] == 1 and record["candidates"][2]["slicer_support_mm"] is None
+
+
+@needs_slicer
+def test_where_every_deformation_is_worse_the_rest_shape_is_returned(mushroom_run):
+    # The mushroom's flat cap underside is a bridge the slicer leaves unsupported;
+    # every tilt of it within the limits needs more support (measured below).
+    from supportless.experiments.slicer import SlicerSettings, slice_meshes
+
+    problem, result = mushroom_run
+    slice_fn = lambda meshes: [r.support_mm for r in slice_meshes(meshes, problem.printer.up, 45.0, settings=SlicerSettings(size_mm=50))]
+    selection = select(problem, candidate_points(result, problem), top_k=3, slice_fn=slice_fn)
+    rest = selection.candidates[-1]
+    assert all(c.slicer_support_mm > rest.slicer_support_mm for c in selection.candidates[:-1])
+    assert selection.chosen is rest
+
+
+@needs_slicer
+def test_a_known_better_pose_is_the_slicer_pick(mushroom_run):
+    from supportless.experiments.slicer import SlicerSettings, slice_meshes
+
+    problem, result = mushroom_run
+    centroids = problem.rig.handles.centroids
+    # Upside down (a rigid half turn about x: no distortion at all), the cap lies on the plate.
+    flipped = rigid_parameters(centroids, [math.pi, 0.0, 0.0], [0.0, 0.0, 0.0])
+    candidates = candidate_points(result, problem)[:2] + [Candidate("flipped", flipped, float(problem.evaluate(flipped[None])[0]))]
+    slice_fn = lambda meshes: [r.support_mm for r in slice_meshes(meshes, problem.printer.up, 45.0, settings=SlicerSettings(size_mm=50))]
+    selection = select(problem, candidates, top_k=3, slice_fn=slice_fn)
+    assert selection.chosen.source == "flipped"
+    assert selection.chosen.slicer_support_mm < selection.candidates[-1].slicer_support_mm
