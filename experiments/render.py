@@ -8,20 +8,22 @@ overhangs are.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["render_shape", "plot_convergence", "read_history", "risky_mask", "figure_to_png"]
+__all__ = ["render_shape", "plot_convergence", "read_history", "risky_mask", "figure_to_png", "figure_png_bytes", "pyplot"]
 
 RISKY = (0.84, 0.15, 0.16)
 SAFE = (0.72, 0.74, 0.78)
 PLATE = (0.30, 0.45, 0.70)
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (headless: no display needed, works on a cluster node)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -30,13 +32,19 @@ def _pyplot():
     return plt
 
 
+def figure_png_bytes(figure, dpi: int = 110) -> bytes:
+    """A figure as PNG bytes; the figure is closed."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi)
+    pyplot().close(figure)
+    return buffer.getvalue()
+
+
 def figure_to_png(figure, path: str | Path, dpi: int = 110) -> None:
     """Save a figure as PNG atomically and close it."""
-    from supportless.framework.atomic import atomic_path
+    from supportless.framework.atomic import atomic_write_bytes
 
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, format="png", dpi=dpi)
-    _pyplot().close(figure)
+    atomic_write_bytes(path, figure_png_bytes(figure, dpi))
 
 
 def _boundary_edges(faces: np.ndarray) -> np.ndarray:
@@ -96,7 +104,7 @@ def render_shape(
     -------
     dict with ``facets`` and ``risky`` (counts of surface facets drawn as risky)
     """
-    plt = _pyplot()
+    plt = pyplot()
     V = np.asarray(vertices, float)
     F = np.asarray(faces, np.int64)
     up = np.asarray(up, float)
@@ -197,7 +205,7 @@ def plot_convergence(path: str | Path, history: Sequence[Mapping], title: str = 
         (``nfev``, ``best``, ``mean``, ``terms``)
     weights : term weights, to label the terms (values are unweighted)
     """
-    plt = _pyplot()
+    plt = pyplot()
     figure, (left, right) = plt.subplots(1, 2, figsize=(9.0, 3.6))
     nfev = np.array([r["nfev"] for r in history], float)
     best = np.array([np.nan if r.get("best") is None else r["best"] for r in history], float)

@@ -1,0 +1,157 @@
+"""The report's figures as PNG bytes: convergence per optimizer, the Pareto view, support reduction per mesh."""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+import numpy as np
+
+from supportless.experiments.render import figure_png_bytes, pyplot
+
+from .load import RunRow
+from .tables import Group
+
+__all__ = ["plot_convergence", "pareto_front", "plot_pareto", "plot_mesh_bars", "report_plots"]
+
+
+def _series(row: RunRow) -> str:
+    """A convergence curve's legend: the optimizer, and the mode when it is not plain deformation."""
+    return row.optimizer if row.mode == "deform" else f"{row.optimizer}, {row.mode}"
+
+
+def plot_convergence(rows: Sequence[RunRow]) -> bytes | None:
+    """Best objective against evaluations, one panel per mesh and one colour per optimizer:
+    thin lines per run, the thick line is the median over that optimizer's runs on that mesh."""
+    with_history = [r for r in rows if r.history]
+    if not with_history:
+        return None
+    plt = pyplot()
+    meshes = list(dict.fromkeys(r.mesh for r in with_history))
+    optimizers = list(dict.fromkeys(_series(r) for r in with_history))
+    columns = min(3, len(meshes))
+    lines = math.ceil(len(meshes) / columns)
+    figure, grid = plt.subplots(lines, columns, figsize=(4.2 * columns + 1.0, 3.6 * lines), squeeze=False)
+    for axes in grid.ravel()[len(meshes):]:
+        axes.set_visible(False)
+    for axes, mesh in zip(grid.ravel(), meshes):
+        positive = True
+        for i, name in enumerate(optimizers):
+            colour = f"C{i % 10}"
+            curves = []
+            for row in with_history:
+                if _series(row) != name or row.mesh != mesh:
+                    continue
+                nfev = np.array([h["nfev"] for h in row.history], float)
+                best = np.array([math.nan if h.get("best") is None else h["best"] for h in row.history], float)
+                axes.plot(nfev, best, color=colour, alpha=0.3, linewidth=0.8)
+                curves.append((nfev, best))
+                positive &= bool(np.all(best[np.isfinite(best)] > 0))
+            if not curves:
+                continue
+            grid_x = np.linspace(min(c[0].min() for c in curves), max(c[0].max() for c in curves), 200)
+            # Best-so-far is a step function: hold each value until the next record.
+            stacked = np.array([c[1][np.clip(np.searchsorted(c[0], grid_x, side="right") - 1, 0, len(c[0]) - 1)] for c in curves])
+            axes.plot(grid_x, np.nanmedian(stacked, axis=0), color=colour, linewidth=2.2, label=f"{name} (median of {len(curves)})")
+        if positive:
+            axes.set_yscale("log")
+        axes.set_title(mesh, fontsize=10)
+        axes.set_xlabel("objective evaluations")
+        axes.set_ylabel("best objective so far")
+        axes.grid(alpha=0.3)
+        axes.legend(fontsize=7)
+    figure.suptitle("Convergence per optimizer")
+    figure.tight_layout()
+    return figure_png_bytes(figure, dpi=100)
+
+
+def pareto_front(distortion: np.ndarray, reduction: np.ndarray) -> np.ndarray:
+    """Indices of the non-dominated points (less distortion, more reduction), by distortion.
+
+    Parameters
+    ----------
+    distortion, reduction : (n,) arrays
+
+    Returns
+    -------
+    (k,) int array
+    """
+    order = np.lexsort((-reduction, distortion))
+    front, best = [], -math.inf
+    for index in order:
+        if reduction[index] > best:
+            front.append(index)
+            best = reduction[index]
+    return np.array(front, dtype=int)
+
+
+def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group]) -> bytes | None:
+    """Support reduction against distortion, one colour per group, the front as a line."""
+    points = [
+        (g.label, r.number("metrics", "after", "hausdorff_rel"), r.number("metrics", "after", "support_reduction"))
+        for g in groups
+        for r in g.ok_rows
+    ]
+    points = [p for p in points if math.isfinite(p[1]) and math.isfinite(p[2])]
+    if not points:
+        return None
+    plt = pyplot()
+    figure, axes = plt.subplots(figsize=(7.5, 4.6))
+    labels = [g.label for g in groups]
+    for i, label in enumerate(labels):
+        xs = [100 * p[1] for p in points if p[0] == label]
+        ys = [100 * p[2] for p in points if p[0] == label]
+        if xs:
+            axes.scatter(xs, ys, s=28, color=f"C{i % 10}", label=label, alpha=0.85)
+    distortion = np.array([p[1] for p in points])
+    reduction = np.array([p[2] for p in points])
+    front = pareto_front(distortion, reduction)
+    axes.plot(100 * distortion[front], 100 * reduction[front], color="black", linewidth=1, alpha=0.6, label="Pareto front")
+    axes.axhline(0, color="grey", linewidth=0.8)
+    axes.set_xlabel("distortion: Hausdorff after rigid alignment (% of diagonal)")
+    axes.set_ylabel("support reduction (%)")
+    axes.set_title("Support reduction against distortion")
+    axes.grid(alpha=0.3)
+    axes.legend(fontsize=7, loc="best")
+    figure.tight_layout()
+    return figure_png_bytes(figure, dpi=100)
+
+
+def plot_mesh_bars(rows: Sequence[RunRow]) -> bytes | None:
+    """Mean support reduction per mesh, one bar per optimizer and energy (error bar: std)."""
+    ok = [r for r in rows if r.ok and math.isfinite(r.number("metrics", "after", "support_reduction"))]
+    if not ok:
+        return None
+    meshes = list(dict.fromkeys(r.mesh for r in ok))
+    series = list(dict.fromkeys(f"{r.optimizer} / {r.energy}" for r in ok))
+    plt = pyplot()
+    figure, axes = plt.subplots(figsize=(max(5.0, 1.6 * len(meshes) * max(1, len(series)) ** 0.5 + 3), 4.2))
+    width = 0.8 / len(series)
+    for j, name in enumerate(series):
+        means, spreads = [], []
+        for mesh in meshes:
+            data = np.array(
+                [100 * r.number("metrics", "after", "support_reduction") for r in ok if r.mesh == mesh and f"{r.optimizer} / {r.energy}" == name]
+            )
+            means.append(data.mean() if data.size else math.nan)
+            spreads.append(data.std(ddof=1) if data.size > 1 else 0.0)
+        x = np.arange(len(meshes)) + (j - (len(series) - 1) / 2) * width
+        axes.bar(x, means, width, yerr=spreads, capsize=3, color=f"C{j % 10}", label=name)
+    axes.set_xticks(np.arange(len(meshes)), meshes)
+    axes.axhline(0, color="grey", linewidth=0.8)
+    axes.set_ylabel("support reduction (%)")
+    axes.set_title("Support reduction per mesh (mean over seeds)")
+    axes.grid(alpha=0.3, axis="y")
+    axes.legend(fontsize=7)
+    figure.tight_layout()
+    return figure_png_bytes(figure, dpi=100)
+
+
+def report_plots(rows: Sequence[RunRow], groups: Sequence[Group]) -> dict[str, tuple[str, bytes | None]]:
+    """Every figure of the report, ``{key: (caption, PNG bytes or None when there is nothing to draw)}``,
+    in page order; the key names the file ``report_<key>.png``."""
+    return {
+        "convergence": ("Convergence per optimizer", plot_convergence(rows)),
+        "pareto": ("Support reduction against distortion (Pareto view)", plot_pareto(rows, groups)),
+        "meshes": ("Support reduction per mesh", plot_mesh_bars(rows)),
+    }

@@ -1,0 +1,247 @@
+"""The report's tables as (header, rows) of plain values: per run, per group of seeds, and modes side by side."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Sequence
+
+import numpy as np
+
+from .load import RunRow
+
+__all__ = [
+    "METRIC_COLUMNS",
+    "SUMMARY_COLUMNS",
+    "MODES_CAPTION",
+    "table",
+    "compact_table",
+    "gallery",
+    "swept_keys",
+    "Group",
+    "summarise",
+    "summary_table",
+    "modes_table",
+    "fmt",
+    "percent",
+    "relative",
+]
+
+#: (column, result path, description) of the metric columns, in order.
+METRIC_COLUMNS = (
+    ("support_before", ("metrics", "before", "support_volume"), "support volume of the rest shape"),
+    ("support_after", ("metrics", "after", "support_volume"), "support volume of the result"),
+    ("support_reduction", ("metrics", "after", "support_reduction"), "1 - after / before"),
+    ("risky_area_before", ("metrics", "before", "risky_area"), "risky area, rest"),
+    ("risky_area_after", ("metrics", "after", "risky_area"), "risky area, result"),
+    ("hausdorff_rel", ("metrics", "after", "hausdorff_rel"), "Hausdorff distance after rigid alignment / diagonal"),
+    ("volume_change_rel", ("metrics", "after", "volume_change_rel"), "relative volume change"),
+    ("inverted_elements", ("metrics", "after", "inverted_elements"), "inverted volume elements"),
+    ("self_intersection", ("metrics", "after", "self_intersection_volume"), "self-intersection volume"),
+    ("slicer_support_before", ("slicer", "before", "slicer_support_mm"), "PrusaSlicer support filament (mm), rest"),
+    ("slicer_support_after", ("slicer", "after", "slicer_support_mm"), "PrusaSlicer support filament (mm), result"),
+    ("slicer_support_reduction", ("slicer", "after", "slicer_support_reduction"), "1 - after / before, slicer"),
+)
+SUMMARY_COLUMNS = ("objective", "support_reduction", "hausdorff_rel", "seconds")
+MODES_CAPTION = (
+    "Support volume by column casting (medians over runs; the change against the rest shape in brackets), "
+    "PrusaSlicer's support filament where measured, and the distortion after rigid alignment."
+)
+
+
+FIXED_COLUMNS = ("mesh", "optimizer", "energy", "seed")
+
+
+def override_keys(rows: Sequence[RunRow]) -> list[str]:
+    """Every override key of any run, in first-seen order."""
+    keys: list[str] = []
+    for row in rows:
+        keys.extend(k for k in row.overrides if k not in keys)
+    return keys
+
+
+def swept_keys(rows: Sequence[RunRow]) -> list[str]:
+    """Override keys whose value differs between runs (a constant override is not swept)."""
+    return [k for k in override_keys(rows) if len({row.overrides.get(k) for row in rows}) > 1]
+
+
+def term_names(rows: Sequence[RunRow]) -> list[str]:
+    names: list[str] = []
+    for row in rows:
+        names.extend(k for k in (row.get("terms", "after") or {}) if k not in names)
+    return names
+
+
+def table(rows: Sequence[RunRow], base: Path, keys: Sequence[str] | None = None) -> tuple[list[str], list[list[Any]]]:
+    """The per-run table: (header, rows of plain values; NaN where unknown).
+
+    ``keys`` are the override columns (default: every override key); mesh,
+    optimizer, energy and seed always have their own columns.
+    """
+    keys = [k for k in (override_keys(rows) if keys is None else keys) if k not in FIXED_COLUMNS]
+    terms = term_names(rows)
+    header = ["run", "status", *keys, "mesh", "optimizer", "energy", "seed", "objective_before", "objective"]
+    header += [f"term_{t}" for t in terms] + [c[0] for c in METRIC_COLUMNS] + ["evaluations", "seconds", "error"]
+    out = []
+    for row in rows:
+        values: list[Any] = [relative(row.path, base), row.status, *[row.overrides.get(k, "") for k in keys]]
+        values += [row.mesh, row.optimizer, row.energy, row.seed]
+        values += [row.number("objective", "before"), row.number("objective", "after")]
+        values += [row.number("terms", "after", t) for t in terms]
+        values += [row.number(*c[1]) for c in METRIC_COLUMNS]
+        values += [row.number("evaluations"), row.number("seconds"), row.error or ""]
+        out.append(values)
+    return header, out
+
+
+def relative(path: Path, base: Path) -> str:
+    try:
+        return str(path.resolve().relative_to(base.resolve())) or "."
+    except ValueError:
+        return str(path)
+
+
+def group_label(row: RunRow, keys: Sequence[str]) -> str:
+    """Runs differing only in their seed share a label."""
+    parts = [f"{k}={row.overrides[k]}" for k in keys if k != "seed" and k in row.overrides]
+    if not parts:
+        parts = [row.mesh, row.optimizer, row.energy]
+    return ", ".join(parts)
+
+
+@dataclass
+class Group:
+    label: str
+    rows: list[RunRow]
+
+    @property
+    def ok_rows(self) -> list[RunRow]:
+        return [r for r in self.rows if r.ok]
+
+    def values(self, column: str) -> np.ndarray:
+        picks = {
+            "objective": ("objective", "after"),
+            "support_reduction": ("metrics", "after", "support_reduction"),
+            "hausdorff_rel": ("metrics", "after", "hausdorff_rel"),
+            "seconds": ("seconds",),
+        }[column]
+        data = np.array([r.number(*picks) for r in self.ok_rows], float)
+        return data[np.isfinite(data)]
+
+    def stats(self, column: str) -> tuple[float, float, int]:
+        """(mean, sample standard deviation, count) of a column over the group's finished runs."""
+        data = self.values(column)
+        if data.size == 0:
+            return math.nan, math.nan, 0
+        spread = float(np.std(data, ddof=1)) if data.size > 1 else math.nan
+        return float(np.mean(data)), spread, int(data.size)
+
+
+def summarise(rows: Sequence[RunRow]) -> list[Group]:
+    """Groups of runs that differ only in their seed, in first-seen order."""
+    keys = swept_keys(rows)
+    groups: dict[str, Group] = {}
+    for row in rows:
+        label = group_label(row, keys)
+        groups.setdefault(label, Group(label, [])).rows.append(row)
+    return list(groups.values())
+
+
+# --------------------------------------------------------------------------- plots
+
+
+def fmt(value: Any) -> str:
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "–"
+        if value == int(value) and abs(value) < 1e9:
+            return str(int(value))
+        return f"{value:.4g}"
+    return str(value)
+
+
+def percent(value: float) -> str:
+    return "–" if not math.isfinite(value) else f"{100 * value:.1f}%"
+
+
+def summary_table(groups: Sequence[Group]) -> tuple[list[str], list[list[str]]]:
+    header = ["group", "runs", "failed", "objective", "support reduction", "distortion (Hausdorff)", "seconds"]
+    body = []
+    for g in groups:
+        cells = [g.label, str(len(g.ok_rows)), str(len(g.rows) - len(g.ok_rows))]
+        for column in SUMMARY_COLUMNS:
+            mean, spread, n = g.stats(column)
+            as_percent = column in ("support_reduction", "hausdorff_rel")
+            show = percent if as_percent else (lambda v: fmt(float(v)))
+            cells.append("–" if n == 0 else show(mean) + ("" if not math.isfinite(spread) else f" ± {show(spread)}"))
+        body.append(cells)
+    return header, body
+
+
+MODES = (("orient", "orientation only"), ("deform", "deformation only"), ("orient_deform", "orient, then deform"))
+
+
+def modes_table(rows: Sequence[RunRow]) -> tuple[list[str], list[list[str]]] | None:
+    """Rest against each mode, side by side per mesh (medians over the
+    successful runs of each mode): support by column casting and, where
+    measured, by the slicer, with the distortion. None with a single mode."""
+    ok = [r for r in rows if r.ok]
+    present = [m for m, _ in MODES if any(r.mode == m for r in ok)]
+    if len(present) < 2 and present != ["orient"] and present != ["orient_deform"]:
+        return None
+
+    def median(values: list[float]) -> float:
+        finite = [v for v in values if math.isfinite(v)]
+        return float(np.median(finite)) if finite else math.nan
+
+    def cell(runs: list[RunRow], stage: str) -> str:
+        if not runs:
+            return "–"
+        column = median([r.number("metrics", stage, "support_volume") for r in runs])
+        text = fmt(column)
+        if stage == "after":
+            text += f" ({percent(-median([r.number('metrics', 'after', 'support_reduction') for r in runs]))})"
+        slicer = median([r.number("slicer", stage, "slicer_support_mm") for r in runs])
+        if math.isfinite(slicer):
+            text += f"; slicer {fmt(slicer)} mm"
+            if stage == "after":
+                text += f" ({percent(-median([r.number('slicer', 'after', 'slicer_support_reduction') for r in runs]))})"
+        if stage == "after":
+            text += f"; Hausdorff {percent(median([r.number('metrics', 'after', 'hausdorff_rel') for r in runs]))}"
+        return text
+
+    header = ["mesh", "rest"] + [label for _, label in MODES]
+    body = []
+    for mesh in sorted({r.mesh for r in ok}):
+        mine = [r for r in ok if r.mesh == mesh]
+        body.append([mesh, cell(mine, "before")] + [cell([r for r in mine if r.mode == m], "after") for m, _ in MODES])
+    return header, body
+
+
+def compact_table(rows: Sequence[RunRow], base: Path) -> tuple[list[str], list[list[Any]]]:
+    """The per-run table the Markdown and HTML pages show: the swept overrides only, without
+    the risky areas and the rest objective, and without columns no run has a value for (e.g.
+    no slicer); the CSV keeps every column (:func:`table`)."""
+    header, body = table(rows, base, swept_keys(rows))
+
+    def known(i: int) -> bool:
+        return any(not (isinstance(v[i], float) and math.isnan(v[i])) and v[i] != "" for v in body)
+
+    keep = [
+        i for i, h in enumerate(header)
+        if not h.startswith("risky") and h != "objective_before" and (known(i) or h in ("run", "status"))
+    ]
+    return [header[i] for i in keep], [[v[i] for i in keep] for v in body]
+
+
+def gallery(rows: Sequence[RunRow]) -> list[tuple[str, Path, Path]]:
+    """The best finished run of each mesh (most support reduction): (caption, before.png, after.png)."""
+    picks = []
+    for mesh in dict.fromkeys(r.mesh for r in rows):
+        candidates = [r for r in rows if r.mesh == mesh and r.ok and (r.path / "after.png").is_file()]
+        if not candidates:
+            continue
+        best = max(candidates, key=lambda r: np.nan_to_num(r.number("metrics", "after", "support_reduction"), nan=-math.inf))
+        picks.append((f"{mesh}: {best.optimizer}, {best.energy}, seed {best.seed}", best.path / "before.png", best.path / "after.png"))
+    return picks
