@@ -20,7 +20,7 @@ import numpy as np
 
 from supportless.framework.cache import Cache
 from supportless.framework.energy import Printer
-from supportless.framework.mesh import save_mesh
+from supportless.framework.mesh_formats import save_mesh
 from supportless.framework.pipeline import HandleSpec, build_problem, prepare
 from supportless.optimizers import Termination, minimize
 

@@ -1,4 +1,4 @@
-"""Writers for a run's files: JSON, STL and OBJ, every one atomic.
+"""Writers for a run's files: JSON here, STL and OBJ from :mod:`framework.mesh_formats`, every one atomic.
 
 Each writer builds the whole file in memory and renames it into place
 (:mod:`framework.atomic`), so a reader (a report, a user watching a sweep)
@@ -8,7 +8,6 @@ version intact.
 
 from __future__ import annotations
 
-import io
 import json
 import math
 from pathlib import Path
@@ -16,7 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from supportless.framework.atomic import atomic_write_bytes, atomic_write_text
+from supportless.framework.atomic import atomic_write_text
+# The mesh writers have one home, the framework's formats module; a run's files use them from here.
+from supportless.framework.mesh_formats import as_3d, write_obj, write_stl
 
 __all__ = ["jsonable", "write_json", "read_json", "write_stl", "write_obj", "as_3d"]
 
@@ -48,50 +49,3 @@ def write_json(path: str | Path, data: Any) -> None:
 
 def read_json(path: str | Path) -> Any:
     return json.loads(Path(path).read_text(encoding="utf-8"))
-
-
-def as_3d(vertices: np.ndarray) -> np.ndarray:
-    """(n, 2) or (n, 3) -> (n, 3): 2D shapes lie in the plane z = 0."""
-    vertices = np.asarray(vertices, dtype=float)
-    if vertices.shape[1] == 2:
-        return np.column_stack([vertices, np.zeros(len(vertices))])
-    return vertices
-
-
-_STL_FACET = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
-
-
-def write_stl(path: str | Path, vertices: np.ndarray, faces: np.ndarray, header: str = "supportless") -> None:
-    """Binary STL of a triangle mesh.
-
-    Parameters
-    ----------
-    vertices : (n, 3) or (n, 2) float array (2D lies in z = 0)
-    faces : (f, 3) int array of outward-oriented triangles
-    """
-    V = as_3d(vertices)
-    F = np.asarray(faces, dtype=np.int64)
-    corners = V[F]
-    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    lengths = np.linalg.norm(normals, axis=1, keepdims=True)
-    normals = np.divide(normals, lengths, out=np.zeros_like(normals), where=lengths > 0)
-    records = np.zeros(len(F), dtype=_STL_FACET)
-    records["normal"] = normals
-    records["corners"] = corners
-    head = header.encode("ascii", "replace")[:80].ljust(80, b" ")
-    atomic_write_bytes(path, head + np.uint32(len(F)).tobytes() + records.tobytes())
-
-
-def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray, comment: str = "supportless") -> None:
-    """Wavefront OBJ (vertices and triangles, 1-based), keeping the vertex order.
-
-    Parameters
-    ----------
-    vertices : (n, 3) or (n, 2) float array (2D lies in z = 0)
-    faces : (f, 3) int array
-    """
-    buffer = io.StringIO()
-    buffer.write(f"# {comment}\n")
-    np.savetxt(buffer, as_3d(vertices), fmt="v %.17g %.17g %.17g")  # every float64 reads back exactly
-    np.savetxt(buffer, np.asarray(faces, dtype=np.int64) + 1, fmt="f %d %d %d")
-    atomic_write_text(path, buffer.getvalue())

@@ -36,7 +36,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import MeshError
-from .mesh import InputMesh
+from .mesh_repair import InputMesh
 
 # Target grid spacing (mm): a few hundred to a few thousand triangles per shape.
 DEFAULT_CELL = 2.0

@@ -1,50 +1,16 @@
-"""The run writers (experiments.outputs) and pictures (experiments.render) on tiny inputs.
+"""The run writers (experiments.outputs: JSON) and pictures (experiments.render) on tiny inputs.
 
-Files are read back with trimesh, an independent reader; the tetrahedron's
-facet normals are known in closed form.
+The STL and OBJ writers are framework.mesh_formats's, tested in test_mesh.py.
 """
 
 from __future__ import annotations
 
 import json
-import math
 
 import numpy as np
 import pytest
 
 from supportless.experiments import outputs, render
-
-TET_V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
-TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # outward
-
-
-def test_stl_round_trip_with_closed_form_normals(tmp_path):
-    import trimesh
-
-    outputs.write_stl(tmp_path / "t.stl", TET_V, TET_F)
-    assert (tmp_path / "t.stl").stat().st_size == 84 + 50 * 4
-    mesh = trimesh.load(tmp_path / "t.stl", force="mesh")
-    assert mesh.is_watertight and mesh.volume == pytest.approx(1 / 6)
-    raw = np.frombuffer((tmp_path / "t.stl").read_bytes()[84:], dtype=outputs._STL_FACET)
-    s = 1 / math.sqrt(3)
-    np.testing.assert_allclose(raw["normal"], [[0, 0, -1], [0, -1, 0], [-1, 0, 0], [s, s, s]], atol=1e-6)
-
-
-def test_obj_keeps_vertex_order_and_2d_lies_in_z0(tmp_path):
-    import trimesh
-
-    outputs.write_obj(tmp_path / "t.obj", TET_V, TET_F)
-    mesh = trimesh.load(tmp_path / "t.obj", process=False, force="mesh")
-    np.testing.assert_allclose(mesh.vertices, TET_V)
-    np.testing.assert_array_equal(mesh.faces, TET_F)
-    square = np.array([[0.0, 0], [2, 0], [2, 1], [0, 1]])
-    outputs.write_obj(tmp_path / "s.obj", square, np.array([[0, 1, 2], [0, 2, 3]]))
-    flat = trimesh.load(tmp_path / "s.obj", process=False, force="mesh")
-    assert flat.area == pytest.approx(2.0) and np.all(flat.vertices[:, 2] == 0)
-    # Full float64 precision: the coordinates read back bit for bit.
-    precise = TET_V * 123.456789 + np.pi
-    outputs.write_obj(tmp_path / "p.obj", precise, TET_F)
-    np.testing.assert_array_equal(trimesh.load(tmp_path / "p.obj", process=False, force="mesh").vertices, precise)
 
 
 def test_json_has_no_nan_and_no_temporary_files(tmp_path):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 import os
 import subprocess
 import sys
@@ -12,8 +13,11 @@ import numpy as np
 import pytest
 import trimesh
 
+from supportless.framework import mesh_formats
 from supportless.framework.errors import MeshError, SupportlessError
-from supportless.framework.mesh import InputMesh, load_mesh, orient_outward, parse_builtin_spec, save_mesh
+from supportless.framework.mesh import InputMesh, load_mesh, parse_builtin_spec
+from supportless.framework.mesh_formats import save_mesh
+from supportless.framework.mesh_repair import orient_outward
 
 from conftest import ROOT, shared_mesh
 
@@ -489,3 +493,40 @@ def test_atomic_files_get_the_usual_permissions(tmp_path):
     atomic_write_text(tmp_path / "atomic.txt", "x")
     (tmp_path / "plain.txt").write_text("x")
     assert (tmp_path / "atomic.txt").stat().st_mode & 0o777 == (tmp_path / "plain.txt").stat().st_mode & 0o777
+
+
+# --------------------------------------------------------------------------- writers (moved from test_experiments_outputs)
+# Files are read back with trimesh, an independent reader; the tetrahedron's
+# facet normals are known in closed form.
+
+WRITER_TET_V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]])
+WRITER_TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # outward
+
+
+def test_stl_round_trip_with_closed_form_normals(tmp_path):
+    import trimesh
+
+    mesh_formats.write_stl(tmp_path / "t.stl", WRITER_TET_V, WRITER_TET_F)
+    assert (tmp_path / "t.stl").stat().st_size == 84 + 50 * 4
+    mesh = trimesh.load(tmp_path / "t.stl", force="mesh")
+    assert mesh.is_watertight and mesh.volume == pytest.approx(1 / 6)
+    raw = np.frombuffer((tmp_path / "t.stl").read_bytes()[84:], dtype=mesh_formats._STL_FACET)
+    s = 1 / math.sqrt(3)
+    np.testing.assert_allclose(raw["normal"], [[0, 0, -1], [0, -1, 0], [-1, 0, 0], [s, s, s]], atol=1e-6)
+
+
+def test_obj_keeps_vertex_order_and_2d_lies_in_z0(tmp_path):
+    import trimesh
+
+    mesh_formats.write_obj(tmp_path / "t.obj", WRITER_TET_V, WRITER_TET_F)
+    mesh = trimesh.load(tmp_path / "t.obj", process=False, force="mesh")
+    np.testing.assert_allclose(mesh.vertices, WRITER_TET_V)
+    np.testing.assert_array_equal(mesh.faces, WRITER_TET_F)
+    square = np.array([[0.0, 0], [2, 0], [2, 1], [0, 1]])
+    mesh_formats.write_obj(tmp_path / "s.obj", square, np.array([[0, 1, 2], [0, 2, 3]]))
+    flat = trimesh.load(tmp_path / "s.obj", process=False, force="mesh")
+    assert flat.area == pytest.approx(2.0) and np.all(flat.vertices[:, 2] == 0)
+    # Full float64 precision: the coordinates read back bit for bit.
+    precise = WRITER_TET_V * 123.456789 + np.pi
+    mesh_formats.write_obj(tmp_path / "p.obj", precise, WRITER_TET_F)
+    np.testing.assert_array_equal(trimesh.load(tmp_path / "p.obj", process=False, force="mesh").vertices, precise)

@@ -36,7 +36,7 @@ def test_evaluate_terms_and_deform(problem):
 
 
 def test_second_prepare_hits_the_cache(tmp_path):
-    from supportless.framework.mesh import save_mesh
+    from supportless.framework.mesh_formats import save_mesh
     from supportless.framework.shapes import builtin_shape
 
     shape = builtin_shape("cantilever").mesh
@@ -51,7 +51,7 @@ def test_second_prepare_hits_the_cache(tmp_path):
 
 def test_a_recomputed_volume_mesh_gets_its_own_weights(tmp_path, monkeypatch):
     """fTetWild gives another mesh each time: weights cached for a lost volume mesh must not be reused."""
-    from supportless.framework.mesh import save_mesh
+    from supportless.framework.mesh_formats import save_mesh
     from supportless.framework.shapes import builtin_shape
 
     shape = builtin_shape("cantilever").mesh

@@ -7,7 +7,8 @@ import pytest
 import trimesh
 
 from supportless.framework.errors import MeshError
-from supportless.framework.mesh import load_mesh, save_mesh
+from supportless.framework.mesh import load_mesh
+from supportless.framework.mesh_formats import save_mesh
 from supportless.framework.shapes import BuiltinShape, builtin_names, builtin_shape
 
 NAMES = ["arch", "cantilever", "figure", "mushroom"]
