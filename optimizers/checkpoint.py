@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import os
 import pickle
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from supportless.framework.atomic import atomic_write_bytes
 from supportless.framework.errors import ConfigError
 
 from .termination import StallTracker, Termination
@@ -48,23 +48,14 @@ class Checkpoint:
 
 
 def save_checkpoint(checkpoint: Checkpoint, path: str | os.PathLike) -> Path:
-    """Pickle ``checkpoint`` to ``path`` atomically (temporary file, then ``os.replace``).
+    """Pickle ``checkpoint`` to ``path`` atomically (:mod:`framework.atomic`).
 
     A crash while writing leaves the previous checkpoint intact.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as stream:
-            pickle.dump(checkpoint, stream, protocol=pickle.HIGHEST_PROTOCOL)
-        # No fsync: os.replace is atomic against a crash of this process (the case
-        # that matters: Ctrl-C, a killed job); an fsync cost ~5 ms per checkpoint
-        # on a busy disk, for protection against power loss only.
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    # Not durable (no fsync): checkpoints are rewritten every few iterations, and the
+    # rename alone is atomic against what matters here (Ctrl-C, a killed job).
+    atomic_write_bytes(path, pickle.dumps(checkpoint, protocol=pickle.HIGHEST_PROTOCOL), durable=False)
     return path
 
 

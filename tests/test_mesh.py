@@ -495,6 +495,22 @@ def test_atomic_files_get_the_usual_permissions(tmp_path):
     assert (tmp_path / "atomic.txt").stat().st_mode & 0o777 == (tmp_path / "plain.txt").stat().st_mode & 0o777
 
 
+def test_every_file_writer_gives_the_usual_permissions(tmp_path):
+    """Meshes (every format) and checkpoints go through the one atomic writer: save_mesh
+    had its own, which left files 0600 (unreadable to colleagues on a shared disk)."""
+    from supportless.optimizers import ParticleSwarm, Termination, save_checkpoint
+
+    (tmp_path / "plain.txt").write_text("x")
+    usual = (tmp_path / "plain.txt").stat().st_mode & 0o777
+    written = [save_mesh(tmp_path / f"cube{suffix}", CUBE_VERTICES, CUBE_FACES) for suffix in (".stl", ".obj", ".ply", ".off", ".mesh")]
+    result = ParticleSwarm(swarm_size=4).minimize(
+        lambda X: (X**2).sum(axis=1), -np.ones(2), np.ones(2), termination=Termination(max_evaluations=8), seed=0
+    )
+    written.append(save_checkpoint(result.checkpoint, tmp_path / "run.pkl"))
+    assert {path.name: path.stat().st_mode & 0o777 for path in written} == {path.name: usual for path in written}
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([p.name for p in written] + ["plain.txt"])  # no temporaries
+
+
 # --------------------------------------------------------------------------- writers (moved from test_experiments_outputs)
 # Files are read back with trimesh, an independent reader; the tetrahedron's
 # facet normals are known in closed form.
