@@ -27,9 +27,11 @@ in 2D; prism: volume in 3D, area in 2D).
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from supportless.framework.energy import DeformationBatch, EnergyContext
+from supportless.framework.energy import DEFAULT_ALPHA_MAX, DeformationBatch, EnergyContext, check_alpha_max
 from supportless.framework.errors import ConfigError
 from supportless.framework.registry import ENERGIES
 
@@ -85,13 +87,12 @@ class OverhangEnergy:
                 "give a fraction of the diagonal such as 1e-6 (facets that close to the plate count as on it)",
             )
         angle = (context.printer.alpha_max if alpha_max is None else float(alpha_max)) - float(margin)
-        if not 0.0 < angle < 90.0:
-            raise ConfigError(
-                f"overhang threshold alpha_max - margin = {angle:g} is outside (0, 90) degrees",
-                "use an alpha_max such as 45 and a margin below it",
-            )
+        angle = check_alpha_max(
+            angle, "overhang threshold alpha_max - margin", f"use an alpha_max such as {DEFAULT_ALPHA_MAX:g} and a margin below it"
+        )
         self.variant = variant
-        self.tau = float(np.sin(np.radians(angle)))
+        # The threshold is the printer's, at the energy's own angle: Printer owns tau = sin(angle).
+        self.tau = dataclasses.replace(context.printer, alpha_max=angle).tau
         rig = context.rig
         self.faces = rig.surface_faces
         self.plate_tolerance = float(plate_tolerance) * rig.solid.diagonal

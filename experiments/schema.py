@@ -20,6 +20,8 @@ from typing import Any, Dict, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from supportless.framework.energy import DEFAULT_ALPHA_MAX
+from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 from supportless.framework.volume import VolumeOptions
 
 SCHEMA_NAME = "supportless_schema"
@@ -93,7 +95,7 @@ class PrinterConf:
     """Build direction (null: +z in 3D, +y in 2D) and the overhang angle in degrees."""
 
     direction: Optional[List[float]] = None
-    alpha_max: float = 45.0
+    alpha_max: float = DEFAULT_ALPHA_MAX
 
 
 @dataclass
@@ -101,8 +103,8 @@ class BoundsConf:
     """The search box: rotation angles within +-max_angle_deg, translations within
     +-max_translation times the bounding-box diagonal."""
 
-    max_angle_deg: float = 15.0
-    max_translation: float = 0.05
+    max_angle_deg: float = DEFAULT_MAX_ANGLE_DEG
+    max_translation: float = DEFAULT_MAX_TRANSLATION
 
 
 @dataclass

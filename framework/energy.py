@@ -27,6 +27,33 @@ if TYPE_CHECKING:  # pragma: no cover
     from .rig import Rig
 
 
+DEFAULT_ALPHA_MAX = 45.0
+"""Degrees: the largest self-supported angle when none is configured (a slicer's common 45-degree overhang)."""
+
+
+def check_alpha_max(value, name: str = "alpha_max", fix: str | None = None) -> float:
+    """``value`` as float degrees in the open interval (0, 90): the one range check of an overhang angle.
+
+    Raises
+    ------
+    ConfigError
+        ``"{name} = {value} is outside (0, 90) degrees"``, with ``fix`` (default:
+        set ``name`` between 0 and 90).
+    """
+    from .errors import ConfigError
+
+    try:
+        angle = float(value)
+    except (TypeError, ValueError):
+        angle = float("nan")
+    if isinstance(value, bool) or not 0.0 < angle < 90.0:
+        raise ConfigError(
+            f"{name} = {value} is outside (0, 90) degrees",
+            fix or f"set {name} between 0 and 90 ({DEFAULT_ALPHA_MAX:g} is common)",
+        )
+    return angle
+
+
 @dataclass(frozen=True)
 class Printer:
     """Print setup: the build direction d_p (unit) and the overhang angle.
@@ -36,7 +63,7 @@ class Printer:
     """
 
     direction: tuple[float, ...]
-    alpha_max: float = 45.0
+    alpha_max: float = DEFAULT_ALPHA_MAX
 
     def __post_init__(self):
         d = np.asarray(self.direction, dtype=float)
@@ -48,17 +75,11 @@ class Printer:
                 f"print direction {list(self.direction)} is not a non-zero 2D or 3D vector",
                 "set printer.direction to e.g. [0, 0, 1] (3D) or [0, 1] (2D)",
             )
-        if not 0.0 < float(self.alpha_max) < 90.0:
-            from .errors import ConfigError
-
-            raise ConfigError(
-                f"alpha_max = {self.alpha_max} is outside (0, 90) degrees",
-                "set printer.alpha_max between 0 and 90 (45 is common)",
-            )
+        check_alpha_max(self.alpha_max, fix=f"set printer.alpha_max between 0 and 90 ({DEFAULT_ALPHA_MAX:g} is common)")
         object.__setattr__(self, "direction", tuple(float(v) for v in d / norm))
 
     @classmethod
-    def default(cls, dim: int, alpha_max: float = 45.0) -> "Printer":
+    def default(cls, dim: int, alpha_max: float = DEFAULT_ALPHA_MAX) -> "Printer":
         """+z in 3D, +y in 2D."""
         return cls((0.0, 0.0, 1.0) if dim == 3 else (0.0, 1.0), alpha_max)
 
@@ -68,6 +89,7 @@ class Printer:
 
     @property
     def tau(self) -> float:
+        """sin(alpha_max): a facet with n . d_p < -tau needs support (METHOD section 6)."""
         return float(np.sin(np.radians(self.alpha_max)))
 
     def for_dim(self, dim: int) -> "Printer":

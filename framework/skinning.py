@@ -130,6 +130,12 @@ def deform(M: np.ndarray, T: np.ndarray) -> np.ndarray:
     return np.matmul(M, T)
 
 
+DEFAULT_MAX_ANGLE_DEG = 15.0
+"""Handle rotations within +-15 degrees when no bounds are configured."""
+DEFAULT_MAX_TRANSLATION = 0.05
+"""Handle translations within +-0.05 x the bounding-box diagonal when no bounds are configured."""
+
+
 def parameter_bounds(
     num_handles: int,
     dim: int,

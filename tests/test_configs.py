@@ -280,3 +280,94 @@ def test_slurm_launcher_without_slurm_says_so_in_one_line(tmp_path, capsys, no_w
     lines = capsys.readouterr().err.strip().splitlines()
     assert status == 2
     assert lines[-1].startswith("error: the slurm launcher found no SLURM here") and "submitit_local" in lines[-1]
+
+
+# --------------------------------------------------------------------------- one home per default
+# The YAML files repeat some defaults so that a user sees (and can override) them;
+# each has one home in the code, and these tests fail when the two drift apart.
+
+
+def _plain(value):
+    import enum
+
+    return value.value if isinstance(value, enum.Enum) else value
+
+
+def test_pso_yaml_lists_exactly_the_pso_option_defaults():
+    import dataclasses
+
+    from omegaconf import OmegaConf
+
+    from supportless.optimizers.pso import PSOOptions
+
+    listed = OmegaConf.to_container(compose_app(["optimizer=pso"]).optimizer.options)
+    defaults = {f.name: _plain(f.default) for f in dataclasses.fields(PSOOptions)}
+    assert listed == defaults
+    # And the listed values build the default options (the YAML spells enums as their values).
+    assert PSOOptions(**listed) == PSOOptions()
+
+
+def test_default_energy_yaml_is_the_pipeline_default_energy():
+    import inspect
+
+    from supportless.framework.pipeline import DEFAULT_TERMS
+    from supportless.framework.registry import ENERGIES
+
+    terms = compose_app([]).energy.terms
+    assert list(terms) == [t.name for t in DEFAULT_TERMS]
+    for spec in DEFAULT_TERMS:
+        term = terms[spec.name]
+        assert (term.weight, term.enabled) == (spec.weight, True), spec.name
+        params = dict(term.params)
+        assert set(spec.params) <= set(params), spec.name
+        # A parameter the YAML lists but DEFAULT_TERMS leaves out must be the constructor's default.
+        constructor = inspect.signature(ENERGIES.get(spec.name)).parameters
+        expected = {key: spec.params.get(key, constructor[key].default) for key in params}
+        assert params == expected, spec.name
+
+
+def test_printer_and_bounds_defaults_have_one_home():
+    import inspect
+
+    from supportless.experiments.schema import BoundsConf, PrinterConf
+    from supportless.framework import pipeline
+    from supportless.framework.energy import DEFAULT_ALPHA_MAX, Printer
+    from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
+
+    cfg = compose_app([])
+    assert cfg.printer.alpha_max == PrinterConf.alpha_max == Printer((0.0, 0.0, 1.0)).alpha_max == DEFAULT_ALPHA_MAX
+    assert Printer.default(3).alpha_max == DEFAULT_ALPHA_MAX
+    bounds = (DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION)
+    assert (cfg.bounds.max_angle_deg, cfg.bounds.max_translation) == bounds
+    assert (BoundsConf.max_angle_deg, BoundsConf.max_translation) == bounds
+    signature = inspect.signature(pipeline.build_problem).parameters
+    assert (signature["max_angle_deg"].default, signature["max_translation"].default) == bounds
+
+
+def test_every_alpha_max_default_in_the_package_is_the_printers():
+    """Functions taking an ``alpha_max`` (metrics, slicer, renders...) default to the one value."""
+    import importlib
+    import inspect
+    import pkgutil
+
+    from supportless.framework.energy import DEFAULT_ALPHA_MAX
+
+    seen = []
+    for package in ("framework", "energies", "optimizers", "experiments"):
+        root = importlib.import_module(f"supportless.{package}")
+        for info in pkgutil.walk_packages(root.__path__, f"supportless.{package}."):
+            if info.name.endswith(".__main__"):
+                continue
+            module = importlib.import_module(info.name)
+            for owner in [module, *(v for v in vars(module).values() if inspect.isclass(v))]:
+                for name, function in vars(owner).items():
+                    if not callable(function) or getattr(function, "__module__", None) != info.name:
+                        continue
+                    try:
+                        parameter = inspect.signature(function).parameters.get("alpha_max")
+                    except (TypeError, ValueError):
+                        continue
+                    if parameter is not None and parameter.default not in (inspect.Parameter.empty, None):
+                        seen.append((f"{info.name}.{name}", parameter.default))
+    assert seen, "no function with an alpha_max default was found: the scan is broken"
+    assert [site for site in seen if site[1] != DEFAULT_ALPHA_MAX] == []
