@@ -15,6 +15,8 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
+from supportless.framework.frames import to_z_up
+
 __all__ = ["render_shape", "plot_convergence", "read_history", "risky_mask", "figure_to_png", "figure_png_bytes", "pyplot"]
 
 RISKY = (0.84, 0.15, 0.16)
@@ -65,20 +67,6 @@ def risky_mask(vertices: np.ndarray, facets: np.ndarray, up: np.ndarray, alpha_m
     return risky_facets(vertices, facets, up, alpha_max)
 
 
-def _to_z_up(vertices: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """Rotate 3D points so that ``up`` becomes +z (Rodrigues' formula)."""
-    up = np.asarray(up, float) / np.linalg.norm(up)
-    z = np.array([0.0, 0.0, 1.0])
-    axis = np.cross(up, z)
-    s, c = np.linalg.norm(axis), float(up @ z)
-    if s < 1e-12:
-        return vertices if c > 0 else vertices * np.array([1.0, -1.0, -1.0])
-    k = axis / s
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    R = np.eye(3) + s * K + (1 - c) * K @ K
-    return vertices @ R.T
-
-
 def render_shape(
     path: str | Path,
     vertices: np.ndarray,
@@ -119,7 +107,7 @@ def render_shape(
 
         V, F = decimate(V, F, max_facets)
         risky = risky_mask(V, F, up, alpha_max)
-    W = _to_z_up(V, up)
+    W = to_z_up(V, up)
     W = W - np.array([W[:, 0].mean(), W[:, 1].mean(), W[:, 2].min()])
     corners = W[F]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
