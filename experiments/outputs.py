@@ -19,7 +19,25 @@ from supportless.framework.atomic import atomic_write_text
 # The mesh writers have one home, the framework's formats module; a run's files use them from here.
 from supportless.framework.mesh_formats import as_3d, write_obj, write_stl
 
-__all__ = ["jsonable", "write_json", "read_json", "write_stl", "write_obj", "as_3d"]
+__all__ = ["jsonable", "write_json", "read_json", "write_stl", "write_obj", "as_3d", "RUN_FILES"]
+
+# The names of the files a run writes into its folder, once: the run writes them,
+# the report and the tests read them.
+RESULT_JSON = "result.json"  # the outcome (also the best-so-far snapshot while running)
+ERROR_JSON = "error.json"  # why a run failed or was interrupted
+HISTORY_JSONL = "history.jsonl"  # one line per iteration
+CHECKPOINT_PKL = "checkpoint.pkl"  # resumable optimizer state (pso)
+HANDLES_JSON = "handles.json"
+REST_STL = "rest.stl"
+DEFORMED_STL = "deformed.stl"
+DEFORMED_OBJ = "deformed.obj"
+BEFORE_PNG = "before.png"
+AFTER_PNG = "after.png"
+CONVERGENCE_PNG = "convergence.png"
+RUN_FILES = (
+    RESULT_JSON, ERROR_JSON, HISTORY_JSONL, CHECKPOINT_PKL, HANDLES_JSON, REST_STL,
+    DEFORMED_STL, DEFORMED_OBJ, BEFORE_PNG, AFTER_PNG, CONVERGENCE_PNG,
+)
 
 
 def jsonable(value: Any) -> Any:

@@ -64,3 +64,21 @@ def test_convergence_plot_with_and_without_history(tmp_path, monkeypatch):
     assert empty_lines == [] and empty_texts == ["no iterations recorded"]
     for name in ("c.png", "e.png"):
         assert matplotlib.image.imread(tmp_path / name).ndim == 3  # a real picture that decodes
+
+
+def test_run_file_names_have_one_home():
+    """experiments.outputs names a run's files; any other module's list of them must be that one."""
+    import importlib
+    import pkgutil
+
+    import supportless.experiments as experiments
+
+    copies = {}
+    for info in pkgutil.walk_packages(experiments.__path__, "supportless.experiments."):
+        if info.name.endswith(".__main__"):
+            continue
+        value = getattr(importlib.import_module(info.name), "RUN_FILES", None)
+        if value is not None and value is not outputs.RUN_FILES:
+            copies[info.name] = tuple(value)
+    assert {name: set(files) for name, files in copies.items()} == {name: set(outputs.RUN_FILES) for name in copies}
+    assert len(set(outputs.RUN_FILES)) == len(outputs.RUN_FILES) == 11

@@ -9,6 +9,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable
 
+from supportless.experiments.outputs import ERROR_JSON, HISTORY_JSONL, RESULT_JSON
+from supportless.experiments.schema import Mode
 from supportless.framework.errors import ConfigError
 from supportless.optimizers import Status
 
@@ -60,7 +62,7 @@ class RunRow:
 
     @property
     def mode(self) -> str:
-        return str(self.get("mode") or _config(self, "mode") or "deform")
+        return str(self.get("mode") or _config(self, "mode") or Mode.deform.value)
 
     @property
     def seed(self) -> Any:
@@ -78,7 +80,7 @@ def _config(row: RunRow, *keys: str) -> Any:
 
 
 def _is_run_dir(path: Path) -> bool:
-    return (path / ".hydra").is_dir() or (path / "result.json").is_file() or (path / "error.json").is_file()
+    return (path / ".hydra").is_dir() or (path / RESULT_JSON).is_file() or (path / ERROR_JSON).is_file()
 
 
 def find_runs(directories: Iterable[str | Path]) -> list[Path]:
@@ -142,10 +144,10 @@ def load_run(path: Path) -> RunRow:
     """Read one run directory; a failure becomes a row with status "failed" and its error."""
     from supportless.experiments.render import read_history
 
-    result = _read_json(path / "result.json")
-    error = _read_json(path / "error.json")
+    result = _read_json(path / RESULT_JSON)
+    error = _read_json(path / ERROR_JSON)
     overrides = _read_overrides(path)
-    if result is not None and error is not None and _mtime(path / "result.json") > _mtime(path / "error.json"):
+    if result is not None and error is not None and _mtime(path / RESULT_JSON) > _mtime(path / ERROR_JSON):
         # A folder reused by a run that succeeded after one that failed (runs since the
         # change clear the folder first; older ones did not).
         error = None
@@ -163,4 +165,4 @@ def load_run(path: Path) -> RunRow:
     else:
         status = str(result.get("status", "unknown"))
         message = None if status in OK_STATUSES else str(result.get("message") or status)
-    return RunRow(path, status, message, overrides, result, read_history(path / "history.jsonl"))
+    return RunRow(path, status, message, overrides, result, read_history(path / HISTORY_JSONL))

@@ -8,6 +8,7 @@ from typing import Sequence
 import numpy as np
 
 from supportless.experiments.render import figure_png_bytes, pyplot
+from supportless.experiments.schema import Mode
 
 from .load import RunRow
 from .tables import Group
@@ -17,7 +18,7 @@ __all__ = ["plot_convergence", "pareto_front", "plot_pareto", "plot_mesh_bars", 
 
 def _series(row: RunRow) -> str:
     """A convergence curve's legend: the optimizer, and the mode when it is not plain deformation."""
-    return row.optimizer if row.mode == "deform" else f"{row.optimizer}, {row.mode}"
+    return row.optimizer if row.mode == Mode.deform.value else f"{row.optimizer}, {row.mode}"
 
 
 def plot_convergence(rows: Sequence[RunRow]) -> bytes | None:

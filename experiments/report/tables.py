@@ -9,6 +9,9 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from supportless.experiments.outputs import AFTER_PNG, BEFORE_PNG
+from supportless.experiments.schema import Mode
+
 from .load import RunRow
 
 __all__ = [
@@ -179,7 +182,8 @@ def summary_table(groups: Sequence[Group]) -> tuple[list[str], list[list[str]]]:
     return header, body
 
 
-MODES = (("orient", "orientation only"), ("deform", "deformation only"), ("orient_deform", "orient, then deform"))
+#: Each mode (named once, by :class:`experiments.schema.Mode`) and its column heading, in column order.
+MODES = ((Mode.orient.value, "orientation only"), (Mode.deform.value, "deformation only"), (Mode.orient_deform.value, "orient, then deform"))
 
 
 def modes_table(rows: Sequence[RunRow]) -> tuple[list[str], list[list[str]]] | None:
@@ -188,7 +192,7 @@ def modes_table(rows: Sequence[RunRow]) -> tuple[list[str], list[list[str]]] | N
     measured, by the slicer, with the distortion. None with a single mode."""
     ok = [r for r in rows if r.ok]
     present = [m for m, _ in MODES if any(r.mode == m for r in ok)]
-    if len(present) < 2 and present != ["orient"] and present != ["orient_deform"]:
+    if len(present) < 2 and present != [Mode.orient.value] and present != [Mode.orient_deform.value]:
         return None
 
     def median(values: list[float]) -> float:
@@ -239,9 +243,9 @@ def gallery(rows: Sequence[RunRow]) -> list[tuple[str, Path, Path]]:
     """The best finished run of each mesh (most support reduction): (caption, before.png, after.png)."""
     picks = []
     for mesh in dict.fromkeys(r.mesh for r in rows):
-        candidates = [r for r in rows if r.mesh == mesh and r.ok and (r.path / "after.png").is_file()]
+        candidates = [r for r in rows if r.mesh == mesh and r.ok and (r.path / AFTER_PNG).is_file()]
         if not candidates:
             continue
         best = max(candidates, key=lambda r: np.nan_to_num(r.number("metrics", "after", "support_reduction"), nan=-math.inf))
-        picks.append((f"{mesh}: {best.optimizer}, {best.energy}, seed {best.seed}", best.path / "before.png", best.path / "after.png"))
+        picks.append((f"{mesh}: {best.optimizer}, {best.energy}, seed {best.seed}", best.path / BEFORE_PNG, best.path / AFTER_PNG))
     return picks
