@@ -38,7 +38,7 @@ import numpy as np
 from numba import njit, prange
 
 from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
-from supportless.framework.raygrid import RayGrid
+from supportless.energies.raygrid import RayGrid
 from supportless.framework.registry import ENERGIES
 from supportless.framework.rig import Rig
 
@@ -214,7 +214,7 @@ def _box_surface(lo, hi):
 def overlap_accuracy(pairs: int = 40, seed: int = 0) -> list[str]:
     """Relative error of the two-box overlap volume (max and median over
     random pairs), aligned grid (twist 0) against the default twist."""
-    from supportless.framework.raygrid import GRID_TWIST
+    from supportless.energies.raygrid import GRID_TWIST
 
     rng = np.random.default_rng(seed)
     shapes = []

@@ -9,7 +9,7 @@ twice, and that length is summed:
     E = cell area x sum of those lengths
 
 (a volume in 3D, an area in 2D). It is 0 for a shape that does not overlap
-itself. The hits come from :class:`framework.raygrid.RayGrid`, a compiled
+itself. The hits come from :class:`energies.raygrid.RayGrid`, a compiled
 rasteriser. The batch is one call: the only loop over the shapes is numba's
 ``prange`` inside the compiled kernel (each shape has its own grid and a hit
 list of its own length, which does not fit one array expression); on the
@@ -27,7 +27,7 @@ import numpy as np
 
 from supportless.framework.energy import DeformationBatch, EnergyContext
 from supportless.framework.errors import ConfigError
-from supportless.framework.raygrid import RayGrid
+from .raygrid import RayGrid
 from supportless.framework.registry import ENERGIES
 
 #: Default rays per side of the grid, 3D and 2D.

@@ -8,7 +8,7 @@ import pytest
 from supportless.energies.intersection import IntersectionEnergy
 from supportless.framework.energy import DeformationBatch
 from supportless.framework.errors import ConfigError
-from supportless.framework.raygrid import RayGrid, print_frame
+from supportless.energies.raygrid import RayGrid, print_frame
 from solids import box_union, concatenate, figure_with_arm, make_context, tee, tetrahedralize_file
 from conftest import shared_mesh
 
@@ -72,7 +72,7 @@ def test_rays_through_vertices_and_along_edges_hit_one_facet(twist):
     """Every ray crosses a closed surface an even number of times, also when it
     passes exactly through a vertex (odd resolutions put the centre ray through
     a symmetric shape's middle vertex) or along an edge (an unturned grid)."""
-    from supportless.framework.raygrid import GRID_TWIST
+    from supportless.energies.raygrid import GRID_TWIST
 
     for solid in (tee(3, refine=0.5), box_union([((-1, -1, 0), (1, 1, 2))], refine=0.5)):
         used, local = np.unique(solid.boundary, return_inverse=True)

@@ -307,7 +307,7 @@ def test_chunking_does_not_change_the_result():
 def test_column_casting_agrees_with_the_energies_ray_grid():
     """Two independent column casters (this module's, and the compiled one the
     self-intersection energy uses) on a real mesh, each on its own grid."""
-    from supportless.framework import raygrid
+    from supportless.energies import raygrid
     from conftest import shared_mesh
 
     mesh = trimesh.load(shared_mesh("cow.obj"), force="mesh")

@@ -461,7 +461,7 @@ class RayGrid:
         given = np.asarray(resolution).ravel()
         counts = given.astype(np.int64) if given.dtype.kind in "iuf" else np.zeros(0, np.int64)
         if counts.size != self.dim - 1 or np.any(counts < 1) or np.any(counts != given) or given.dtype.kind == "b":
-            from .errors import ConfigError
+            from supportless.framework.errors import ConfigError
 
             raise ConfigError(
                 f"ray grid resolution {asked!r} does not fit a {self.dim}D shape",
