@@ -9,7 +9,6 @@ version intact.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any
 
@@ -18,6 +17,7 @@ import numpy as np
 from supportless.framework.atomic import atomic_write_text
 # The mesh writers have one home, the framework's formats module; a run's files use them from here.
 from supportless.framework.mesh_formats import as_3d, write_obj, write_stl
+from supportless.optimizers.result import json_float
 
 __all__ = ["jsonable", "write_json", "read_json", "write_stl", "write_obj", "as_3d", "RUN_FILES"]
 
@@ -53,8 +53,7 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, (int, np.integer)):
         return int(value)
     if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
+        return json_float(value)
     if value is None or isinstance(value, str):
         return value
     return str(value)
