@@ -151,3 +151,21 @@ def test_plate_tolerance_must_be_a_number_at_least_zero():
     for bad in (-1e-6, "1e-6", None, True, float("nan"), float("inf")):
         with pytest.raises(ConfigError, match="plate_tolerance"):
             OverhangEnergy(context, plate_tolerance=bad)
+
+
+def test_the_overhang_angle_is_checked_in_one_place():
+    """check_alpha_max is the range check of every overhang angle (the printer's and the energy's
+    threshold), and the energy's tau is Printer.tau at that threshold: sin of the angle."""
+    from supportless.framework.energy import DEFAULT_ALPHA_MAX, Printer, check_alpha_max
+
+    assert check_alpha_max(45) == 45.0 and isinstance(check_alpha_max(np.int64(30)), float)
+    for bad in (0, 90, -1.0, 95, float("nan"), True, "steep", None):
+        with pytest.raises(ConfigError, match=r"is outside \(0, 90\) degrees"):
+            check_alpha_max(bad)
+    with pytest.raises(ConfigError, match=r"printer.alpha_max"):
+        Printer((0.0, 0.0, 1.0), 90.0)
+    assert Printer((0.0, 1.0)).alpha_max == DEFAULT_ALPHA_MAX
+    assert Printer((0.0, 0.0, 1.0), 30.0).tau == pytest.approx(0.5, abs=1e-15)
+    context, _ = tilted_cube_batch(3, 0.0, alpha_max=60.0)
+    assert OverhangEnergy(context, margin=30.0).tau == pytest.approx(0.5, abs=1e-15)
+    assert OverhangEnergy(context, alpha_max=45.0).tau == pytest.approx(np.sqrt(0.5), abs=1e-15)
