@@ -3,8 +3,8 @@
 For every mesh and mode this measures what a user gets (METHOD section 9),
 independently of the energies that were optimised:
 
-* support volume by column casting (:func:`experiments.metrics.outcome_metrics`),
-* support filament measured by PrusaSlicer (:func:`experiments.slicer.slice_meshes`),
+* support volume by column casting (:func:`experiments.measure.metrics.outcome_metrics`),
+* support filament measured by PrusaSlicer (:func:`experiments.measure.slicer.slice_meshes`),
   every shape of one mesh at ONE fixed scale (its rest shape's largest extent
   in the print frame becomes ``--size-mm``), each result sliced once,
 * Hausdorff distance to the rest shape after the best rigid alignment, relative
@@ -16,9 +16,10 @@ independently of the energies that were optimised:
 Modes
 -----
 ``rest``            x = 0 in the mesh's natural print direction;
-``orient``          :func:`framework.pipeline.orient`, then x = 0;
-``deform``          PSO on the rest orientation;
-``orient+deform``   PSO on the oriented rig.
+``orient``, ``deform``, ``orient_deform``
+                    the app's modes, solved by :func:`experiments.solve.solve` (the
+                    same path as ``supportless run``); ``--evaluations`` is the
+                    PSO's budget alone (the orientation search runs to its end).
 
 Several values for a setting (``--w-arap 0.1 0.3 1``) run every combination,
 which is how the trade-off between support reduction and Hausdorff distance is
@@ -54,8 +55,13 @@ from typing import Any, Sequence
 import numpy as np
 
 from benchmarks.common import SHARED_MESHES, machine
+from supportless.experiments.names import Mode
 
-MODES = ("rest", "orient", "deform", "orient+deform")
+REST = "rest"
+#: The table's modes: the rest shape, then the app's modes (one spelling, experiments.names.Mode).
+MODES = (REST, Mode.orient.value, Mode.deform.value, Mode.orient_deform.value)
+ORIENT, ORIENT_DEFORM = Mode.orient.value, Mode.orient_deform.value
+OPTIMISING = (Mode.deform.value, ORIENT_DEFORM)
 
 
 @dataclass(frozen=True)
@@ -180,36 +186,38 @@ def _terms(settings: Settings):
     )
 
 
-def _problem(prepared, printer, settings: Settings):
-    from supportless.framework.pipeline import build_problem
+def _spec(printer, settings: Settings):
+    """The experiments.solve.ProblemSpec of one column of runs."""
+    from supportless.experiments.solve import ProblemSpec
 
-    return build_problem(
-        prepared,
-        printer=printer,
-        terms=_terms(settings),
-        max_angle_deg=settings.max_angle_deg,
-        max_translation=settings.max_translation,
-    )
+    return ProblemSpec(printer, _terms(settings), settings.max_angle_deg, settings.max_translation)
 
 
-def _optimise(problem, settings: Settings):
-    from supportless.optimizers.base import Termination, minimize
+def _orientation_term(settings: Settings):
+    """The overhang term of the deformation (variant and threshold included), so that
+    orientation and deformation are judged on one objective."""
+    from supportless.framework.pipeline import TermSpec
 
-    return minimize(
-        problem,
-        problem.lower,
-        problem.upper,
-        "pso",
-        termination=Termination(max_evaluations=settings.evaluations),
-        seed=settings.seed,
-        swarm_size=settings.swarm_size,
+    return TermSpec("overhang", 1.0, settings.overhang_params())
+
+
+def _solve(prepared, printer, settings: Settings, mode: str, **plan_options):
+    """One mode of one mesh through the app's solve path; the PSO gets ``settings.evaluations``."""
+    from supportless.experiments.solve import Budget, solve
+    from supportless.framework.registry import OPTIMIZERS
+    from supportless.optimizers.base import Termination
+
+    return solve(
+        prepared, _spec(printer, settings), mode, Budget(Termination(max_evaluations=settings.evaluations), shared=False),
+        OPTIMIZERS.create("pso", swarm_size=settings.swarm_size), seed=settings.seed,
+        orientation_term=_orientation_term(settings), **plan_options,
     )
 
 
 def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
     """Outcome metrics of ``problem`` at ``x`` against the rest shape of ``rest_problem``
     (same vertices and faces; the oriented problem only turns them)."""
-    from supportless.experiments.run import outcome_flat
+    from supportless.experiments.measure.outcome import outcome_flat
 
     rest_V, faces = rest_problem.rest()
     V, _ = problem.deform(x)
@@ -228,7 +236,7 @@ def _slicer_identity() -> str:
     """The slicer binary (path, size, date), its settings and the code that calls it."""
     import inspect
 
-    from supportless.experiments import slicer
+    from supportless.experiments.measure import slicer
 
     executable = slicer.slicer_executable()
     binary = ""
@@ -251,7 +259,7 @@ class SliceCache:
     @staticmethod
     def key(V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float) -> str:
         """The mesh, the scale and threshold, and what slices it: the slicer binary (its
-        path, size and date) and the settings and code of experiments.slicer, so a new
+        path, size and date) and the settings and code of experiments.measure.slicer, so a new
         slicer or a changed option never reuses an old figure."""
         digest = hashlib.sha1()
         for array in (np.round(np.asarray(V, float), 10), np.asarray(F, np.int64), np.asarray(up, float)):
@@ -262,7 +270,7 @@ class SliceCache:
 
     def slice(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float, name: str) -> dict:
         """Support filament of (V, F) printed along ``up`` at ``scale`` mm per unit."""
-        from supportless.experiments.slicer import SlicerSettings, common_scale, slice_meshes
+        from supportless.experiments.measure.slicer import SlicerSettings, common_scale, slice_meshes
 
         key = self.key(V, F, up, scale, alpha_max)
         if key in self.entries:
@@ -314,9 +322,10 @@ def run_mesh(
     -------
     list of :class:`Row`; the rest row carries the reference values every other row is compared to
     """
-    from supportless.experiments.slicer import common_scale
+    from supportless.experiments.measure.slicer import common_scale
+    from supportless.experiments.solve import orient
     from supportless.framework.energy import Printer
-    from supportless.framework.pipeline import HandleSpec, TermSpec, orient, prepare
+    from supportless.framework.pipeline import HandleSpec, prepare
 
     rows: list[Row] = []
     prepared_by_handles: dict[int | None, Any] = {}
@@ -332,19 +341,14 @@ def run_mesh(
         return prepared_by_handles[handles]
 
     def oriented_for(settings: Settings):
+        """The orientation search of these settings' overhang term, searched once and reused."""
         params = settings.overhang_params()
         key = (settings.handles, tuple(sorted(params.items())))
         if key not in oriented_by_handles:
-            started = time.perf_counter()
-            # The same overhang energy as the deformation minimises (variant and
-            # threshold included), so that both modes are judged on one objective.
-            turned, result = orient(
-                prepared_for(settings.handles), printer, seed=settings.seed, terms=[TermSpec("overhang", 1.0, params)]
-            )
-            oriented_by_handles[key] = (turned, result, time.perf_counter() - started)
+            oriented_by_handles[key] = orient(prepared_for(settings.handles), printer, _orientation_term(settings), seed=settings.seed)
         return oriented_by_handles[key]
 
-    rest_problem = _problem(prepared_for(base.handles), printer, base)
+    rest_problem = _spec(printer, base).build(prepared_for(base.handles))
     rest_V, faces = rest_problem.rest()
     dim = rest_problem.dim
     scale = common_scale([rest_V], up, size_mm) if dim == 3 else math.nan
@@ -354,40 +358,40 @@ def run_mesh(
         metrics, V, F = _measure(reference_problem, problem, x, settings.alpha_max)
         sliced = None
         if slicer is not None and dim == 3:
-            sliced = rest_slice if mode == "rest" else slicer.slice(V, F, up, scale, settings.alpha_max, f"{case.name}-{mode}")
-        label = {"rest": "-", "orient": settings.orientation_label()}.get(mode, settings.label())
+            sliced = rest_slice if mode == REST else slicer.slice(V, F, up, scale, settings.alpha_max, f"{case.name}-{mode}")
+        label = {REST: "-", Mode.orient.value: settings.orientation_label()}.get(mode, settings.label())
         extra = {**extra, "orientation": settings.orientation_label()}
         r = Row(case.name, dim, mode, label, metrics, sliced, rest_slice, seconds, evaluations, extra)
         rows.append(r)
         log(_progress_line(r))
         return r
 
+    def solved_row(mode: str, settings: Settings, reference, solution) -> Row:
+        extra = {}
+        if mode == Mode.orient.value:
+            extra["angles_deg"] = np.degrees(solution.oriented.orientation.angles).tolist()
+        return row(mode, settings, solution.problem, np.asarray(solution.result.x), solution.seconds, solution.evaluations,
+                   reference, **extra)
+
     zero = np.zeros(rest_problem.num_parameters)
-    if "rest" in modes:
-        row("rest", base, rest_problem, zero, 0.0, 0, rest_problem)
-    if "orient" in modes:
+    if REST in modes:
+        row(REST, base, rest_problem, zero, 0.0, 0, rest_problem)
+    if Mode.orient.value in modes:
         done = set()
         for settings in settings_list:
             if settings.orientation_label() in done:
                 continue
             done.add(settings.orientation_label())
-            turned, result, seconds = oriented_for(settings)
-            problem = _problem(turned, printer, settings)
-            row("orient", settings, problem, zero, seconds, result.evaluations, rest_problem,
-                angles_deg=np.degrees(result.angles).tolist())
+            solution = _solve(prepared_for(settings.handles), printer, settings, Mode.orient.value, oriented=oriented_for(settings))
+            solved_row(Mode.orient.value, settings, rest_problem, solution)
     for settings in settings_list:
-        reference = _problem(prepared_for(settings.handles), printer, settings)
-        if "deform" in modes:
-            result = _optimise(reference, settings)
-            row("deform", settings, reference, np.asarray(result.x), result.seconds, result.nfev, reference)
-        if "orient+deform" in modes:
-            turned, oriented, orient_seconds = oriented_for(settings)
-            problem = _problem(turned, printer, settings)
-            result = _optimise(problem, settings)
-            row(
-                "orient+deform", settings, problem, np.asarray(result.x), orient_seconds + result.seconds,
-                oriented.evaluations + result.nfev, reference,
-            )
+        reference = _spec(printer, settings).build(prepared_for(settings.handles))
+        if Mode.deform.value in modes:
+            solution = _solve(prepared_for(settings.handles), printer, settings, Mode.deform.value, problem=reference)
+            solved_row(Mode.deform.value, settings, reference, solution)
+        if Mode.orient_deform.value in modes:
+            solution = _solve(prepared_for(settings.handles), printer, settings, Mode.orient_deform.value, oriented=oriented_for(settings))
+            solved_row(Mode.orient_deform.value, settings, reference, solution)
     return rows
 
 
@@ -502,7 +506,7 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
         "|---|---|---|---|---|---|---|",
     ]
     summary: dict[str, Any] = {}
-    for mode in MODES[1:]:
+    for mode in MODES[1:]:  # every mode but the rest shape
         chosen = [r for r in rows if r.mode == mode and needs_support(r)]
         if not chosen:
             continue
@@ -526,7 +530,7 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
             f"- Left out of the medians, as their rest shape needs (almost) no support "
             f"(column support < {NOTHING_TO_REDUCE:g} x volume): {', '.join(skipped)}."
         )
-    for mode in ("deform", "orient+deform"):
+    for mode in OPTIMISING:
         if mode in summary:
             value = summary[mode]["slicer_valid"]
             if not math.isfinite(value):
@@ -539,21 +543,21 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
                 f"counted as 0) -> **{'holds' if holds else 'NOT reached'}**."
             )
             summary[f"goal1 {mode}"] = holds
-    measured_both = all(math.isfinite(summary.get(m, {}).get("slicer_valid", math.nan)) for m in ("orient", "orient+deform"))
-    if "orient" in summary and "orient+deform" in summary and not measured_both:
+    measured_both = all(math.isfinite(summary.get(m, {}).get("slicer_valid", math.nan)) for m in (ORIENT, ORIENT_DEFORM))
+    if ORIENT in summary and ORIENT_DEFORM in summary and not measured_both:
         goals.append("- Goal 2: not measured (no slicer results).")
-    elif "orient" in summary and "orient+deform" in summary:
-        gap = summary["orient+deform"]["slicer_valid"] - summary["orient"]["slicer_valid"]
+    elif ORIENT in summary and ORIENT_DEFORM in summary:
+        gap = summary[ORIENT_DEFORM]["slicer_valid"] - summary[ORIENT]["slicer_valid"]
         holds = gap >= 0.15
         goals.append(
-            f"- Goal 2 (orient+deform at least 15 points better than orientation alone): median reduction "
-            f"{100 * summary['orient+deform']['slicer_valid']:.1f} % vs {100 * summary['orient']['slicer_valid']:.1f} %, "
+            f"- Goal 2 ({ORIENT_DEFORM} at least 15 points better than orientation alone): median reduction "
+            f"{100 * summary[ORIENT_DEFORM]['slicer_valid']:.1f} % vs {100 * summary[ORIENT]['slicer_valid']:.1f} %, "
             f"gap {100 * gap:+.1f} points -> **{'holds' if holds else 'NOT reached'}**."
         )
         summary["goal2"] = holds
         # How much room the set leaves: no median exceeds 100 %, so where orientation
         # alone already removes everything from most meshes, goal 2 cannot hold.
-        ceiling = 1.0 - summary["orient"]["slicer_valid"]
+        ceiling = 1.0 - summary[ORIENT]["slicer_valid"]
         goals.append(
             f"- Room for goal 2 on this mesh set: even 100 % reduction on every mesh would beat orientation "
             f"alone by {100 * ceiling:+.1f} points."
@@ -562,8 +566,8 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
         def valid_reduction(r: Row) -> float:
             return slicer_reduction(r) if valid(r) else 0.0
 
-        oriented = {r.mesh: r for r in rows if r.mode == "orient" and r.dim == 3 and r.slicer and needs_support(r)}
-        combined = {r.mesh: r for r in rows if r.mode == "orient+deform" and r.dim == 3 and r.slicer}
+        oriented = {r.mesh: r for r in rows if r.mode == ORIENT and r.dim == 3 and r.slicer and needs_support(r)}
+        combined = {r.mesh: r for r in rows if r.mode == ORIENT_DEFORM and r.dim == 3 and r.slicer}
         gaps = {
             mesh: valid_reduction(combined[mesh]) - valid_reduction(r)
             for mesh, r in oriented.items() if mesh in combined and valid_reduction(r) < 1.0 - 1e-9
@@ -579,7 +583,7 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
 
 def pareto_table(rows: Sequence[Row], mesh: str) -> str:
     """Support reduction against Hausdorff for every settings of one mesh's optimising modes."""
-    chosen = sorted((r for r in rows if r.mesh == mesh and r.mode in ("deform", "orient+deform")), key=lambda r: r.metrics["hausdorff_rel"])
+    chosen = sorted((r for r in rows if r.mesh == mesh and r.mode in OPTIMISING), key=lambda r: r.metrics["hausdorff_rel"])
     lines = [
         "| mode | settings | slicer change | column change | Hausdorff / diag | self-intersection | Pareto |",
         "|---|---|---|---|---|---|---|",
@@ -662,7 +666,7 @@ def main(argv: list[str] | None = None) -> int:
                 args.max_translation, args.handles, args.evaluations, args.swarm, args.energy_alpha,
             )
         ]
-        from supportless.experiments.slicer import slicer_available
+        from supportless.experiments.measure.slicer import slicer_available
 
         slicer = None if args.no_slicer or not slicer_available() else SliceCache(args.slice_cache)
         if slicer is None and not args.no_slicer:
@@ -676,15 +680,15 @@ def main(argv: list[str] | None = None) -> int:
         meta = {"seconds": time.perf_counter() - started, "settings": [asdict(s) for s in settings_list]}
     table = results_table(rows)
     text = ["## Results", "", table]
-    labels = list(dict.fromkeys(r.settings for r in rows if r.mode in ("deform", "orient+deform")))
+    labels = list(dict.fromkeys(r.settings for r in rows if r.mode in OPTIMISING))
     for label in labels or ["-"]:
         # The rest rows, the orientation these settings use, and their own runs.
         orientations = {r.extra.get("orientation") for r in rows if r.settings == label}
-        chosen = [r for r in rows if r.settings in ("-", label) or (r.mode == "orient" and r.settings in orientations)]
+        chosen = [r for r in rows if r.settings in ("-", label) or (r.mode == ORIENT and r.settings in orientations)]
         goals, _ = goal_summary(chosen)
         text += ["", "## Medians and goals" + (f" ({label})" if label != "-" else ""), "", goals]
     for mesh in args.pareto or []:
-        if any(r.mesh == mesh and r.mode in ("deform", "orient+deform") for r in rows):
+        if any(r.mesh == mesh and r.mode in OPTIMISING for r in rows):
             text += ["", f"## Trade-off on {mesh}", "", pareto_table(rows, mesh)]
     report = "\n".join(text)
     print(report)

@@ -4,7 +4,7 @@ Every YAML file under ``experiments/conf`` is merged onto :class:`Config`, so
 OmegaConf checks names (struct mode: a typo is an error) and types (``budget=abc``
 is an error) while composing, before the app runs. Ranges and names that need
 the registries (a weight below zero, ``alpha_max`` outside (0, 90), an unknown
-energy or optimizer) are checked by :func:`experiments.run.validate`, which also
+energy or optimizer) are checked by :func:`experiments.validate.validate`, which also
 runs before any work starts.
 
 The schema is stored under the name ``supportless_schema``; ``config.yaml``
@@ -20,6 +20,7 @@ from typing import Any, Dict, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from supportless.experiments.names import Mode
 from supportless.framework.volume import VolumeOptions
 
 SCHEMA_NAME = "supportless_schema"
@@ -124,15 +125,6 @@ class CacheConf:
 
     dir: Optional[str] = None
     enabled: bool = True
-
-
-class Mode(str, enum.Enum):
-    """What a run changes: deform the shape (the method), only turn it to its
-    best orientation (the Tweaker-style baseline), or orient then deform."""
-
-    deform = "deform"
-    orient = "orient"
-    orient_deform = "orient_deform"
 
 
 class Progress(str, enum.Enum):

@@ -1,39 +1,23 @@
-"""The orientation baseline: rotate the whole shape rigidly, deform nothing.
+"""Rigid turns of a shape: the one-handle rig, rotations and their angles, and the turned rig.
 
-What Tweaker-style tools do, minimising the very overhang energy the
-deformation optimiser uses (the ``overhang`` term of :data:`ENERGIES`), so
-that "orientation only", "deformation only" and "orient, then deform" are
-compared on one objective.
+The orientation baseline turns the whole shape rigidly and deforms nothing
+(what Tweaker-style tools do); its search is an optimizer
+(:mod:`optimizers.orientation`). This module holds the geometry it and the
+app share.
 
 A rigid rotation is a rig with ONE handle at the centroid and all weights 1;
 its parameters are ``x = [t, angles]`` (translation, then extrinsic xyz
 Euler angles in 3D or one angle in 2D; see :mod:`framework.skinning`). The
 translation never matters (the plate follows the lowest point), so it is 0.
-
-Search (deterministic for a given seed):
-
-1. candidates, evaluated as batches: the current orientation; every
-   orientation that lays a convex-hull facet flat on the plate (the largest
-   ``hull_candidates`` of them by area, coplanar hull triangles merged) --
-   the only orientations where a facet is supported by the plate, which the
-   overhang energy rewards discontinuously, so no local method would find them;
-   and ``samples`` directions of a Fibonacci sphere (an even fan of angles in
-   2D), turned by a random rotation drawn from ``seed``;
-2. local refinement of the best ``refine`` candidates by nlopt's LN_BOBYQA
-   over the two tilts about horizontal axes (the spin about the print
-   direction changes no overhang energy: it depends only on n.d_p and
-   heights along d_p). A refinement is kept only where it lowers the energy.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Any, Callable, Mapping
+from typing import Any
 
 import numpy as np
 
-from . import skinning
-from .energy import DeformationBatch, EnergyContext, Printer
 from .errors import MeshError
 from .handles import Handles
 from .rig import Rig
@@ -41,13 +25,13 @@ from .solid import Solid
 
 __all__ = [
     "OrientationResult",
-    "best_orientation",
     "apply_orientation",
     "rigid_rig",
     "rotate_rig",
     "rotation_to_angles",
     "rotations_taking",
     "fibonacci_sphere",
+    "plane_basis",
 ]
 
 
@@ -221,7 +205,7 @@ def rotate_rig(rig: Rig, result: "OrientationResult") -> Rig:
     Parameters
     ----------
     rig : Rig (any number of handles)
-    result : OrientationResult of :func:`best_orientation` on this rig's shape
+    result : OrientationResult of the orientation search (:mod:`optimizers.orientation`) on this rig's shape
     """
     solid = rig.solid
     turned = Solid(result.apply(solid.vertices), solid.elements, solid.boundary)
@@ -229,199 +213,13 @@ def rotate_rig(rig: Rig, result: "OrientationResult") -> Rig:
     return Rig(turned, handles, rig.weights)
 
 
-def _hull_down_directions(vertices: np.ndarray, count: int) -> np.ndarray:
-    """Outward normals of the largest convex-hull facets (coplanar ones merged), (k, d).
-
-    Laying hull facet f on the plate means turning its normal to -d_p.
-    """
-    if count <= 0:
-        return np.zeros((0, vertices.shape[1]))
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        hull = ConvexHull(vertices)
-    except (QhullError, ValueError):  # flat or degenerate point sets have no hull facets
-        return np.zeros((0, vertices.shape[1]))
-    normals = hull.equations[:, :-1]
-    corners = vertices[hull.simplices]
-    if vertices.shape[1] == 3:
-        areas = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
-    else:
-        areas = np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1)
-    # Coplanar hull triangles share (up to round-off) one plane: merge by plane.
-    # A convex polytope has one facet per outward normal, so grouping by normal suffices.
-    _, group = np.unique(np.round(normals, 6), axis=0, return_inverse=True)
-    group = group.ravel()
-    total = np.bincount(group, weights=areas)
-    best = np.argsort(-total)[:count]
-    representative = np.array([np.flatnonzero(group == g)[np.argmax(areas[group == g])] for g in best])
-    return normals[representative]
-
-
-def best_orientation(
-    vertices: np.ndarray,
-    faces: np.ndarray,
-    printer: Printer,
-    *,
-    elements: np.ndarray | None = None,
-    energy: str = "overhang",
-    energy_params: Mapping[str, Any] | None = None,
-    samples: int = 256,
-    hull_candidates: int = 64,
-    refine: int = 4,
-    refine_evaluations: int = 60,
-    seed: int = 0,
-    batch_size: int | None = None,
-    energy_factory: Callable[[EnergyContext], Callable[[DeformationBatch], np.ndarray]] | None = None,
-) -> OrientationResult:
-    """Best rigid orientation of a shape for the overhang energy.
-
-    Parameters
-    ----------
-    vertices : (n, d) rest vertices, d = 3 or 2
-    faces : (f, d) outward surface facets (triangles, or CCW edges in 2D)
-    printer : print direction and alpha_max (the energy's threshold)
-    elements : (e, d+1) volume elements over ``vertices``, optional (see :func:`rigid_rig`)
-    energy, energy_params : the registered energy to minimise and its
-        parameters; default ``ENERGIES.create("overhang", context, variant="area")``
-    samples : Fibonacci-sphere directions (angles in 2D) of the global sampling
-    hull_candidates : largest convex-hull facets tried flat on the plate
-    refine : how many of the best candidates are refined locally
-    refine_evaluations : BOBYQA budget per refined candidate
-    seed : seeds the random turn of the sampling lattice
-    batch_size : candidates per batch (default: about 2 million vertex positions per batch)
-    energy_factory : build the energy from the context instead of the registry
-        (for experiments with other terms)
-
-    Returns
-    -------
-    OrientationResult
-
-    Examples
-    --------
-    On a prepared rig's own volume mesh, then "orient, then deform"::
-
-        solid = rig.solid
-        result = best_orientation(solid.vertices, solid.boundary, printer, elements=solid.elements)
-        oriented = rotate_rig(rig, result)   # optimise the deformation on this one
-    """
-    rig = rigid_rig(vertices, faces, elements)
-    dim = rig.dim
-    printer = printer.for_dim(dim)
-    context = EnergyContext(rig, printer)
-    if energy_factory is not None:
-        term = energy_factory(context)
-    else:
-        from .registry import ENERGIES
-
-        params = {"variant": "area"} if energy_params is None and energy == "overhang" else dict(energy_params or {})
-        term = ENERGIES.create(energy, context, **params)
-    up = printer.up
-    rng = np.random.default_rng(seed)
-    per = skinning.dofs_per_handle(dim)
-    surface_size = len(rig.surface_vertex_ids)
-    chunk = batch_size or max(1, 2_000_000 // max(surface_size, 1))
-    evaluations = 0
-
-    def evaluate(R: np.ndarray) -> np.ndarray:
-        """(k,) energies of the rotations (k, d, d), in batches."""
-        nonlocal evaluations
-        X = np.zeros((len(R), per))
-        X[:, dim:] = rotation_to_angles(R)
-        values = np.concatenate(
-            [np.asarray(term(DeformationBatch(context, X[s : s + chunk])), dtype=float) for s in range(0, len(X), chunk)]
-        )
-        evaluations += len(R)
-        return values
-
-    identity = np.eye(dim)[None]
-    surface = rig.rest_surface - rig.handles.centroids[0]
-    if dim == 3:
-        from scipy.spatial.transform import Rotation
-
-        turn = Rotation.random(random_state=rng).as_matrix()
-        sampled = rotations_taking(fibonacci_sphere(samples) @ turn.T, up) if samples > 0 else np.zeros((0, 3, 3))
-        hull = _hull_down_directions(surface, hull_candidates)
-        snapped = rotations_taking(-hull, up) if len(hull) else np.zeros((0, 3, 3))
-    else:
-        phase = rng.uniform(0.0, 2 * np.pi / max(samples, 1))
-        sampled = skinning.rotation_matrices((phase + 2 * np.pi * np.arange(samples) / max(samples, 1))[:, None], 2)
-        hull = _hull_down_directions(surface, hull_candidates)
-        # Turn the outward hull normal n onto -up: angle(-up) - angle(n).
-        theta = np.arctan2(-up[1], -up[0]) - np.arctan2(hull[:, 1], hull[:, 0])
-        snapped = skinning.rotation_matrices(theta[:, None], 2) if len(hull) else np.zeros((0, 2, 2))
-    candidates = np.concatenate([identity, snapped, sampled])
-    values = evaluate(candidates)
-    before = float(values[0])  # the input orientation is candidate 0
-    order = np.argsort(values, kind="stable")
-    best_R, best_value = candidates[order[0]], float(values[order[0]])
-
-    if refine > 0 and refine_evaluations > 0:
-        import nlopt
-
-        tilt_axes = _tilt_axes(up) if dim == 3 else None
-
-        def local_rotation(params: np.ndarray, R0: np.ndarray) -> np.ndarray:
-            if dim == 2:
-                return skinning.rotation_matrices(np.asarray(params)[None, :], 2)[0] @ R0
-            return _axis_angle(tilt_axes[0], params[0]) @ _axis_angle(tilt_axes[1], params[1]) @ R0
-
-        step = np.radians(10.0)
-        for index in order[:refine]:
-            R0, start = candidates[index], float(values[index])
-            n_params = 1 if dim == 2 else 2
-            optimizer = nlopt.opt(nlopt.LN_BOBYQA, n_params)
-            optimizer.set_lower_bounds(np.full(n_params, -np.pi / 2))
-            optimizer.set_upper_bounds(np.full(n_params, np.pi / 2))
-            optimizer.set_initial_step(step)
-            optimizer.set_maxeval(refine_evaluations)
-            optimizer.set_xtol_abs(1e-6)
-            found = {"value": start, "R": R0}
-
-            def objective(params, grad, R0=R0, found=found):
-                R = local_rotation(params, R0)
-                value = float(evaluate(R[None])[0])
-                if value < found["value"]:
-                    found["value"], found["R"] = value, R
-                return value
-
-            optimizer.set_min_objective(objective)
-            try:
-                optimizer.optimize(np.zeros(n_params))
-            except (nlopt.RoundoffLimited, ValueError):  # keep the best point seen so far
-                pass
-            if found["value"] < best_value:
-                best_R, best_value = found["R"], found["value"]
-
-    angles = rotation_to_angles(best_R)
-    # Report the rotation the angles reproduce, so R, angles and x agree
-    # exactly, and its energy as evaluated through them.
-    rotation = skinning.rotation_matrices(angles, dim)
-    after = float(evaluate(rotation[None])[0])
-    if after > before:  # round-off lifted a snapped facet off the plate: keep the input
-        rotation, angles, after = np.eye(dim), np.zeros(len(angles)), before
-    x = np.zeros(per)
-    x[dim:] = angles
-    return OrientationResult(
-        rotation=rotation,
-        angles=angles,
-        center=rig.handles.centroids[0].copy(),
-        energy_before=before,
-        energy_after=after,
-        evaluations=evaluations,
-        parameters=x,
-    )
-
-
-def _tilt_axes(up: np.ndarray) -> np.ndarray:
-    """(2, 3) orthonormal horizontal axes (perpendicular to up)."""
+def plane_basis(up: np.ndarray) -> np.ndarray:
+    """(d-1, d) orthonormal rows spanning the plane normal to the unit ``up``
+    (the horizontal axes: tilts in 3D, the plate's line in 2D)."""
+    up = np.asarray(up, dtype=float)
+    if len(up) == 2:
+        return np.array([[up[1], -up[0]]])
     helper = np.eye(3)[np.argmin(np.abs(up))]
     e1 = np.cross(up, helper)
     e1 /= np.linalg.norm(e1)
     return np.stack([e1, np.cross(up, e1)])
-
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation by ``angle`` about the unit ``axis`` (Rodrigues)."""
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K

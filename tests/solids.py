@@ -196,3 +196,61 @@ def figure_with_arm(dim: int = 3):
         return x.ravel()
 
     return context, swing
+
+
+def cell_union_surface(occupied: np.ndarray, *edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Watertight outward triangle surface of a union of axis-aligned grid cells.
+
+    Shapes with analytic support volumes (a cube, a T, shelves) are unions of
+    boxes; building them on one grid makes every face share its vertices with
+    its neighbours, so the surface is closed and manifold (as long as no two
+    cells touch only along an edge or at a corner).
+
+    Parameters
+    ----------
+    occupied : (nx, ny, nz) bool array, True for solid cells
+    edges : three increasing arrays of grid-line coordinates, lengths nx+1, ny+1, nz+1
+
+    Returns
+    -------
+    vertices : (n, 3) array; faces : (f, 3) int array (two triangles per cell face)
+    """
+    occupied = np.asarray(occupied, dtype=bool)
+    edges = [np.asarray(e, dtype=float) for e in edges]
+    if occupied.ndim != 3 or len(edges) != 3 or any(len(e) != s + 1 for e, s in zip(edges, occupied.shape)):
+        raise ValueError("give a 3D occupancy array and three edge arrays one longer than its sides")
+    padded = np.pad(occupied, 1)
+    shape = np.array(occupied.shape) + 1  # grid points per axis
+
+    def point_id(idx):  # idx: (..., 3) grid-point indices
+        return (idx[..., 0] * shape[1] + idx[..., 1]) * shape[2] + idx[..., 2]
+
+    quads = []
+    for a in range(3):
+        b, c = (a + 1) % 3, (a + 2) % 3
+        lower = np.take(padded, np.arange(0, padded.shape[a] - 1), axis=a)
+        upper = np.take(padded, np.arange(1, padded.shape[a]), axis=a)
+        # Interior cells of the padded array in the two other axes.
+        trim = [slice(1, -1)] * 3
+        trim[a] = slice(None)
+        lower, upper = lower[tuple(trim)], upper[tuple(trim)]
+        for sign, mask in ((+1, lower & ~upper), (-1, upper & ~lower)):
+            idx = np.argwhere(mask)  # plane index along a, cell indices along b, c
+            if len(idx) == 0:
+                continue
+            corner = np.zeros((len(idx), 4, 3), dtype=np.int64)
+            corner[:, :, a] = idx[:, a, None]
+            offsets = np.array([[0, 0], [1, 0], [1, 1], [0, 1]])
+            corner[:, :, b] = idx[:, b, None] + offsets[:, 0]
+            corner[:, :, c] = idx[:, c, None] + offsets[:, 1]
+            # (b, c) counter-clockwise seen from +a is an outward +a face.
+            ids = point_id(corner)
+            quads.append(ids if sign > 0 else ids[:, ::-1])
+    quads = np.concatenate(quads)
+    used, local = np.unique(quads, return_inverse=True)
+    local = local.reshape(quads.shape)
+    i, rem = np.divmod(used, shape[1] * shape[2])
+    j, k = np.divmod(rem, shape[2])
+    vertices = np.stack([edges[0][i], edges[1][j], edges[2][k]], axis=1)
+    faces = np.concatenate([local[:, [0, 1, 2]], local[:, [0, 2, 3]]])
+    return vertices, faces

@@ -17,7 +17,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 
 import supportless.experiments.schema  # noqa: F401  (stores the schema)
 from supportless.experiments import cli
-from supportless.experiments.run import validate
+from supportless.experiments.validate import validate
 
 CONF = Path(__file__).resolve().parents[1] / "experiments" / "conf"
 GROUPS = ("mesh", "handles", "energy", "optimizer", "printer")

@@ -11,8 +11,9 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from supportless.experiments.metrics import (
-    cell_union_surface,
+from solids import cell_union_surface
+
+from supportless.experiments.measure.metrics import (
     column_origins,
     enclosed_volume,
     hausdorff_after_alignment,

@@ -6,20 +6,28 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from supportless.experiments.metrics import cell_union_surface, enclosed_volume, support_volume
+from solids import cell_union_surface
+
+from supportless.experiments.measure.metrics import enclosed_volume, support_volume
 from supportless.framework import skinning
 from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
 from supportless.framework.orientation import (
     apply_orientation,
-    best_orientation,
     fibonacci_sphere,
     rigid_rig,
     rotation_to_angles,
     rotations_taking,
 )
 from supportless.framework.registry import ENERGIES
+from supportless.optimizers import orientation as search
 
 UP = np.array([0.0, 0.0, 1.0])
+
+
+def best_orientation(vertices, faces, printer, **options):
+    """The search for the area overhang term, whose optima these tests know
+    (the search takes its term from the caller; it names none itself)."""
+    return search.best_orientation(vertices, faces, printer, energy="overhang", energy_params={"variant": "area"}, **options)
 
 
 def t_standing_on_its_column():

@@ -129,10 +129,13 @@ def test_dense_scan_deforms_at_full_resolution():
 
 
 def test_orient_turns_rig_and_output_together():
-    from supportless.framework.pipeline import orient
+    from supportless.experiments.solve import orient
 
     prepared = prepare("builtin:mushroom", volume=VolumeOptions(edge_length=0.08))
-    turned, result = orient(prepared, samples=64, hull_candidates=16, refine=1)
+    # The app's default overhang term (prism, margin 10), passed in: the solve path names no energy itself.
+    oriented = orient(prepared, Printer.default(3), TermSpec("overhang", 1.0, {"variant": "prism", "margin": 10.0}),
+                      options={"samples": 64, "hull_candidates": 16, "refine": 1})
+    turned, result = oriented.prepared, oriented.orientation
     assert result.energy_after < 1e-9 < result.energy_before  # the cap goes down on the plate
     np.testing.assert_allclose(turned.output.vertices, result.apply(prepared.output.vertices))
     np.testing.assert_array_equal(turned.rig.weights, prepared.rig.weights)

@@ -15,8 +15,9 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from supportless.experiments.metrics import cell_union_surface
-from supportless.experiments.slicer import (
+from solids import cell_union_surface
+
+from supportless.experiments.measure.slicer import (
     INSTALL_HINT,
     SlicerSettings,
     parse_gcode_filament,

@@ -53,4 +53,4 @@ hydra:
     subdir: ${hydra.job.num}
   callbacks:
     check_first_job:     # a sweep validates its first job before launching any
-      _target_: supportless.experiments.run.CheckFirstJob
+      _target_: supportless.experiments.hooks.CheckFirstJob

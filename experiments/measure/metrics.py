@@ -1,4 +1,4 @@
-"""Outcome metrics: what a user of a result gets, measured, never optimised.
+"""Outcome metrics of surfaces: what a user of a result gets, measured, never optimised.
 
 METHOD section 9. Everything here works on plain arrays (a rest and a deformed
 surface sharing one connectivity) and is independent of the energies that the
@@ -17,7 +17,8 @@ measurement:
 * :func:`enclosed_volume`, :func:`inverted_elements`;
 * :func:`outcome_metrics` -- all of them in one JSON-able dict.
 
-A run writes them to ``result.json`` split by shape: ``metrics.before`` (the
+:mod:`experiments.measure.outcome` applies them to a Problem's result;
+a run writes them to ``result.json`` split by shape: ``metrics.before`` (the
 ``rest_`` values, prefix dropped) and ``metrics.after`` (the rest), and the
 optional, slow slicer figures likewise under ``slicer.before`` /
 ``slicer.after`` (with ``slicer.message`` when the slicer was unavailable);
@@ -35,6 +36,7 @@ from typing import Callable
 
 import numpy as np
 
+from supportless.framework.orientation import plane_basis
 from supportless.framework.solid import simplex_volumes
 
 __all__ = [
@@ -47,7 +49,6 @@ __all__ = [
     "enclosed_volume",
     "inverted_elements",
     "outcome_metrics",
-    "cell_union_surface",
     "column_origins",
 ]
 
@@ -140,16 +141,6 @@ def risky_facets(
 
 
 # --------------------------------------------------------------------------- column casting
-def _plane_basis(up: np.ndarray) -> np.ndarray:
-    """(d-1, d) orthonormal rows spanning the plane normal to up."""
-    if len(up) == 2:
-        return np.array([[up[1], -up[0]]])
-    helper = np.eye(3)[np.argmin(np.abs(up))]
-    e1 = np.cross(up, helper)
-    e1 /= np.linalg.norm(e1)
-    return np.stack([e1, np.cross(up, e1)])
-
-
 def _column_grid(coords: np.ndarray, resolution: int) -> tuple[np.ndarray, np.ndarray, float]:
     """Origin (k,), counts (k,) and cell size of a square grid of columns that
     covers the projected bounding box, ``resolution`` cells along its longer side."""
@@ -182,7 +173,7 @@ def column_origins(
     """
     vertices = np.asarray(vertices, dtype=float)
     up = _unit(up)
-    basis = _plane_basis(up)
+    basis = plane_basis(up)
     origin, counts, cell = _column_grid(vertices @ basis.T, resolution)
     axes = [origin[a] + (np.arange(counts[a]) + 0.5) * cell for a in range(len(counts))]
     planar = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, len(counts))
@@ -340,7 +331,7 @@ def support_volume(
         return 0.0
     heights = vertices @ up
     plate = float(heights.min())
-    planar = vertices @ _plane_basis(up).T  # (n, d-1)
+    planar = vertices @ plane_basis(up).T  # (n, d-1)
     origin, counts, cell = _column_grid(planar, resolution)
     if vertices.shape[1] == 3:
         rays, z, facet = _column_hits_3d(planar, heights, faces, origin, counts, cell, chunk)
@@ -570,62 +561,3 @@ def outcome_metrics(
         out["rest_self_intersection_volume"] = float(rest_self_intersection)
     out["diagonal"] = float(np.linalg.norm(np.ptp(rest[np.unique(faces)], axis=0)))
     return out
-
-
-# --------------------------------------------------------------------------- test shapes
-def cell_union_surface(occupied: np.ndarray, *edges: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Watertight outward triangle surface of a union of axis-aligned grid cells.
-
-    Shapes with analytic support volumes (a cube, a T, shelves) are unions of
-    boxes; building them on one grid makes every face share its vertices with
-    its neighbours, so the surface is closed and manifold (as long as no two
-    cells touch only along an edge or at a corner).
-
-    Parameters
-    ----------
-    occupied : (nx, ny, nz) bool array, True for solid cells
-    edges : three increasing arrays of grid-line coordinates, lengths nx+1, ny+1, nz+1
-
-    Returns
-    -------
-    vertices : (n, 3) array; faces : (f, 3) int array (two triangles per cell face)
-    """
-    occupied = np.asarray(occupied, dtype=bool)
-    edges = [np.asarray(e, dtype=float) for e in edges]
-    if occupied.ndim != 3 or len(edges) != 3 or any(len(e) != s + 1 for e, s in zip(edges, occupied.shape)):
-        raise ValueError("give a 3D occupancy array and three edge arrays one longer than its sides")
-    padded = np.pad(occupied, 1)
-    shape = np.array(occupied.shape) + 1  # grid points per axis
-
-    def point_id(idx):  # idx: (..., 3) grid-point indices
-        return (idx[..., 0] * shape[1] + idx[..., 1]) * shape[2] + idx[..., 2]
-
-    quads = []
-    for a in range(3):
-        b, c = (a + 1) % 3, (a + 2) % 3
-        lower = np.take(padded, np.arange(0, padded.shape[a] - 1), axis=a)
-        upper = np.take(padded, np.arange(1, padded.shape[a]), axis=a)
-        # Interior cells of the padded array in the two other axes.
-        trim = [slice(1, -1)] * 3
-        trim[a] = slice(None)
-        lower, upper = lower[tuple(trim)], upper[tuple(trim)]
-        for sign, mask in ((+1, lower & ~upper), (-1, upper & ~lower)):
-            idx = np.argwhere(mask)  # plane index along a, cell indices along b, c
-            if len(idx) == 0:
-                continue
-            corner = np.zeros((len(idx), 4, 3), dtype=np.int64)
-            corner[:, :, a] = idx[:, a, None]
-            offsets = np.array([[0, 0], [1, 0], [1, 1], [0, 1]])
-            corner[:, :, b] = idx[:, b, None] + offsets[:, 0]
-            corner[:, :, c] = idx[:, c, None] + offsets[:, 1]
-            # (b, c) counter-clockwise seen from +a is an outward +a face.
-            ids = point_id(corner)
-            quads.append(ids if sign > 0 else ids[:, ::-1])
-    quads = np.concatenate(quads)
-    used, local = np.unique(quads, return_inverse=True)
-    local = local.reshape(quads.shape)
-    i, rem = np.divmod(used, shape[1] * shape[2])
-    j, k = np.divmod(rem, shape[2])
-    vertices = np.stack([edges[0][i], edges[1][j], edges[2][k]], axis=1)
-    faces = np.concatenate([local[:, [0, 1, 2]], local[:, [0, 2, 3]]])
-    return vertices, faces

@@ -1,0 +1,304 @@
+"""The one solve path: a prepared shape -> orientation search and/or deformation -> Solution, for every mode.
+
+``supportless run``, ``benchmarks/bench_outcome.py`` and any script solve
+through :func:`solve` (or its two steps, :func:`plan` then :meth:`Plan.run`,
+when they record something between them), so a mode is changed here once:
+
+``deform``          the optimizer on the shape as given;
+``orient``          the orientation search (:mod:`optimizers.orientation`),
+                    then the turned shape itself (x = 0 on the turned rig);
+``orient_deform``   the orientation search, then the optimizer on the turned rig.
+
+The orientation search is an optimizer like the others: its evaluations are
+counted by the same machinery and stopped by the same :class:`Termination`.
+A :class:`Budget` says whether the orientation search and the deformation
+share the limits (the app: ``budget`` counts every evaluation of a run, in
+every mode) or the limits are the deformation's alone (the benchmarks' PSO
+budget); the split is made here, once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Iterable, Mapping
+
+import numpy as np
+
+from supportless.framework.energy import Printer
+from supportless.framework.errors import ConfigError
+from supportless.framework.orientation import OrientationResult, rotate_rig
+from supportless.framework.pipeline import Prepared, TermSpec, build_problem
+from supportless.framework.problem import OutputSurface, Problem
+from supportless.optimizers.base import IterationInfo, OptimizeResult, Optimizer, Status, Termination
+from supportless.optimizers.orientation import OrientationOptions, search_orientation
+
+from .names import Mode
+
+__all__ = ["Budget", "Oriented", "Plan", "ProblemSpec", "Solution", "orient", "plan", "solve"]
+
+
+@dataclass(frozen=True)
+class ProblemSpec:
+    """How to build the Problem of a prepared rig: printer, energy terms and the box bounds of x."""
+
+    printer: Printer
+    terms: tuple[TermSpec, ...]
+    max_angle_deg: float
+    max_translation: float
+
+    def build(self, prepared: Prepared) -> Problem:
+        return build_problem(
+            prepared,
+            printer=self.printer,
+            terms=self.terms,
+            max_angle_deg=self.max_angle_deg,
+            max_translation=self.max_translation,
+        )
+
+
+@dataclass(frozen=True)
+class Budget:
+    """What a solve may spend.
+
+    Attributes
+    ----------
+    termination : Termination
+        The limits. Evaluations and seconds bound the orientation search too
+        when ``shared``; iterations, stall and target concern the deformation's
+        optimizer only (the orientation search has iterations of its own).
+    shared : bool
+        True: the orientation search and the deformation share the limits, the
+        deformation gets what the search left (the app's ``budget``). False: the
+        limits are the deformation's alone and the search runs to its own end
+        (the benchmarks' PSO budget).
+    """
+
+    termination: Termination
+    shared: bool = True
+
+
+@dataclass(frozen=True, eq=False)
+class Oriented:
+    """A prepared shape turned by the orientation search.
+
+    prepared : the turned rig and full-resolution surface (weights kept)
+    orientation : the rotation found, its energies before and after
+    search : the search's OptimizeResult (evaluations, seconds, status)
+    seconds : wall time of the search and of turning the shape
+    """
+
+    prepared: Prepared
+    orientation: OrientationResult
+    search: OptimizeResult
+    seconds: float
+
+    @property
+    def evaluations(self) -> int:
+        return int(self.search.nfev)
+
+
+def orient(
+    prepared: Prepared,
+    printer: Printer,
+    term: TermSpec,
+    *,
+    seed: int = 0,
+    termination: Termination | None = None,
+    options: OrientationOptions | Mapping[str, Any] | None = None,
+) -> Oriented:
+    """The prepared rig turned to its best orientation for ``term``.
+
+    The rotation is searched on the volume mesh's boundary (the surface the
+    energies see); the weights are kept (a rigid motion does not change them)
+    and the full-resolution output surface is turned with the rig.
+
+    Raises
+    ------
+    KeyboardInterrupt, or the objective's exception, when the search was cut short by them.
+    """
+    started = time.perf_counter()
+    rig = prepared.rig
+    printer = printer.for_dim(rig.dim)
+    solid = rig.solid
+    given = dataclasses.asdict(options) if isinstance(options, OrientationOptions) else dict(options or {})
+    found, search = search_orientation(
+        solid.vertices, solid.boundary, printer, elements=solid.elements, seed=seed,
+        energy=term.name, energy_params=dict(term.params), termination=termination, **given,
+    )
+    if search.status == Status.INTERRUPTED:
+        raise KeyboardInterrupt("interrupted during the orientation search")
+    if search.status == Status.ERROR and search.exception is not None:
+        raise search.exception
+    turned = rotate_rig(rig, found)
+    output = OutputSurface(found.apply(prepared.output.vertices), prepared.output.faces, prepared.output.weights)
+    notice = f"oriented: {term.name} {found.energy_before:.4g} -> {found.energy_after:.4g}"
+    moved = Prepared(prepared.name, turned, output, prepared.notices + (notice,))
+    return Oriented(moved, found, search, time.perf_counter() - started)
+
+
+@dataclass(eq=False)
+class Solution:
+    """What a solve found.
+
+    mode : the mode solved
+    problem : the Problem ``result.x`` is a point of (the turned rig's in the orient modes)
+    result : the deformation's OptimizeResult; for ``orient``, the turned shape at x = 0
+    oriented : the orientation search's outcome (None for ``deform``)
+    evaluations, seconds : everything the solve spent, the orientation search included
+    """
+
+    mode: Mode
+    problem: Problem
+    result: OptimizeResult
+    oriented: Oriented | None
+    evaluations: int
+    seconds: float
+
+
+@dataclass(frozen=True, eq=False)
+class Plan:
+    """A solve after its orientation search, before its deformation (see :func:`plan`).
+
+    problem : the Problem the deformation optimises (the turned rig's in the orient modes)
+    oriented : the orientation search's outcome, or None
+    termination : the deformation's share of the budget (None for ``orient``)
+    """
+
+    mode: Mode
+    problem: Problem
+    oriented: Oriented | None
+    termination: Termination | None
+    seed: int
+
+    def run(
+        self,
+        optimizer: Optimizer | None,
+        *,
+        callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
+        resume: Any = None,
+    ) -> Solution:
+        """Optimise the deformation (or, for ``orient``, take the turned shape itself)."""
+        if not self.mode.deforms:
+            result = _orientation_only(self.problem, self.oriented)
+            return Solution(self.mode, self.problem, result, self.oriented, result.nfev, result.seconds)
+        if optimizer is None:
+            raise ConfigError(f"mode {self.mode.value} optimises a deformation but no optimizer was given", "pass an optimizer")
+        problem = self.problem
+        result = optimizer.minimize(
+            problem, problem.lower, problem.upper,
+            termination=self.termination, seed=self.seed, callbacks=callbacks, resume=resume,
+        )
+        searched = (self.oriented.evaluations, self.oriented.seconds) if self.oriented is not None else (0, 0.0)
+        return Solution(self.mode, problem, result, self.oriented, result.nfev + searched[0], result.seconds + searched[1])
+
+
+def plan(
+    prepared: Prepared,
+    spec: ProblemSpec,
+    mode: Mode | str,
+    budget: Budget,
+    *,
+    seed: int,
+    orientation_term: TermSpec | None = None,
+    orientation_options: OrientationOptions | Mapping[str, Any] | None = None,
+    problem: Problem | None = None,
+    oriented: Oriented | None = None,
+) -> Plan:
+    """Run the orientation search the mode needs and split the budget.
+
+    Parameters
+    ----------
+    prepared : the shape as given
+    spec : how to build its Problem (and the turned one's)
+    mode : deform, orient or orient_deform
+    budget : the limits, and whether the orientation search shares them
+    seed : of the orientation search and of the optimizer
+    orientation_term : the energy term the orientation search minimises (the orient modes need it)
+    orientation_options : :class:`OrientationOptions` of the search
+    problem : ``spec.build(prepared)``, when the caller has built it already
+    oriented : an orientation searched earlier for this shape, term and seed (reused, not searched again)
+    """
+    mode = Mode(mode)
+    if not mode.orients:
+        return Plan(mode, problem if problem is not None else spec.build(prepared), None, budget.termination, seed)
+    termination = budget.termination
+    if oriented is None:
+        if orientation_term is None:
+            raise ConfigError(f"mode {mode.value} searches an orientation but no energy term was given for it", "pass orientation_term")
+        oriented = orient(
+            prepared, spec.printer, orientation_term, seed=seed,
+            termination=_search_limits(termination) if budget.shared else None,
+            options=orientation_options,
+        )
+    turned = spec.build(oriented.prepared)
+    if not mode.deforms:
+        return Plan(mode, turned, oriented, None, seed)
+    if budget.shared:
+        termination = _after_orientation(termination, oriented)
+    return Plan(mode, turned, oriented, termination, seed)
+
+
+def solve(
+    prepared: Prepared,
+    spec: ProblemSpec,
+    mode: Mode | str,
+    budget: Budget,
+    optimizer: Optimizer | None,
+    *,
+    seed: int,
+    callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
+    resume: Any = None,
+    **plan_options: Any,
+) -> Solution:
+    """:func:`plan`, then :meth:`Plan.run`: the whole solve in one call.
+
+    ``callbacks`` and ``resume`` are the deformation optimizer's; ``plan_options``
+    go to :func:`plan` (orientation_term, orientation_options, problem, oriented).
+
+    Example::
+
+        prepared = prepare("builtin:mushroom")
+        spec = ProblemSpec(Printer.default(3), DEFAULT_TERMS, 15.0, 0.05)
+        solution = solve(prepared, spec, "orient_deform", Budget(Termination(max_evaluations=3000)),
+                         OPTIMIZERS.create("pso"), seed=0, orientation_term=TermSpec("overhang", 1.0, {"variant": "area"}))
+    """
+    return plan(prepared, spec, mode, budget, seed=seed, **plan_options).run(optimizer, callbacks=callbacks, resume=resume)
+
+
+def _search_limits(termination: Termination) -> Termination | None:
+    """The orientation search's share of shared limits: the evaluations and seconds
+    (None, the search's own bound, when neither is set)."""
+    if termination.max_evaluations is None and termination.max_seconds is None:
+        return None
+    return Termination(max_evaluations=termination.max_evaluations, max_seconds=termination.max_seconds)
+
+
+def _after_orientation(termination: Termination, oriented: Oriented) -> Termination:
+    """The deformation's share of shared limits once the orientation search has spent its part."""
+    used = oriented.evaluations
+    changes: dict[str, Any] = {}
+    if termination.max_evaluations is not None:
+        left = termination.max_evaluations - used
+        if left < 1:
+            raise ConfigError(
+                f"budget = {termination.max_evaluations} is spent by the orientation search alone ({used} evaluations)",
+                f"raise the budget above {used}, or only orient (mode=orient)",
+            )
+        changes["max_evaluations"] = left
+    if termination.max_seconds is not None:
+        # A search that used up the time leaves the deformation one iteration.
+        changes["max_seconds"] = max(termination.max_seconds - oriented.search.seconds, 1e-9)
+    return dataclasses.replace(termination, **changes)
+
+
+def _orientation_only(problem: Problem, oriented: Oriented) -> OptimizeResult:
+    """The result of mode=orient: the turned shape itself, x = 0 on the turned rig."""
+    x = np.zeros(problem.num_parameters)
+    total, terms = problem.evaluate_terms(x[None])
+    return OptimizeResult(
+        x=x, fun=float(total[0]), terms={k: float(v[0]) for k, v in terms.items()},
+        nfev=oriented.evaluations, nit=0, seconds=oriented.seconds, status=Status.CONVERGED,
+        message="orientation only: the best rigid rotation, no deformation", success=True,
+    )
