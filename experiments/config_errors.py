@@ -1,6 +1,40 @@
-"""Hydra and OmegaConf composition errors as one line, with the fix (``error: <problem>. Fix: <fix>``)."""
+"""Errors in the app's terms: Hydra and OmegaConf composition errors as one line, and framework errors with the config key.
+
+Everything ends as ``error: <problem>. Fix: <fix>``. The framework names its
+own objects (``VolumeOptions.edge_length``); :func:`in_config_terms` names
+the config key that sets each (``volume.edge_length``), since only the app
+knows it.
+"""
 
 from __future__ import annotations
+
+import re
+
+#: Framework object fields -> the config keys of the app that set them.
+CONFIG_KEYS = {
+    "VolumeOptions.": "volume.",
+    "HandleSpec.count": "handles.count",
+}
+_FRAMEWORK_NAME = re.compile("|".join(re.escape(name) for name in CONFIG_KEYS))
+
+
+def config_terms(text: str) -> str:
+    """``text`` with every framework field name replaced by its config key."""
+    return _FRAMEWORK_NAME.sub(lambda match: CONFIG_KEYS[match.group(0)], text)
+
+
+def in_config_terms(error: BaseException) -> BaseException:
+    """A SupportlessError with the config keys in its problem and fix (the same error when nothing changes)."""
+    from supportless.framework.errors import SupportlessError
+
+    if not isinstance(error, SupportlessError):
+        return error
+    problem, fix = config_terms(error.problem), None if error.fix is None else config_terms(error.fix)
+    if problem == error.problem and fix == error.fix:
+        return error
+    translated = type(error)(problem, fix)
+    translated.__cause__ = error.__cause__
+    return translated
 
 
 def one_line(error: BaseException) -> str:

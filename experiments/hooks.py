@@ -44,11 +44,13 @@ class CheckFirstJob:
             else:
                 first.append(override.input_line)
         cfg = compose(config_name=kwargs.get("config_name") or "config", overrides=first)
+        from supportless.experiments.config_errors import in_config_terms
         from supportless.experiments.validate import validate
 
         try:
             validate(cfg)
-        except SupportlessError as err:
+        except SupportlessError as error:
+            err = in_config_terms(error)
             raise SweepRefused(type(err)(f"{err.problem} (in the sweep's first job; nothing was launched)", err.fix)) from None
 
     # Hydra calls these on every callback object.

@@ -34,11 +34,10 @@ from typing import Any, Iterable, Sequence
 
 import numpy as np
 
+from supportless.experiments.names import OK_STATUSES
 from supportless.framework.errors import ConfigError
 
 __all__ = ["RunRow", "Group", "Report", "find_runs", "load_run", "summarise", "pareto_front", "write_report", "main"]
-
-OK_STATUSES = {"max_evaluations", "max_iterations", "max_seconds", "stalled", "target", "converged", "callback"}
 
 #: (column, result path, description) of the metric columns, in order.
 METRIC_COLUMNS = (

@@ -39,6 +39,7 @@ import numpy as np
 from omegaconf import DictConfig
 
 from supportless.experiments import names, schema
+from supportless.experiments.config_errors import config_terms, in_config_terms
 from supportless.experiments.isolation import execute_in_child, joblib_job, multirun
 from supportless.experiments.outputs import write_obj, write_stl
 from supportless.experiments.progress import ProgressReporter
@@ -72,7 +73,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         started = time.perf_counter()
         prepared = prepare(settings.mesh_spec, handles=settings.handles, volume=settings.volume, cache=settings.cache)
         for notice in prepared.notices:
-            log.warning("%s: %s", settings.mesh_name, notice)
+            log.warning("%s: %s", settings.mesh_name, config_terms(notice))
         dim = prepared.rig.dim
         spec = settings.problem_spec(dim)
         printer = spec.printer
@@ -119,7 +120,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             prepare_seconds=prepare_seconds,
             objective={"before": float(total0[0])},
             terms={"before": {k: float(v[0]) for k, v in terms0.items()}},
-            notices=list((oriented.prepared if oriented is not None else prepared).notices),
+            notices=[config_terms(n) for n in (oriented.prepared if oriented is not None else prepared).notices],
             mode=settings.mode.value,
             orientation=None if oriented is None else {**oriented.orientation.as_dict(), "seconds": oriented.seconds},
         )
@@ -154,8 +155,11 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             raise result.exception
         return outcome
     except BaseException as error:
-        record.write_error(error)
-        raise
+        translated = in_config_terms(error)
+        record.write_error(translated)
+        if translated is error:
+            raise
+        raise translated from None
     finally:
         signals.close()
 

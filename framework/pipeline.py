@@ -101,7 +101,7 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | Non
 
         # Estimated first: the grid itself would not fit in memory at a tiny edge length.
         estimate = estimated_elements(mesh.vertices, mesh.faces, volume.edge_length)
-        check_element_limit(estimate, volume, f"at volume.edge_length = {volume.edge_length:g} the built-in shape {mesh.name} (estimated)")
+        check_element_limit(estimate, volume, f"at VolumeOptions.edge_length = {volume.edge_length:g} the built-in shape {mesh.name} (estimated)")
         vertices, tets = builtin_volume(builtin, cell=volume.edge_length * mesh.diagonal)
         check_element_limit(len(tets), volume, f"the built-in shape {mesh.name}")
         return solid_from_elements(vertices, tets), digest("builtin-grid", vertices, tets)
@@ -161,8 +161,8 @@ def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volu
     if lost:
         raise MeshError(
             f"the volume mesh lost {len(lost)} of the {len(parts)} separate parts of the surface "
-            f"(they are too small or thin for volume.edge_length = {volume.edge_length:g})",
-            f"use a smaller volume.edge_length, e.g. {volume.edge_length / 3:.3g}, or remove the small parts from the mesh",
+            f"(they are too small or thin for VolumeOptions.edge_length = {volume.edge_length:g})",
+            f"use a smaller VolumeOptions.edge_length, e.g. {volume.edge_length / 3:.3g}, or remove the small parts from the mesh",
         )
 
 
@@ -172,7 +172,7 @@ def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> 
         return defaults
     if spec.source in ("auto", "default"):
         if spec.count < 1:
-            raise HandleError(f"handles.count = {spec.count} is below 1", "ask for at least one handle")
+            raise HandleError(f"HandleSpec.count = {spec.count} is below 1", "ask for at least one handle")
         interior = np.ones(len(solid.vertices), dtype=bool)
         interior[np.unique(solid.boundary)] = False
         parts, count = connected_parts(solid)
@@ -194,7 +194,7 @@ def prepare(
     if mesh.dim == 3 and mesh.tets is None and len(mesh.faces) > volume.max_input_facets:
         notices.append(
             f"{len(mesh.faces)} facets: the volume mesh is built from a copy decimated to {volume.max_input_facets} "
-            "facets (volume.max_input_facets); the result keeps the full resolution"
+            "facets (VolumeOptions.max_input_facets); the result keeps the full resolution"
         )
     solid, solid_key = build_solid(mesh, volume, cache, builtin=builtin)
     if mesh.dim == 3 and mesh.tets is None:

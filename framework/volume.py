@@ -66,29 +66,29 @@ class VolumeOptions:
         def number(name: str) -> float:
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value):
-                raise ConfigError(f"volume.{name} = {value!r} is not a finite number", f"give volume.{name} a number")
+                raise ConfigError(f"VolumeOptions.{name} = {value!r} is not a finite number", f"give VolumeOptions.{name} a number")
             return float(value)
 
         if not 0.0 < number("edge_length") <= 1.0:
             raise ConfigError(
-                f"volume edge_length = {self.edge_length} is not in (0, 1]",
+                f"VolumeOptions.edge_length = {self.edge_length} is not in (0, 1]",
                 "give the tet edge length as a fraction of the bounding-box diagonal, e.g. 0.05",
             )
         if number("max_input_facets") < 100 or self.max_input_facets != int(self.max_input_facets):
-            raise ConfigError(f"volume max_input_facets = {self.max_input_facets} is too small", "use at least 100")
+            raise ConfigError(f"VolumeOptions.max_input_facets = {self.max_input_facets} is too small", "use at least 100")
         # fTetWild does not check these itself: a negative envelope aborts the
         # whole process (double free), so they are refused here.
         if not 0.0 < number("epsilon") < 1.0:
             raise ConfigError(
-                f"volume.epsilon = {self.epsilon} is not in (0, 1)",
+                f"VolumeOptions.epsilon = {self.epsilon} is not in (0, 1)",
                 "give fTetWild's envelope as a small fraction of the bounding-box diagonal, e.g. 0.001",
             )
         if number("optimize_iterations") < 0 or self.optimize_iterations != int(self.optimize_iterations):
-            raise ConfigError(f"volume.optimize_iterations = {self.optimize_iterations} is not an integer >= 0", "use e.g. 20")
+            raise ConfigError(f"VolumeOptions.optimize_iterations = {self.optimize_iterations} is not an integer >= 0", "use e.g. 20")
         if not number("stop_energy") > 0:
-            raise ConfigError(f"volume.stop_energy = {self.stop_energy} is not positive", "use e.g. 20")
+            raise ConfigError(f"VolumeOptions.stop_energy = {self.stop_energy} is not positive", "use e.g. 20")
         if number("max_elements") < 100 or self.max_elements != int(self.max_elements):
-            raise ConfigError(f"volume.max_elements = {self.max_elements} is not an integer >= 100", "use e.g. 200000")
+            raise ConfigError(f"VolumeOptions.max_elements = {self.max_elements} is not an integer >= 100", "use e.g. 200000")
 
 
 #: A regular tetrahedron of edge L has volume L**3 / (6 sqrt 2); fTetWild's
@@ -123,9 +123,9 @@ def check_element_limit(count: float, options: "VolumeOptions", what: str) -> No
     """Refuse a volume mesh of more than ``options.max_elements`` elements, before the work."""
     if count > options.max_elements:
         raise MeshError(
-            f"{what} has {count:.3g} elements, above the limit volume.max_elements = {options.max_elements} "
+            f"{what} has {count:.3g} elements, above the limit VolumeOptions.max_elements = {options.max_elements} "
             "(meshing, weights and every evaluation would take very long)",
-            "use a coarser mesh (a larger volume.edge_length for surfaces), or raise volume.max_elements",
+            "use a coarser mesh (a larger VolumeOptions.edge_length for surfaces), or raise VolumeOptions.max_elements",
         )
 
 
@@ -147,7 +147,7 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptio
 
     V, F = np.asarray(vertices, dtype=float), np.asarray(faces, dtype=np.int64)
     estimate = estimated_elements(V, F, options.edge_length)
-    check_element_limit(estimate, options, f"at volume.edge_length = {options.edge_length:g} the volume mesh (estimated)")
+    check_element_limit(estimate, options, f"at VolumeOptions.edge_length = {options.edge_length:g} the volume mesh (estimated)")
     if len(F) > options.max_input_facets:
         log.info("decimating %d facets to %d before tetrahedralization", len(F), options.max_input_facets)
         V, F = decimate(V, F, options.max_input_facets)
@@ -167,7 +167,7 @@ def tetrahedralize(vertices: np.ndarray, faces: np.ndarray, options: VolumeOptio
     except Exception as err:  # fTetWild reports failures as generic runtime errors
         raise MeshError(
             f"fTetWild could not tetrahedralize the surface ({err})",
-            "repair the surface (close holes, remove stray parts) or try a larger volume.epsilon",
+            "repair the surface (close holes, remove stray parts) or try a larger VolumeOptions.epsilon",
         ) from None
     return solid_from_elements(np.asarray(TV, dtype=float), np.asarray(TT, dtype=np.int64))
 
