@@ -36,7 +36,20 @@ from supportless.optimizers.orientation import OrientationOptions, search_orient
 
 from .names import Mode
 
-__all__ = ["Budget", "Oriented", "Plan", "ProblemSpec", "Solution", "orient", "plan", "solve"]
+__all__ = ["Budget", "Oriented", "Plan", "ProblemSpec", "Solution", "orient", "orientation_term", "plan", "solve"]
+
+#: The energy term the app and the benchmarks orient for: the configured term of
+#: this name (its variant and threshold), else this term with ORIENTATION_DEFAULT_PARAMS.
+#: The core (the search, :func:`orient`) names no term: it is always passed in.
+ORIENTATION_ENERGY = "overhang"
+ORIENTATION_DEFAULT_PARAMS = {"variant": "area"}
+
+
+def orientation_term(terms: Iterable[TermSpec]) -> TermSpec:
+    """The term of ``terms`` the orientation search minimises (see :data:`ORIENTATION_ENERGY`)."""
+    return next(
+        (t for t in terms if t.name == ORIENTATION_ENERGY), TermSpec(ORIENTATION_ENERGY, 1.0, dict(ORIENTATION_DEFAULT_PARAMS))
+    )
 
 
 @dataclass(frozen=True)

@@ -21,12 +21,6 @@ from supportless.experiments import schema
 from supportless.experiments.names import CHECKPOINT_FILE, Mode
 from supportless.framework.errors import ConfigError, HandleError, MeshError, SupportlessError
 
-#: The energy term the orientation search minimises: the configured term of this
-#: name (its variant and threshold), else this term with ORIENTATION_DEFAULT_PARAMS.
-ORIENTATION_ENERGY = "overhang"
-ORIENTATION_DEFAULT_PARAMS = {"variant": "area"}
-
-
 @dataclass
 class Settings:
     """A validated configuration, as the framework's own objects."""
@@ -180,6 +174,7 @@ def validate(cfg: DictConfig) -> Settings:
     from supportless.framework.cache import Cache
     from supportless.framework.energy import Printer
     from supportless.framework.mesh import parse_builtin_spec
+    from supportless.experiments.solve import orientation_term
     from supportless.framework.pipeline import HandleSpec, TermSpec
     from supportless.framework.registry import ENERGIES, OPTIMIZERS
     from supportless.framework.shapes import builtin_names
@@ -341,9 +336,7 @@ def validate(cfg: DictConfig) -> Settings:
         seed=seed,
         resume=resume,
         mode=Mode(cfg.mode),
-        orientation_term=next(
-            (t for t in terms if t.name == ORIENTATION_ENERGY), TermSpec(ORIENTATION_ENERGY, 1.0, dict(ORIENTATION_DEFAULT_PARAMS))
-        ),
+        orientation_term=orientation_term(terms),
     )
 
 

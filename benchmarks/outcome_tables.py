@@ -1,0 +1,245 @@
+"""The outcome benchmark's tables: rows, reductions, the validity rules, the results, goals and trade-off tables."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from typing import Any, Sequence
+
+import numpy as np
+
+from supportless.experiments.names import Mode
+
+REST = "rest"
+#: The table's modes: the rest shape, then the app's modes (one spelling, experiments.names.Mode).
+MODES = (REST, Mode.orient.value, Mode.deform.value, Mode.orient_deform.value)
+ORIENT, ORIENT_DEFORM = Mode.orient.value, Mode.orient_deform.value
+OPTIMISING = (Mode.deform.value, ORIENT_DEFORM)
+
+
+@dataclass
+class Row:
+    """One mesh x mode x settings measurement."""
+
+    mesh: str
+    dim: int
+    mode: str
+    settings: str
+    metrics: dict[str, float]
+    slicer: dict[str, Any] | None
+    rest_slicer: dict[str, Any] | None
+    seconds: float
+    evaluations: int
+    extra: dict[str, Any] = field(default_factory=dict)
+
+
+def _reduction(value: float, reference: float) -> float:
+    return 1.0 - value / reference if reference and reference > 0 and math.isfinite(value) else math.nan
+
+
+def slicer_reduction(row: Row) -> float:
+    if not row.slicer or not row.rest_slicer:
+        return math.nan
+    return _reduction(row.slicer["support_mm"], row.rest_slicer["support_mm"])
+
+
+def column_reduction(row: Row) -> float:
+    return _reduction(row.metrics["support_volume"], row.metrics["rest_support_volume"])
+
+
+HAUSDORFF_LIMIT = 0.05
+INTERSECTION_LIMIT = 0.0
+"""Allowed self-intersection volume relative to the rest volume: none at all
+(the registered energy's ray grid must find no doubly covered length)."""
+
+
+NOTHING_TO_REDUCE = 1e-3
+"""A mesh whose rest shape needs less column-cast support than this fraction of
+its own volume has nothing to reduce: its reductions are percentages of almost
+nothing and it is left out of the medians (and said so)."""
+
+
+def needs_support(row: Row) -> bool:
+    return row.metrics["rest_support_volume"] > NOTHING_TO_REDUCE * abs(row.metrics["rest_volume"])
+
+
+def valid(row: Row) -> bool:
+    """Hausdorff <= 5 % of the diagonal and no self-intersection (the goal's side conditions)."""
+    return row.metrics["hausdorff_rel"] <= HAUSDORFF_LIMIT and row.metrics["self_intersection_rel"] <= INTERSECTION_LIMIT
+
+
+def progress_line(r: Row) -> str:
+    """One row as the benchmark prints it while it runs."""
+    # Changes against the rest shape, as in the tables: negative is less support.
+    s = f"{-slicer_reduction(r) + 0.0:+.1%}" if r.slicer else "n/a"
+    return (
+        f"{r.mesh:12s} {r.mode:14s} column {-column_reduction(r) + 0.0:+7.1%}  slicer {s:>7s}  "
+        f"hausdorff {r.metrics['hausdorff_rel']:.2%}  overlap {r.metrics['self_intersection_rel']:.2e}  "
+        f"{r.seconds:6.1f} s  {r.settings}"
+    )
+
+
+def _pct(v: float) -> str:
+    if not math.isfinite(v):
+        return ""
+    text = f"{100 * v:+.1f} %"
+    return "0 %" if text in ("+0.0 %", "-0.0 %") else text
+
+
+def _num(v: float) -> str:
+    if v is None or not math.isfinite(v):
+        return ""
+    if v == 0:
+        return "0"
+    if abs(v) >= 1000:
+        return f"{v:,.0f}"
+    return f"{v:.4g}"
+
+
+def results_table(rows: Sequence[Row]) -> str:
+    header = [
+        "mesh", "mode", "column support", "change", "slicer support mm (cm3)", "change",
+        "Hausdorff / diag", "self-intersection (vol. fraction)", "inverted", "valid", "seconds",
+    ]
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    for r in rows:
+        m = r.metrics
+        if r.slicer and r.slicer.get("message") is None:
+            slicer = f"{_num(r.slicer['support_mm'])} ({r.slicer['support_cm3']:.2f})"
+        elif r.slicer:
+            slicer = "failed: " + str(r.slicer["message"])[:40]
+        else:
+            slicer = ""
+        # A rest shape that needs no support has nothing to reduce: percentages of it mean nothing.
+        column_change = _pct(-column_reduction(r)) if needs_support(r) else "(none at rest)"
+        slicer_change = _pct(-slicer_reduction(r)) if needs_support(r) else ""
+        lines.append(
+            "| " + " | ".join([
+                r.mesh, r.mode, _num(m["support_volume"]), column_change, slicer,
+                slicer_change, f"{100 * m['hausdorff_rel']:.2f} %",
+                _num(m["self_intersection_rel"]), _num(m["inverted_elements"]),
+                "yes" if valid(r) else "**no**", f"{r.seconds:.1f}",
+            ]) + " |"
+        )
+    return "\n".join(lines)
+
+
+def _median(values: list[float]) -> float:
+    values = [v for v in values if math.isfinite(v)]
+    return float(np.median(values)) if values else math.nan
+
+
+def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
+    """Medians per mode and whether each goal of issue 6 holds.
+
+    Slicer medians are over the 3D meshes; a result that breaks a side
+    condition (Hausdorff > 5 %, self-intersection) counts as 0 % reduction in
+    the "valid" median: a user would print the rest shape instead.
+    """
+    lines = [
+        "| mode | meshes (3D + 2D) | median slicer change (3D) | median slicer change, invalid results as 0 | "
+        "median column change (3D) | median column change (2D) | valid results |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    summary: dict[str, Any] = {}
+    for mode in MODES[1:]:  # every mode but the rest shape
+        chosen = [r for r in rows if r.mode == mode and needs_support(r)]
+        if not chosen:
+            continue
+        three = [r for r in chosen if r.dim == 3]
+        two = [r for r in chosen if r.dim == 2]
+        raw = _median([slicer_reduction(r) for r in three])
+        # Over the meshes the slicer measured, valid or not; an invalid result counts as no change.
+        measured = [r for r in three if r.slicer and math.isfinite(slicer_reduction(r))]
+        constrained = _median([slicer_reduction(r) if valid(r) else 0.0 for r in measured])
+        col3 = _median([column_reduction(r) for r in three])
+        col2 = _median([column_reduction(r) for r in two])
+        ok = sum(valid(r) for r in chosen)
+        summary[mode] = {"slicer": raw, "slicer_valid": constrained, "column3d": col3, "column2d": col2, "valid": ok, "n": len(chosen)}
+        lines.append(
+            f"| {mode} | {len(chosen)} | {_pct(-raw)} | {_pct(-constrained)} | {_pct(-col3)} | {_pct(-col2)} | {ok} / {len(chosen)} |"
+        )
+    goals = []
+    skipped = sorted({r.mesh for r in rows if not needs_support(r)})
+    if skipped:
+        goals.append(
+            f"- Left out of the medians, as their rest shape needs (almost) no support "
+            f"(column support < {NOTHING_TO_REDUCE:g} x volume): {', '.join(skipped)}."
+        )
+    for mode in OPTIMISING:
+        if mode in summary:
+            value = summary[mode]["slicer_valid"]
+            if not math.isfinite(value):
+                goals.append(f"- Goal 1, mode {mode}: not measured (no slicer results).")
+                continue
+            holds = value >= 0.5
+            goals.append(
+                f"- Goal 1 (median slicer-measured support reduction >= 50 % with Hausdorff <= 5 % and no "
+                f"self-intersection), mode {mode}: median reduction {100 * value:.1f} % (invalid results "
+                f"counted as 0) -> **{'holds' if holds else 'NOT reached'}**."
+            )
+            summary[f"goal1 {mode}"] = holds
+    measured_both = all(math.isfinite(summary.get(m, {}).get("slicer_valid", math.nan)) for m in (ORIENT, ORIENT_DEFORM))
+    if ORIENT in summary and ORIENT_DEFORM in summary and not measured_both:
+        goals.append("- Goal 2: not measured (no slicer results).")
+    elif ORIENT in summary and ORIENT_DEFORM in summary:
+        gap = summary[ORIENT_DEFORM]["slicer_valid"] - summary[ORIENT]["slicer_valid"]
+        holds = gap >= 0.15
+        goals.append(
+            f"- Goal 2 ({ORIENT_DEFORM} at least 15 points better than orientation alone): median reduction "
+            f"{100 * summary[ORIENT_DEFORM]['slicer_valid']:.1f} % vs {100 * summary[ORIENT]['slicer_valid']:.1f} %, "
+            f"gap {100 * gap:+.1f} points -> **{'holds' if holds else 'NOT reached'}**."
+        )
+        summary["goal2"] = holds
+        # How much room the set leaves: no median exceeds 100 %, so where orientation
+        # alone already removes everything from most meshes, goal 2 cannot hold.
+        ceiling = 1.0 - summary[ORIENT]["slicer_valid"]
+        goals.append(
+            f"- Room for goal 2 on this mesh set: even 100 % reduction on every mesh would beat orientation "
+            f"alone by {100 * ceiling:+.1f} points."
+        )
+        # The gap per mesh, on the meshes where orientation alone leaves support to remove.
+        def valid_reduction(r: Row) -> float:
+            return slicer_reduction(r) if valid(r) else 0.0
+
+        oriented = {r.mesh: r for r in rows if r.mode == ORIENT and r.dim == 3 and r.slicer and needs_support(r)}
+        combined = {r.mesh: r for r in rows if r.mode == ORIENT_DEFORM and r.dim == 3 and r.slicer}
+        gaps = {
+            mesh: valid_reduction(combined[mesh]) - valid_reduction(r)
+            for mesh, r in oriented.items() if mesh in combined and valid_reduction(r) < 1.0 - 1e-9
+        }
+        if gaps:
+            listed = ", ".join(f"{mesh} {100 * g:+.1f}" for mesh, g in gaps.items())
+            goals.append(
+                f"- Per mesh where orientation alone leaves slicer support ({listed} points): median gap "
+                f"{100 * _median(list(gaps.values())):+.1f} points (a reading of goal 2 per mesh, not the goal as written)."
+            )
+    return "\n".join(lines + [""] + goals), summary
+
+
+def pareto_table(rows: Sequence[Row], mesh: str) -> str:
+    """Support reduction against Hausdorff for every settings of one mesh's optimising modes."""
+    chosen = sorted((r for r in rows if r.mesh == mesh and r.mode in OPTIMISING), key=lambda r: r.metrics["hausdorff_rel"])
+    lines = [
+        "| mode | settings | slicer change | column change | Hausdorff / diag | self-intersection | Pareto |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in chosen:
+        dominated = any(
+            o is not r and o.mode == r.mode and o.metrics["hausdorff_rel"] <= r.metrics["hausdorff_rel"]
+            and slicer_reduction(o) > slicer_reduction(r)
+            for o in chosen
+        )
+        lines.append(
+            f"| {r.mode} | {r.settings} | {_pct(-slicer_reduction(r))} | {_pct(-column_reduction(r))} | "
+            f"{100 * r.metrics['hausdorff_rel']:.2f} % | {_num(r.metrics['self_intersection_rel'])} | {'' if dominated else 'yes'} |"
+        )
+    return "\n".join(lines)
+
+
+def to_json(rows: Sequence[Row]) -> list[dict]:
+    return [asdict(r) for r in rows]
+
+
+def from_json(data: list[dict]) -> list[Row]:
+    return [Row(**d) for d in data]

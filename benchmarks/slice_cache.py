@@ -1,0 +1,73 @@
+"""The slicer results of the outcome benchmark, cached by mesh content, scale and slicer identity."""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+
+@functools.lru_cache(maxsize=1)
+def _slicer_identity() -> str:
+    """The slicer binary (path, size, date), its settings and the code that calls it."""
+    import inspect
+
+    from supportless.experiments.measure import slicer
+
+    executable = slicer.slicer_executable()
+    binary = ""
+    if executable:
+        stat = os.stat(executable)
+        binary = f"{os.path.realpath(executable)} {stat.st_size} {stat.st_mtime_ns}"
+    return f"{binary} {slicer.SlicerSettings()!r} {inspect.getsource(slicer._slice_one)}"
+
+
+class SliceCache:
+    """Slicer results by mesh content and scale, kept in a JSON file so that each
+    shape is sliced once across runs of this script."""
+
+    def __init__(self, path: Path | None):
+        self.path = path
+        self.entries: dict[str, dict] = {}
+        if path is not None and path.exists():
+            self.entries = json.loads(path.read_text())
+
+    @staticmethod
+    def key(V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float) -> str:
+        """The mesh, the scale and threshold, and what slices it: the slicer binary (its
+        path, size and date) and the settings and code of experiments.measure.slicer, so a new
+        slicer or a changed option never reuses an old figure."""
+        digest = hashlib.sha1()
+        for array in (np.round(np.asarray(V, float), 10), np.asarray(F, np.int64), np.asarray(up, float)):
+            digest.update(np.ascontiguousarray(array).tobytes())
+        digest.update(f"{scale:.9g} {alpha_max:g}".encode())
+        digest.update(_slicer_identity().encode())
+        return digest.hexdigest()
+
+    def slice(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float, name: str) -> dict:
+        """Support filament of (V, F) printed along ``up`` at ``scale`` mm per unit."""
+        from supportless.experiments.measure.slicer import SlicerSettings, common_scale, slice_meshes
+
+        key = self.key(V, F, up, scale, alpha_max)
+        if key in self.entries:
+            return self.entries[key]
+        # slice_meshes scales the largest extent to size_mm; choose size_mm so
+        # that its scale is exactly ours (one fixed scale per mesh).
+        extent = 1.0 / common_scale([V], up, 1.0)
+        settings = SlicerSettings(size_mm=scale * extent, bed_mm=max(250.0, 1.05 * scale * extent))
+        started = time.perf_counter()
+        (result,) = slice_meshes([(V, F)], up, alpha_max, names=[name], settings=settings)
+        entry = {**result.as_dict(), "slice_seconds": time.perf_counter() - started}
+        if result.ok and not math.isclose(result.scale, scale, rel_tol=1e-6):
+            raise RuntimeError(f"slicer scale {result.scale} differs from the requested {scale}")
+        if result.ok:  # a failure (a timeout under load, a crash) is tried again next time
+            self.entries[key] = entry
+            if self.path is not None:
+                self.path.write_text(json.dumps(self.entries))
+        return entry
