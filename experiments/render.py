@@ -52,7 +52,7 @@ def risky_mask(vertices: np.ndarray, facets: np.ndarray, up: np.ndarray, alpha_m
     ----------
     vertices : (n, d); facets : (f, d) surface facets (triangles in 3D, edges in 2D)
     """
-    from supportless.experiments.measure.metrics import risky_facets
+    from supportless.experiments.measure.support import risky_facets
 
     return risky_facets(vertices, facets, up, alpha_max)
 

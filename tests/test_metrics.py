@@ -13,16 +13,9 @@ from scipy.spatial.transform import Rotation
 
 from solids import cell_union_surface
 
-from supportless.experiments.measure.metrics import (
-    column_origins,
-    enclosed_volume,
-    hausdorff_after_alignment,
-    inverted_elements,
-    kabsch,
-    outcome_metrics,
-    risky_facets,
-    support_volume,
-)
+from supportless.experiments.measure.distortion import enclosed_volume, hausdorff_after_alignment, inverted_elements, kabsch
+from supportless.experiments.measure.metrics import outcome_metrics
+from supportless.experiments.measure.support import column_origins, risky_facets, support_volume
 
 UP = np.array([0.0, 0.0, 1.0])
 

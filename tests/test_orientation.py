@@ -8,7 +8,8 @@ from scipy.spatial.transform import Rotation
 
 from solids import cell_union_surface
 
-from supportless.experiments.measure.metrics import enclosed_volume, support_volume
+from supportless.experiments.measure.distortion import enclosed_volume
+from supportless.experiments.measure.support import support_volume
 from supportless.framework import skinning
 from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
 from supportless.framework.orientation import (

@@ -1,7 +1,8 @@
 """Outcome measurement: what a user of a result gets (metrics, the slicer), usable without the app.
 
-* :mod:`.metrics` -- support by column casting, risky facets, Hausdorff after
-  alignment, volumes, inverted elements, on plain arrays;
+* :mod:`.support` -- support by column casting and risky facets, on plain arrays;
+* :mod:`.distortion` -- Hausdorff after alignment, volumes, inverted elements;
+* :mod:`.metrics` -- all of them at once (:func:`.metrics.outcome_metrics`);
 * :mod:`.slicer` -- PrusaSlicer's support filament (and ``supportless slice``);
 * :mod:`.outcome` -- both applied to a Problem's result at ``x`` against a
   rest shape, in the split form result.json holds.

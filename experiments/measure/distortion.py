@@ -1,0 +1,145 @@
+"""Distortion of a result against its rest shape: Hausdorff distance after the best rigid alignment, volumes, inverted elements."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from supportless.framework.solid import simplex_volumes
+
+from .support import _check_surface
+
+__all__ = ["enclosed_volume", "hausdorff_after_alignment", "inverted_elements", "kabsch", "point_surface_distances"]
+
+
+# --------------------------------------------------------------------------- distortion
+def kabsch(source: np.ndarray, target: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Best rigid motion (no scaling, no reflection) taking source onto target.
+
+    Parameters
+    ----------
+    source, target : (n, d) arrays of corresponding points
+
+    Returns
+    -------
+    R : (d, d) rotation, t : (d,) translation, so that ``source @ R.T + t ~ target``
+    """
+    source = np.asarray(source, dtype=float)
+    target = np.asarray(target, dtype=float)
+    cs, ct = source.mean(axis=0), target.mean(axis=0)
+    H = (source - cs).T @ (target - ct)
+    U, _, Vt = np.linalg.svd(H)
+    D = np.eye(len(cs))
+    D[-1, -1] = np.sign(np.linalg.det(Vt.T @ U.T)) or 1.0
+    R = Vt.T @ D @ U.T
+    return R, ct - R @ cs
+
+
+def _point_segment_distances(points: np.ndarray, vertices: np.ndarray, edges: np.ndarray, chunk: int = 4_000_000):
+    """(k,) distance of each 2D point to the nearest of the segments (brute force, chunked)."""
+    a = vertices[edges[:, 0]]
+    d = vertices[edges[:, 1]] - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-300)
+    out = np.empty(len(points))
+    step = max(1, chunk // max(len(edges), 1))
+    for start in range(0, len(points), step):
+        p = points[start : start + step, None, :]
+        t = np.clip(((p - a) * d).sum(axis=2) / dd, 0.0, 1.0)
+        gap = p - (a + t[..., None] * d)
+        out[start : start + step] = np.sqrt((gap * gap).sum(axis=2).min(axis=1))
+    return out
+
+
+def point_surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Distance from each point to the nearest point of a surface.
+
+    Parameters
+    ----------
+    points : (k, d) array
+    vertices : (n, d) array, faces : (f, d) int array (triangles in 3D, edges in 2D)
+
+    Returns
+    -------
+    distances : (k,) array
+    """
+    points = np.asarray(points, dtype=float)
+    vertices, faces = _check_surface(vertices, faces)
+    if vertices.shape[1] == 2:
+        return _point_segment_distances(points, vertices, faces)
+    import igl
+
+    result = igl.point_mesh_squared_distance(points, vertices, faces)
+    return np.sqrt(np.maximum(np.asarray(result[0], dtype=float), 0.0))
+
+
+def _surface_samples(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Vertices plus facet centroids (and edge midpoints in 3D): where a
+    one-sided point-to-surface distance is sampled."""
+    centroids = vertices[faces].mean(axis=1)
+    if vertices.shape[1] == 2:
+        return np.vstack([vertices[np.unique(faces)], centroids])
+    edges = np.unique(np.sort(np.stack([faces, np.roll(faces, -1, axis=1)], axis=2).reshape(-1, 2), axis=1), axis=0)
+    midpoints = 0.5 * (vertices[edges[:, 0]] + vertices[edges[:, 1]])
+    return np.vstack([vertices[np.unique(faces)], centroids, midpoints])
+
+
+def hausdorff_after_alignment(
+    rest_vertices: np.ndarray, deformed_vertices: np.ndarray, faces: np.ndarray
+) -> tuple[float, float]:
+    """Hausdorff distance between the rest and deformed surfaces after the best
+    rigid alignment (a reorientation is not a distortion; METHOD 9).
+
+    The deformed surface is aligned onto the rest one by Kabsch on the shared
+    vertices, then the distance is sampled both ways from vertices, facet
+    centroids and edge midpoints to the other *surface* (point-to-triangle,
+    not vertex-to-vertex).
+
+    Parameters
+    ----------
+    rest_vertices, deformed_vertices : (n, d) arrays, same connectivity
+    faces : (f, d) int array
+
+    Returns
+    -------
+    distance : float, in the mesh's unit
+    relative : float, distance / rest bounding-box diagonal
+    """
+    rest, faces = _check_surface(rest_vertices, faces)
+    deformed = np.asarray(deformed_vertices, dtype=float)
+    if deformed.shape != rest.shape:
+        raise ValueError(f"deformed vertices {deformed.shape} do not match rest {rest.shape}")
+    used = np.unique(faces)
+    R, t = kabsch(deformed[used], rest[used])
+    aligned = deformed @ R.T + t
+    forward = point_surface_distances(_surface_samples(aligned, faces), rest, faces).max()
+    backward = point_surface_distances(_surface_samples(rest, faces), aligned, faces).max()
+    distance = float(max(forward, backward))
+    diagonal = float(np.linalg.norm(np.ptp(rest[used], axis=0)))
+    return distance, distance / diagonal if diagonal > 0 else float("nan")
+
+
+def enclosed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
+    """Signed volume enclosed by a closed outward surface (area in 2D),
+    by the divergence theorem.
+
+    Parameters
+    ----------
+    vertices : (n, d) array; faces : (f, d) outward triangles or CCW edges
+    """
+    vertices, faces = _check_surface(vertices, faces)
+    corners = vertices[faces]
+    if vertices.shape[1] == 3:
+        return float(np.einsum("fi,fi->f", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum() / 6.0)
+    return float((corners[:, 0, 0] * corners[:, 1, 1] - corners[:, 1, 0] * corners[:, 0, 1]).sum() / 2.0)
+
+
+def inverted_elements(deformed_volume_vertices: np.ndarray, elements: np.ndarray) -> int:
+    """Number of elements (tetrahedra / triangles, positively oriented at rest)
+    whose deformed signed volume is <= 0.
+
+    Parameters
+    ----------
+    deformed_volume_vertices : (n, d) array
+    elements : (e, d+1) int array
+    """
+    volumes = simplex_volumes(np.asarray(deformed_volume_vertices, dtype=float), np.asarray(elements))
+    return int(np.count_nonzero(volumes <= 0.0))
