@@ -71,6 +71,7 @@ from benchmarks.outcome_tables import (
 )
 from benchmarks.slice_cache import SliceCache
 from supportless.experiments.names import Mode
+from supportless.experiments.schema import BoundsConf, PrinterConf
 
 
 @dataclass(frozen=True)
@@ -127,6 +128,13 @@ SHARED_3D = ("cow", "fandisk", "bunny")
 ALL = BUILTINS_3D + SHARED_3D + BUILTINS_2D + ("woody",)
 
 
+def _default_term(name: str):
+    """The app's default term of this name (framework.pipeline.DEFAULT_TERMS)."""
+    from supportless.framework.pipeline import DEFAULT_TERMS
+
+    return next(t for t in DEFAULT_TERMS if t.name == name)
+
+
 @dataclass(frozen=True)
 class Settings:
     """The deformation settings of one column of runs (every mode that optimises uses them).
@@ -147,18 +155,19 @@ class Settings:
         otherwise park facets exactly at the threshold, which the slicer supports.
     """
 
-    # The defaults are the settings of the table in docs/bench/results.md.
-    w_arap: float = 4.0
-    w_overhang: float = 1.0
-    w_intersection: float = 10.0
-    variant: str = "prism"
-    max_angle_deg: float = 15.0
-    max_translation: float = 0.05
+    # The defaults are the settings of the table in docs/bench/results.md: the app's
+    # default energy weights, variant and bounds, read from their one home.
+    w_arap: float = _default_term("arap").weight
+    w_overhang: float = _default_term("overhang").weight
+    w_intersection: float = _default_term("intersection").weight
+    variant: str = _default_term("overhang").params["variant"]
+    max_angle_deg: float = BoundsConf.max_angle_deg
+    max_translation: float = BoundsConf.max_translation
     handles: int | None = None
     evaluations: int = 24_000
     swarm_size: int = 30
     seed: int = 0
-    alpha_max: float = 45.0
+    alpha_max: float = PrinterConf.alpha_max
     energy_alpha_max: float | None = 35.0
 
     def label(self) -> str:
