@@ -1,4 +1,10 @@
-"""The Hydra app: one run is mesh -> problem -> optimisation -> files.
+"""The Hydra app and its command: one run is config -> prepared shape -> solve -> files.
+
+The run validates its config (:mod:`.validate`), prepares the shape, solves it
+in its mode (:mod:`.solve`, the path the benchmarks take too), measures the
+outcome (:mod:`.measure`) and writes its record (:mod:`.record`); this module
+strings those together, and holds the Hydra task and ``supportless run``'s
+one-line errors.
 
 ``supportless run [overrides]`` (or ``python -m supportless.experiments.run``) runs it once;
 ``supportless run -m [sweeps]`` runs a sweep through Hydra's launcher. Each run
