@@ -70,8 +70,7 @@ from benchmarks.outcome_tables import (
     to_json,
 )
 from benchmarks.slice_cache import SliceCache
-from supportless.experiments.names import Mode
-from supportless.experiments.schema import BoundsConf, PrinterConf
+from supportless.experiments.schema import BoundsConf, Mode, PrinterConf
 
 
 @dataclass(frozen=True)
@@ -223,7 +222,7 @@ def _solve(prepared, printer, settings: Settings, mode: str, **plan_options):
     """One mode of one mesh through the app's solve path; the PSO gets ``settings.evaluations``."""
     from supportless.experiments.solve import Budget, solve
     from supportless.framework.registry import OPTIMIZERS
-    from supportless.optimizers.base import Termination
+    from supportless.optimizers import Termination
 
     return solve(
         prepared, _spec(printer, settings), mode, Budget(Termination(max_evaluations=settings.evaluations), shared=False),

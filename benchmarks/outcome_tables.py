@@ -8,10 +8,10 @@ from typing import Any, Sequence
 
 import numpy as np
 
-from supportless.experiments.names import Mode
+from supportless.experiments.schema import Mode
 
 REST = "rest"
-#: The table's modes: the rest shape, then the app's modes (one spelling, experiments.names.Mode).
+#: The table's modes: the rest shape, then the app's modes (one spelling, experiments.schema.Mode).
 MODES = (REST, Mode.orient.value, Mode.deform.value, Mode.orient_deform.value)
 ORIENT, ORIENT_DEFORM = Mode.orient.value, Mode.orient_deform.value
 OPTIMISING = (Mode.deform.value, ORIENT_DEFORM)

@@ -16,11 +16,18 @@ from typing import Any
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from supportless.experiments.names import ERROR_FILE, FAILED, INTERRUPTED, RESULT_FILE, RUN_FILES, RUNNING
-from supportless.experiments.outputs import write_json
+from supportless.experiments.outputs import ERROR_JSON, RESULT_JSON, RUN_FILES, write_json
 from supportless.framework.errors import SupportlessError
+from supportless.optimizers.termination import Status
 
 RESULT_FORMAT = 1
+# The statuses the app writes besides an optimizer's (a finished run's status is its result's).
+RUNNING = "running"
+FAILED = "failed"
+INTERRUPTED = str(Status.INTERRUPTED)
+# result.json's outcome sections: result[METRICS_SECTION][before | after][name], likewise the slicer's.
+METRICS_SECTION = "metrics"
+SLICER_SECTION = "slicer"
 VERSIONED_PACKAGES = (
     "supportless",
     "numpy",
@@ -89,13 +96,13 @@ class RunRecord:
         )
         data["objective"] = {**self.base.get("objective", {}), "after": info.best}
         data["terms"] = {**self.base.get("terms", {}), "after": dict(info.best_terms)}
-        write_json(self.out_dir / RESULT_FILE, data)
+        write_json(self.out_dir / RESULT_JSON, data)
 
     def write_result(self, **fields: Any) -> None:
         data = dict(self.base)
         data.update(fields)
         data["total_seconds"] = time.time() - self.started
-        write_json(self.out_dir / RESULT_FILE, data)
+        write_json(self.out_dir / RESULT_JSON, data)
 
     def write_error(self, error: BaseException) -> None:
         interrupted = isinstance(error, KeyboardInterrupt)
@@ -110,7 +117,7 @@ class RunRecord:
             "config": self.config,
             "versions": self.base.get("versions"),
         }
-        write_json(self.out_dir / ERROR_FILE, data)
+        write_json(self.out_dir / ERROR_JSON, data)
 
 
 class Snapshot:

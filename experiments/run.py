@@ -44,12 +44,12 @@ import hydra
 import numpy as np
 from omegaconf import DictConfig
 
-from supportless.experiments import names, schema
+from supportless.experiments import outputs, schema
 from supportless.experiments.config_errors import config_terms, in_config_terms
 from supportless.experiments.isolation import execute_in_child, joblib_job, multirun
-from supportless.experiments.outputs import write_obj, write_stl
 from supportless.experiments.progress import ProgressReporter
-from supportless.experiments.record import RunRecord, Snapshot, clear_previous_outputs
+from supportless.experiments.measure.outcome import AFTER, BEFORE
+from supportless.experiments.record import METRICS_SECTION, SLICER_SECTION, RunRecord, Snapshot, clear_previous_outputs
 from supportless.experiments.signals import deferred_interrupts, sigterm_as_interrupt
 from supportless.experiments.validate import validate
 from supportless.framework.errors import SupportlessError
@@ -64,7 +64,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     from supportless.experiments.solve import Budget, plan
     from supportless.framework.handles import write_handles
     from supportless.framework.pipeline import prepare
-    from supportless.optimizers.base import CheckpointWriter, HistoryWriter, Status
+    from supportless.optimizers import CheckpointWriter, HistoryWriter, Status
 
     out_dir.mkdir(parents=True, exist_ok=True)
     record = RunRecord(out_dir, cfg)
@@ -104,8 +104,8 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         )
         faces = problem.output.faces
         if cfg.output.meshes:
-            write_stl(out_dir / names.REST_MESH, rest_V, faces, header=f"supportless rest {settings.mesh_name}")
-        write_handles(out_dir / names.HANDLES_FILE, rig.handles)
+            outputs.write_stl(out_dir / outputs.REST_STL, rest_V, faces, header=f"supportless rest {settings.mesh_name}")
+        write_handles(out_dir / outputs.HANDLES_JSON, rig.handles)
         weights = {t.name: t.weight for t in settings.terms}
         record.update(
             mesh={
@@ -143,13 +143,13 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
                     history.append({"nfev": info.nfev, "best": info.best, "mean": info.mean, "terms": dict(info.best_terms)})
 
             callbacks = [
-                HistoryWriter(out_dir / names.HISTORY_FILE, every=cfg.output.history_every),
+                HistoryWriter(out_dir / outputs.HISTORY_JSONL, every=cfg.output.history_every),
                 remember,
                 Snapshot(record, cfg.output.snapshot_seconds),
                 progress,
             ]
             if settings.optimizer.supports_resume:
-                callbacks.insert(1, CheckpointWriter(out_dir / names.CHECKPOINT_FILE, every=cfg.output.checkpoint_every))
+                callbacks.insert(1, CheckpointWriter(out_dir / outputs.CHECKPOINT_PKL, every=cfg.output.checkpoint_every))
         solution = solving.run(settings.optimizer, callbacks=callbacks, resume=settings.resume)
         result = solution.result
 
@@ -179,11 +179,11 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
     x = np.asarray(result.x, float)
     total, terms = problem.evaluate_terms(x[None])
     deformed_V, faces = problem.deform(x)
-    files = [names.RESULT_FILE] + [name for name in (names.HISTORY_FILE, names.HANDLES_FILE) if (out_dir / name).exists()]
+    files = [outputs.RESULT_JSON] + [name for name in (outputs.HISTORY_JSONL, outputs.HANDLES_JSON) if (out_dir / name).exists()]
     if cfg.output.meshes:
-        write_stl(out_dir / names.DEFORMED_STL, deformed_V, faces, header=f"supportless deformed {settings.mesh_name}")
-        write_obj(out_dir / names.DEFORMED_OBJ, deformed_V, faces, comment=f"supportless deformed {settings.mesh_name}")
-        files += list(names.MESH_FILES)
+        outputs.write_stl(out_dir / outputs.DEFORMED_STL, deformed_V, faces, header=f"supportless deformed {settings.mesh_name}")
+        outputs.write_obj(out_dir / outputs.DEFORMED_OBJ, deformed_V, faces, comment=f"supportless deformed {settings.mesh_name}")
+        files += [outputs.REST_STL, outputs.DEFORMED_STL, outputs.DEFORMED_OBJ]
     warnings: list[str] = []
 
     def attempt(what: str, action):
@@ -209,21 +209,21 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
         up = problem.printer.up
         title = f"{settings.mesh_name}"
         pictures = {
-            names.BEFORE_PNG: lambda: render.render_shape(out_dir / names.BEFORE_PNG, rest_V, faces, up, settings.alpha_max, f"{title}: rest"),
-            names.AFTER_PNG: lambda: render.render_shape(
-                out_dir / names.AFTER_PNG, deformed_V, faces, up, settings.alpha_max,
+            outputs.BEFORE_PNG: lambda: render.render_shape(out_dir / outputs.BEFORE_PNG, rest_V, faces, up, settings.alpha_max, f"{title}: rest"),
+            outputs.AFTER_PNG: lambda: render.render_shape(
+                out_dir / outputs.AFTER_PNG, deformed_V, faces, up, settings.alpha_max,
                 f"{title}: {settings.optimizer_label}, seed {settings.seed}, {result.nfev} evaluations",
             ),
-            names.CONVERGENCE_PNG: lambda: render.plot_convergence(
-                out_dir / names.CONVERGENCE_PNG, history, f"{title}: {settings.optimizer_label}, seed {settings.seed}", weights
+            outputs.CONVERGENCE_PNG: lambda: render.plot_convergence(
+                out_dir / outputs.CONVERGENCE_PNG, history, f"{title}: {settings.optimizer_label}, seed {settings.seed}", weights
             ),
         }
         for name, draw in pictures.items():
             attempt(name, draw)
             if (out_dir / name).exists():
                 files.append(name)
-    if (out_dir / names.CHECKPOINT_FILE).exists():
-        files.append(names.CHECKPOINT_FILE)
+    if (out_dir / outputs.CHECKPOINT_PKL).exists():
+        files.append(outputs.CHECKPOINT_PKL)
     record.write_result(
         status=str(result.status),
         message=result.message,
@@ -235,7 +235,7 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
         seconds=solution.seconds,
         objective={**record.base["objective"], "after": float(total[0])},
         terms={**record.base["terms"], "after": {k: float(v[0]) for k, v in terms.items()}},
-        **{names.METRICS: metrics, names.SLICER: slicer},
+        **{METRICS_SECTION: metrics, SLICER_SECTION: slicer},
         warnings=warnings,
         files=files,
     )
@@ -251,7 +251,7 @@ def _summary_line(settings, before: float, after: float, metrics, result) -> str
         f"{result.nfev} evaluations in {result.seconds:.1f} s ({result.status})"
     )
     if metrics:
-        b, a = metrics[names.BEFORE], metrics[names.AFTER]
+        b, a = metrics[BEFORE], metrics[AFTER]
         text += (
             f"; support volume {b.get('support_volume', float('nan')):.4g} -> {a.get('support_volume', float('nan')):.4g}"
             f" ({-100 * a.get('support_reduction', float('nan')):+.1f}%), distortion (Hausdorff) "

@@ -20,7 +20,8 @@ from typing import Any, Dict, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from supportless.experiments.names import Mode
+from supportless.framework.energy import DEFAULT_ALPHA_MAX
+from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 from supportless.framework.volume import VolumeOptions
 
 SCHEMA_NAME = "supportless_schema"
@@ -94,7 +95,7 @@ class PrinterConf:
     """Build direction (null: +z in 3D, +y in 2D) and the overhang angle in degrees."""
 
     direction: Optional[List[float]] = None
-    alpha_max: float = 45.0
+    alpha_max: float = DEFAULT_ALPHA_MAX
 
 
 @dataclass
@@ -102,8 +103,8 @@ class BoundsConf:
     """The search box: rotation angles within +-max_angle_deg, translations within
     +-max_translation times the bounding-box diagonal."""
 
-    max_angle_deg: float = 15.0
-    max_translation: float = 0.05
+    max_angle_deg: float = DEFAULT_MAX_ANGLE_DEG
+    max_translation: float = DEFAULT_MAX_TRANSLATION
 
 
 @dataclass
@@ -125,6 +126,25 @@ class CacheConf:
 
     dir: Optional[str] = None
     enabled: bool = True
+
+
+class Mode(str, enum.Enum):
+    """What a run changes: deform the shape (the method), only turn it to its
+    best orientation (the Tweaker-style baseline), or orient then deform."""
+
+    deform = "deform"
+    orient = "orient"
+    orient_deform = "orient_deform"
+
+    @property
+    def orients(self) -> bool:
+        """True when the mode searches an orientation first."""
+        return self is not Mode.deform
+
+    @property
+    def deforms(self) -> bool:
+        """True when the mode optimises a deformation."""
+        return self is not Mode.orient
 
 
 class Progress(str, enum.Enum):

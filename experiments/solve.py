@@ -31,10 +31,10 @@ from supportless.framework.errors import ConfigError
 from supportless.framework.orientation import OrientationResult, rotate_rig
 from supportless.framework.pipeline import Prepared, TermSpec, build_problem
 from supportless.framework.problem import OutputSurface, Problem
-from supportless.optimizers.base import IterationInfo, OptimizeResult, Optimizer, Status, Termination
+from supportless.optimizers import IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.orientation import OrientationOptions, search_orientation
 
-from .names import Mode
+from .schema import Mode
 
 __all__ = ["Budget", "Oriented", "Plan", "ProblemSpec", "Solution", "orient", "orientation_term", "plan", "solve"]
 

@@ -18,7 +18,8 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from supportless.experiments import schema
-from supportless.experiments.names import CHECKPOINT_FILE, Mode
+from supportless.experiments.schema import Mode
+from supportless.experiments.outputs import CHECKPOINT_PKL
 from supportless.framework.errors import ConfigError, HandleError, MeshError, SupportlessError
 
 @dataclass
@@ -32,16 +33,16 @@ class Settings:
     cache: Any  # framework.cache.Cache
     terms: list  # [framework.pipeline.TermSpec]
     energy_label: str
-    optimizer: Any  # optimizers.base.Optimizer
+    optimizer: Any  # optimizers.optimizer.Optimizer
     optimizer_name: str
     optimizer_label: str
-    termination: Any  # optimizers.base.Termination
+    termination: Any  # optimizers.termination.Termination
     direction: tuple[float, ...] | None
     alpha_max: float
     max_angle_deg: float
     max_translation: float
     seed: int
-    resume: Any  # optimizers.base.Checkpoint or None
+    resume: Any  # optimizers.checkpoint.Checkpoint or None
     mode: Mode = Mode.deform
     orientation_term: Any = None  # framework.pipeline.TermSpec the orientation search minimises
 
@@ -179,7 +180,7 @@ def validate(cfg: DictConfig) -> Settings:
     from supportless.framework.registry import ENERGIES, OPTIMIZERS
     from supportless.framework.shapes import builtin_names
     from supportless.framework.volume import VolumeOptions
-    from supportless.optimizers.base import Termination
+    from supportless.optimizers import Termination
 
     unknown = _unknown_keys(cfg, schema.Config)
     if unknown:
@@ -310,7 +311,7 @@ def validate(cfg: DictConfig) -> Settings:
     if cfg.resume is not None:
         resume = _absolute(str(cfg.resume))
         if resume.is_dir():
-            resume = resume / CHECKPOINT_FILE
+            resume = resume / CHECKPOINT_PKL
         if not resume.is_file():
             raise ConfigError(f"resume checkpoint {resume} does not exist", "give a checkpoint.pkl or the run directory that holds one")
         if not optimizer.supports_resume:
@@ -342,7 +343,7 @@ def validate(cfg: DictConfig) -> Settings:
 
 def _read_checkpoint(path: Path, optimizer) -> Any:
     """The checkpoint at ``path``, checked against the configured optimizer (a pickle: trusted files only)."""
-    from supportless.optimizers.base import load_checkpoint
+    from supportless.optimizers import load_checkpoint
 
     try:
         checkpoint = load_checkpoint(path)

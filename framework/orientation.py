@@ -31,7 +31,6 @@ __all__ = [
     "rotation_to_angles",
     "rotations_taking",
     "fibonacci_sphere",
-    "plane_basis",
 ]
 
 
@@ -212,14 +211,3 @@ def rotate_rig(rig: Rig, result: "OrientationResult") -> Rig:
     handles = Handles(result.apply(rig.handles.starts), result.apply(rig.handles.ends))
     return Rig(turned, handles, rig.weights)
 
-
-def plane_basis(up: np.ndarray) -> np.ndarray:
-    """(d-1, d) orthonormal rows spanning the plane normal to the unit ``up``
-    (the horizontal axes: tilts in 3D, the plate's line in 2D)."""
-    up = np.asarray(up, dtype=float)
-    if len(up) == 2:
-        return np.array([[up[1], -up[0]]])
-    helper = np.eye(3)[np.argmin(np.abs(up))]
-    e1 = np.cross(up, helper)
-    e1 /= np.linalg.norm(e1)
-    return np.stack([e1, np.cross(up, e1)])

@@ -1,12 +1,12 @@
 """The orientation search: an optimizer over the rigid turns of a shape, counted and stopped like every other.
 
 The orientation baseline (what Tweaker-style tools do) turns the whole shape
-rigidly and deforms nothing. Its search is an :class:`~optimizers.base.Optimizer`
+rigidly and deforms nothing. Its search is an :class:`~optimizers.optimizer.Optimizer`
 over the parameters ``x = [t, angles]`` of a one-handle rig (see
 :func:`framework.orientation.rigid_rig`): every evaluation goes through the
-shared :class:`~optimizers.base.Run`, so it is counted, limited by the same
-:class:`~optimizers.base.Termination` and reported in the same
-:class:`~optimizers.base.OptimizeResult` as a PSO or nlopt run. The
+shared :class:`~optimizers.run.Run`, so it is counted, limited by the same
+:class:`~optimizers.termination.Termination` and reported in the same
+:class:`~optimizers.result.OptimizeResult` as a PSO or nlopt run. The
 translation never matters (the plate follows the lowest point), so its bounds
 are 0.
 
@@ -38,16 +38,20 @@ import numpy as np
 
 from supportless.framework import skinning
 from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
+from supportless.framework.frames import axis_angle, plane_basis
 from supportless.framework.orientation import (
     OrientationResult,
     fibonacci_sphere,
-    plane_basis,
     rigid_rig,
     rotation_to_angles,
     rotations_taking,
 )
 
-from .base import IterationInfo, Optimizer, Run, Status, Termination, build_options
+from .optimizer import Optimizer
+from .options import build_options
+from .result import IterationInfo
+from .run import Run
+from .termination import Status, Termination
 
 __all__ = ["OrientationOptions", "OrientationSearch", "OrientationState", "best_orientation", "search_orientation", "rigid_bounds"]
 
@@ -176,7 +180,7 @@ class OrientationSearch(Optimizer):
                 if dim == 2:
                     R = skinning.rotation_matrices(np.asarray(params)[None, :], 2)[0] @ R0
                 else:
-                    R = _axis_angle(tilt_axes[0], params[0]) @ _axis_angle(tilt_axes[1], params[1]) @ R0
+                    R = axis_angle(tilt_axes[0], params[0]) @ axis_angle(tilt_axes[1], params[1]) @ R0
                 value = float(run.evaluate(self._angles(R[None]))[0])
                 run.end_iteration(state, value)
                 return value
@@ -318,8 +322,3 @@ def _hull_down_directions(vertices: np.ndarray, count: int) -> np.ndarray:
     representative = np.array([np.flatnonzero(group == g)[np.argmax(areas[group == g])] for g in best])
     return normals[representative]
 
-
-def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Rotation by ``angle`` about the unit ``axis`` (Rodrigues)."""
-    K = np.array([[0, -axis[2], axis[1]], [axis[2], 0, -axis[0]], [-axis[1], axis[0], 0]])
-    return np.eye(3) + np.sin(angle) * K + (1 - np.cos(angle)) * K @ K

@@ -15,7 +15,7 @@ from supportless.framework.energy import Printer
 from supportless.framework.errors import ConfigError
 from supportless.framework.pipeline import DEFAULT_TERMS, TermSpec, prepare
 from supportless.framework.registry import ENERGIES, OPTIMIZERS
-from supportless.optimizers.base import Status, Termination
+from supportless.optimizers import Status, Termination
 from supportless.optimizers.orientation import search_orientation
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -153,10 +153,20 @@ def test_the_outcome_measurement_does_not_import_the_app():
     assert done.returncode == 0, done.stderr
 
 
+def _runtime_nodes(tree: ast.AST):
+    """Every node of ``tree`` except those under ``if TYPE_CHECKING:`` (imported for annotations only)."""
+    for node in ast.iter_child_nodes(tree):
+        test = getattr(node, "test", None) if isinstance(node, ast.If) else None
+        if test is not None and (getattr(test, "id", None) == "TYPE_CHECKING" or getattr(test, "attr", None) == "TYPE_CHECKING"):
+            continue
+        yield node
+        yield from _runtime_nodes(node)
+
+
 def _imports(path: Path, package: str) -> set[str]:
-    """Every supportless module ``path`` imports, at module level or inside functions."""
+    """Every supportless module ``path`` imports at run time, at module level or inside functions."""
     found = set()
-    for node in ast.walk(ast.parse(path.read_text())):
+    for node in _runtime_nodes(ast.parse(path.read_text())):
         if isinstance(node, ast.ImportFrom):
             if node.level:
                 base = package.rsplit(".", node.level - 1)[0] if node.level > 1 else package

@@ -11,9 +11,12 @@ from typing import Any
 
 import numpy as np
 
-from supportless.experiments.names import AFTER, BEFORE, REST_PREFIX
-
 __all__ = ["outcome_flat", "measure", "slicer_outcome", "split_before_after"]
+
+# The split form: {BEFORE: rest values, AFTER: result values}; a rest value in the flat dict has REST_PREFIX.
+BEFORE = "before"
+AFTER = "after"
+REST_PREFIX = "rest_"
 
 #: The registered energy that measures self-overlap (unnormalised: a volume), when installed.
 OVERLAP_ENERGY = "intersection"

@@ -39,6 +39,7 @@ from typing import Iterable, Sequence
 import numpy as np
 
 from supportless.framework.errors import ConfigError, MeshError, SupportlessError
+from supportless.framework.frames import to_z_up
 
 __all__ = [
     "SUPPORT_TYPES",
@@ -247,22 +248,6 @@ class SliceResult:
         return asdict(self)
 
 
-def _to_print_frame(vertices: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """Rotate so that ``up`` becomes +z (the slicer's build direction)."""
-    up = np.asarray(up, dtype=float)
-    up = up / np.linalg.norm(up)
-    z = np.array([0.0, 0.0, 1.0])
-    axis = np.cross(up, z)
-    s, c = np.linalg.norm(axis), float(up @ z)
-    if s < 1e-12:
-        R = np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    else:
-        k = axis / s
-        K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-        R = np.eye(3) + s * K + (1 - c) * K @ K
-    return vertices @ R.T
-
-
 def common_scale(meshes: Sequence[np.ndarray], up: np.ndarray, size_mm: float) -> float:
     """One scale factor for all meshes: the largest bounding-box extent of any
     of them (in the print frame) becomes ``size_mm``.
@@ -271,7 +256,7 @@ def common_scale(meshes: Sequence[np.ndarray], up: np.ndarray, size_mm: float) -
     ----------
     meshes : vertex arrays (n_i, 3)
     """
-    extent = max(float(np.ptp(_to_print_frame(np.asarray(V, float), up), axis=0).max()) for V in meshes)
+    extent = max(float(np.ptp(to_z_up(np.asarray(V, float), up), axis=0).max()) for V in meshes)
     if not extent > 0:
         raise MeshError("the meshes to slice have zero extent", "pass a non-degenerate solid")
     return size_mm / extent
@@ -369,7 +354,7 @@ def slice_meshes(
     if len(up) != 3:
         return [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
     sliceable = [np.asarray(V).ndim == 2 and np.asarray(V).shape[1] == 3 for V, _ in meshes]
-    frames = [_to_print_frame(np.asarray(V, float), up) for (V, _), ok in zip(meshes, sliceable) if ok]
+    frames = [to_z_up(np.asarray(V, float), up) for (V, _), ok in zip(meshes, sliceable) if ok]
     if not frames:
         return [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
     scale = common_scale(frames, (0.0, 0.0, 1.0), settings.size_mm)
