@@ -102,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     header = ["method", "median objective (feasible)", "feasible on the proxy", "within the limits on the written surface", "seconds per run"]
     slicer_rows = None
     if not args.no_slicer:
-        from supportless.experiments.slicer import SlicerSettings, slice_meshes, slicer_available
+        from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes, slicer_available
 
         if slicer_available():
             rest = problem.rest()

@@ -4,7 +4,7 @@ Every YAML file under ``experiments/conf`` is merged onto :class:`Config`, so
 OmegaConf checks names (struct mode: a typo is an error) and types (``budget=abc``
 is an error) while composing, before the app runs. Ranges and names that need
 the registries (a weight below zero, ``alpha_max`` outside (0, 90), an unknown
-energy or optimizer) are checked by :func:`experiments.run.validate`, which also
+energy or optimizer) are checked by :func:`experiments.validate.validate`, which also
 runs before any work starts.
 
 The schema is stored under the name ``supportless_schema``; ``config.yaml``
@@ -135,6 +135,16 @@ class Mode(str, enum.Enum):
     deform = "deform"
     orient = "orient"
     orient_deform = "orient_deform"
+
+    @property
+    def orients(self) -> bool:
+        """True when the mode searches an orientation first."""
+        return self is not Mode.deform
+
+    @property
+    def deforms(self) -> bool:
+        """True when the mode optimises a deformation."""
+        return self is not Mode.orient
 
 
 class Progress(str, enum.Enum):

@@ -102,7 +102,7 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | Non
 
         # Estimated first: the grid itself would not fit in memory at a tiny edge length.
         estimate = estimated_elements(mesh.vertices, mesh.faces, volume.edge_length)
-        check_element_limit(estimate, volume, f"at volume.edge_length = {volume.edge_length:g} the built-in shape {mesh.name} (estimated)")
+        check_element_limit(estimate, volume, f"at VolumeOptions.edge_length = {volume.edge_length:g} the built-in shape {mesh.name} (estimated)")
         vertices, tets = builtin_volume(builtin, cell=volume.edge_length * mesh.diagonal)
         check_element_limit(len(tets), volume, f"the built-in shape {mesh.name}")
         return solid_from_elements(vertices, tets), digest("builtin-grid", vertices, tets)
@@ -162,8 +162,8 @@ def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volu
     if lost:
         raise MeshError(
             f"the volume mesh lost {len(lost)} of the {len(parts)} separate parts of the surface "
-            f"(they are too small or thin for volume.edge_length = {volume.edge_length:g})",
-            f"use a smaller volume.edge_length, e.g. {volume.edge_length / 3:.3g}, or remove the small parts from the mesh",
+            f"(they are too small or thin for VolumeOptions.edge_length = {volume.edge_length:g})",
+            f"use a smaller VolumeOptions.edge_length, e.g. {volume.edge_length / 3:.3g}, or remove the small parts from the mesh",
         )
 
 
@@ -173,7 +173,7 @@ def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> 
         return defaults
     if spec.source in ("auto", "default"):
         if spec.count < 1:
-            raise HandleError(f"handles.count = {spec.count} is below 1", "ask for at least one handle")
+            raise HandleError(f"HandleSpec.count = {spec.count} is below 1", "ask for at least one handle")
         interior = np.ones(len(solid.vertices), dtype=bool)
         interior[np.unique(solid.boundary)] = False
         parts, count = connected_parts(solid)
@@ -195,7 +195,7 @@ def prepare(
     if mesh.dim == 3 and mesh.tets is None and len(mesh.faces) > volume.max_input_facets:
         notices.append(
             f"{len(mesh.faces)} facets: the volume mesh is built from a copy decimated to {volume.max_input_facets} "
-            "facets (volume.max_input_facets); the result keeps the full resolution"
+            "facets (VolumeOptions.max_input_facets); the result keeps the full resolution"
         )
     solid, solid_key = build_solid(mesh, volume, cache, builtin=builtin)
     if mesh.dim == 3 and mesh.tets is None:
@@ -272,39 +272,3 @@ def build_problem(
         limit_set = LimitSet(context, limits, overlap=overlap)
     return Problem(context, energy, lower, upper, prepared.output, limits=limit_set)
 
-
-def orient(
-    prepared: Prepared,
-    printer: Printer | None = None,
-    *,
-    terms: tuple[TermSpec, ...] | list[TermSpec] = DEFAULT_TERMS,
-    seed: int = 0,
-    **options,
-) -> tuple[Prepared, Any]:
-    """The prepared rig turned to its best orientation for the overhang energy.
-
-    The rotation is found on the volume mesh's boundary (the same surface the
-    energies see) by :func:`framework.orientation.best_orientation`, for the
-    overhang term of ``terms`` (its variant and threshold); the
-    weights are kept (a rigid motion does not change them) and the
-    full-resolution output surface is turned with the rig.
-
-    Returns
-    -------
-    (Prepared, OrientationResult)
-    """
-    from .orientation import best_orientation, rotate_rig
-
-    rig = prepared.rig
-    printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
-    solid = rig.solid
-    # The same overhang term (variant, threshold) as the deformation uses.
-    overhang = next((t for t in terms if t.name == "overhang"), TermSpec("overhang", 1.0, {"variant": "area"}))
-    result = best_orientation(
-        solid.vertices, solid.boundary, printer, elements=solid.elements, seed=seed,
-        energy="overhang", energy_params=dict(overhang.params), **options,
-    )
-    turned = rotate_rig(rig, result)
-    output = OutputSurface(result.apply(prepared.output.vertices), prepared.output.faces, prepared.output.weights)
-    notice = f"oriented: overhang {result.energy_before:.4g} -> {result.energy_after:.4g}"
-    return Prepared(prepared.name, turned, output, prepared.notices + (notice,)), result

@@ -296,7 +296,7 @@ def test_the_step_back_keeps_the_limits_when_the_proxy_disagrees(mushroom):
 
 
 def test_measured_hausdorff_bounds_the_point_to_surface_distance(mushroom):
-    from supportless.experiments.metrics import hausdorff_after_alignment
+    from supportless.experiments.measure.distortion import hausdorff_after_alignment
 
     problem = build_problem(mushroom, limits=Limits())
     rng = np.random.default_rng(5)

@@ -13,7 +13,7 @@ from supportless.framework.limits import Limits, measure_result, within
 from supportless.framework.pipeline import build_problem, prepare
 from supportless.optimizers import Archive, Termination, minimize
 
-from supportless.experiments.slicer import slicer_available
+from supportless.experiments.measure.slicer import slicer_available
 
 from solids import rigid_parameters
 
@@ -60,7 +60,7 @@ def test_the_least_support_wins_and_nan_is_never_chosen(mushroom_run):
 def test_where_every_deformation_is_worse_the_rest_shape_is_returned(mushroom_run):
     # The mushroom's flat cap underside is a bridge the slicer leaves unsupported;
     # every tilt of it within the limits needs more support (measured below).
-    from supportless.experiments.slicer import SlicerSettings, slice_meshes
+    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
 
     problem, result = mushroom_run
     slice_fn = lambda meshes: [r.support_mm for r in slice_meshes(meshes, problem.printer.up, 45.0, settings=SlicerSettings(size_mm=50))]
@@ -72,7 +72,7 @@ def test_where_every_deformation_is_worse_the_rest_shape_is_returned(mushroom_ru
 
 @needs_slicer
 def test_a_known_better_pose_is_the_slicer_pick(mushroom_run):
-    from supportless.experiments.slicer import SlicerSettings, slice_meshes
+    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
 
     problem, result = mushroom_run
     centroids = problem.rig.handles.centroids
