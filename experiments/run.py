@@ -150,7 +150,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             ]
             if settings.optimizer.supports_resume:
                 callbacks.insert(1, CheckpointWriter(out_dir / outputs.CHECKPOINT_PKL, every=cfg.output.checkpoint_every))
-        solution = solving.run(settings.optimizer, callbacks=callbacks, resume=settings.resume)
+        solution = solving.run(settings.optimizer, callbacks=callbacks, resume=settings.resume, judge=_judge(settings, problem))
         result = solution.result
 
         with deferred_interrupts() as pending:
@@ -176,7 +176,8 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
     from supportless.experiments.measure.outcome import measure, slicer_outcome
 
     problem, result = solution.problem, solution.result
-    x = np.asarray(result.x, float)
+    # The point returned: the judge's pick, within every limit on the written surface.
+    x = solution.x
     total, terms = problem.evaluate_terms(x[None])
     deformed_V, faces = problem.deform(x)
     files = [outputs.RESULT_JSON] + [name for name in (outputs.HISTORY_JSONL, outputs.HANDLES_JSON) if (out_dir / name).exists()]
@@ -201,10 +202,13 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
     if cfg.output.metrics:
         metrics = attempt("outcome metrics", lambda: measure(problem, x, settings.alpha_max, cfg.output.metrics_resolution, rest_V))
     slicer = None
+    selection = solution.selection
     if cfg.output.slicer:
         slicer = attempt("slicer", lambda: slicer_outcome(problem, x, settings.alpha_max, rest_V))
         if slicer and slicer.get("message"):
             log.warning("slicer: %s", slicer["message"])
+    elif selection is not None and selection.judged_by == "slicer" and not settings.mode.orients:
+        slicer = selection_slicer_outcome(selection)
     if cfg.output.renders:
         up = problem.printer.up
         title = f"{settings.mesh_name}"
@@ -236,27 +240,86 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
         objective={**record.base["objective"], "after": float(total[0])},
         terms={**record.base["terms"], "after": {k: float(v[0]) for k, v in terms.items()}},
         **{METRICS_SECTION: metrics, SLICER_SECTION: slicer},
+        # The optimizer's own best, before the judge (the history ends on it).
+        optimum={"objective": float(result.fun), "violation": float(result.violation), "x": [float(v) for v in result.x]},
+        limits=limits_record(problem, selection),
+        selection=None if selection is None else selection.as_dict(),
         warnings=warnings,
         files=files,
     )
-    summary = _summary_line(settings, record.base["objective"]["before"], float(total[0]), metrics, result)
+    summary = _summary_line(settings, record.base["objective"]["before"], float(total[0]), metrics, result, slicer, selection, problem)
     print(summary, flush=True)
     print(f"outputs: {out_dir}", flush=True)
     return {"status": str(result.status), "objective": float(total[0]), "dir": str(out_dir)}
 
 
-def _summary_line(settings, before: float, after: float, metrics, result) -> str:
+def _judge(settings, problem):
+    """The final judge of the run's candidates: PrusaSlicer at the app's settings, when asked for."""
+    from supportless.experiments.measure.slicer import slice_meshes
+    from supportless.experiments.solve import Judge
+
+    if settings.slicer_top_k <= 0 or problem.dim != 3:
+        return Judge(0, settings.archive_size, None)
+    up, alpha_max = problem.printer.up, settings.alpha_max
+
+    def slice_fn(meshes):
+        log.info("slicing %d candidates with PrusaSlicer (select.slicer_top_k=%d)", len(meshes), settings.slicer_top_k)
+        return [r.support_mm for r in slice_meshes(meshes, up, alpha_max)]
+
+    return Judge(settings.slicer_top_k, settings.archive_size, slice_fn)
+
+
+def selection_slicer_outcome(selection) -> dict[str, Any]:
+    """result.json's slicer section from the judge's own slices (rest and pick at one scale)."""
+    rest = selection.candidates[-1].slicer_support_mm
+    chosen = selection.chosen.slicer_support_mm
+    reduction = 1.0 - chosen / rest if rest > 0 else float("nan")
+    return {
+        BEFORE: {"slicer_support_mm": rest},
+        AFTER: {"slicer_support_mm": chosen, "slicer_support_reduction": reduction},
+        "message": None,
+        "source": "select",
+    }
+
+
+def limits_record(problem, selection) -> dict[str, Any] | None:
+    """result.json's limits: each limit, its value on the written result, and which one binds."""
+    limits = problem.limits
+    if limits is None or not limits.names or selection is None:
+        return None
+    measured = selection.chosen.limits
+    normalised = limits.normalise({k: np.atleast_1d(v) for k, v in measured.items()})[0]
+    entries = {
+        name: {"limit": limits.limits.bound(name), "value": float(measured[name]), "margin": float(-normalised[i])}
+        for i, name in enumerate(limits.names)
+    }
+    # The limit the result sits on (within 5 % of it), if any.
+    closest = int(np.argmax(normalised))
+    binding = limits.names[closest] if normalised[closest] > -0.05 else None
+    return {"values": entries, "binding": binding, "step_back": float(selection.chosen.t)}
+
+
+def _summary_line(settings, before: float, after: float, metrics, result, slicer=None, selection=None, problem=None) -> str:
     text = (
         f"{settings.mesh_name} / {settings.optimizer_label} / seed {settings.seed}: objective {before:.5g} -> {after:.5g}, "
         f"{result.nfev} evaluations in {result.seconds:.1f} s ({result.status})"
     )
+    if slicer and slicer.get(AFTER, {}).get("slicer_support_reduction") is not None:
+        change = -100 * slicer[AFTER]["slicer_support_reduction"]
+        if np.isfinite(change):
+            text += f"; slicer support {change:+.1f}%"
+    if selection is not None and selection.chosen.source == "rest":
+        text += " (the rest shape: no candidate needed less support)"
     if metrics:
         b, a = metrics[BEFORE], metrics[AFTER]
         text += (
-            f"; support volume {b.get('support_volume', float('nan')):.4g} -> {a.get('support_volume', float('nan')):.4g}"
-            f" ({-100 * a.get('support_reduction', float('nan')):+.1f}%), distortion (Hausdorff) "
-            f"{100 * a.get('hausdorff_rel', float('nan')):.2f}% of the diagonal"
+            f"; column-cast support {b.get('support_volume', float('nan')):.4g} -> {a.get('support_volume', float('nan')):.4g}"
+            f" ({-100 * a.get('support_reduction', float('nan')):+.1f}%), Hausdorff "
+            f"{100 * a.get('hausdorff_rel', float('nan')):.2f}% of the diagonal, volume {100 * a.get('volume_change_rel', float('nan')):+.2f}%"
         )
+    record = limits_record(problem, selection) if problem is not None else None
+    if record is not None and record["binding"] is not None:
+        text += f"; on the {record['binding']} limit"
     return text
 
 

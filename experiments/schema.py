@@ -21,10 +21,13 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from supportless.framework.energy import DEFAULT_ALPHA_MAX
+from supportless.framework.limits import Limits
 from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 from supportless.framework.volume import VolumeOptions
 
 SCHEMA_NAME = "supportless_schema"
+_LIMIT_DEFAULTS = Limits()
+
 # One source of truth for the proxy's defaults: the cache key depends on them.
 _VOLUME_DEFAULTS = VolumeOptions()
 
@@ -108,6 +111,31 @@ class BoundsConf:
 
 
 @dataclass
+class LimitsConf:
+    """The largest distortion a result may have (null switches a limit off); the
+    defaults are framework.limits.Limits's: Hausdorff after the best rigid
+    alignment as a fraction of the diagonal, |volume change| as a fraction,
+    the largest edge strain, no inverted element, overlap as a fraction of the volume."""
+
+    hausdorff: Optional[float] = _LIMIT_DEFAULTS.hausdorff
+    volume: Optional[float] = _LIMIT_DEFAULTS.volume
+    stretch: Optional[float] = _LIMIT_DEFAULTS.stretch
+    inverted: bool = _LIMIT_DEFAULTS.inverted
+    overlap: Optional[float] = _LIMIT_DEFAULTS.overlap
+
+
+@dataclass
+class SelectConf:
+    """The final judge: ``slicer_top_k`` candidates (and the rest pose) sliced by
+    PrusaSlicer after the run, the least support returned; null: 4 when
+    prusa-slicer is on PATH, else 0 (the optimum). ``archive``: how many
+    distinct candidates the run keeps."""
+
+    slicer_top_k: Optional[int] = None
+    archive: int = 16
+
+
+@dataclass
 class VolumeConf:
     """fTetWild options; the defaults are :class:`framework.volume.VolumeOptions`'s own."""
 
@@ -178,6 +206,8 @@ class Config:
 
     mesh: MeshConf = field(default_factory=MeshConf)
     handles: HandlesConf = field(default_factory=HandlesConf)
+    limits: LimitsConf = field(default_factory=LimitsConf)
+    select: SelectConf = field(default_factory=SelectConf)
     energy: EnergyConf = field(default_factory=EnergyConf)
     optimizer: OptimizerConf = field(default_factory=OptimizerConf)
     printer: PrinterConf = field(default_factory=PrinterConf)

@@ -20,7 +20,7 @@ import numpy as np
 
 from supportless.framework.limits import step_back
 
-__all__ = ["Candidate", "Selection", "candidate_points", "select"]
+__all__ = ["Candidate", "Selection", "SliceFunction", "candidate_points", "select"]
 
 #: slice_fn(list of (vertices, faces)) -> list of support filament in mm (NaN when not measured)
 SliceFunction = Callable[[Sequence[tuple[np.ndarray, np.ndarray]]], Sequence[float]]

@@ -27,16 +27,18 @@ from typing import Any, Callable, Iterable, Mapping
 import numpy as np
 
 from supportless.framework.energy import Printer
+from supportless.framework.limits import Limits
 from supportless.framework.errors import ConfigError
 from supportless.framework.orientation import OrientationResult, rotate_rig
 from supportless.framework.pipeline import Prepared, TermSpec, build_problem
 from supportless.framework.problem import OutputSurface, Problem
-from supportless.optimizers import IterationInfo, OptimizeResult, Optimizer, Status, Termination
+from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.orientation import OrientationOptions, search_orientation
 
 from .schema import Mode
+from .select import Selection, SliceFunction, candidate_points, select
 
-__all__ = ["Budget", "Oriented", "Plan", "ProblemSpec", "Solution", "orient", "orientation_term", "plan", "solve"]
+__all__ = ["Budget", "Judge", "Oriented", "Plan", "ProblemSpec", "Solution", "orient", "orientation_term", "plan", "solve"]
 
 #: The energy term the app and the benchmarks orient for: the configured term of
 #: this name (its variant and threshold), else this term with ORIENTATION_DEFAULT_PARAMS.
@@ -60,6 +62,7 @@ class ProblemSpec:
     terms: tuple[TermSpec, ...]
     max_angle_deg: float
     max_translation: float
+    limits: Limits | None = None
 
     def build(self, prepared: Prepared) -> Problem:
         return build_problem(
@@ -68,6 +71,7 @@ class ProblemSpec:
             terms=self.terms,
             max_angle_deg=self.max_angle_deg,
             max_translation=self.max_translation,
+            limits=self.limits,
         )
 
 
@@ -151,6 +155,21 @@ def orient(
     return Oriented(moved, found, search, time.perf_counter() - started)
 
 
+@dataclass(frozen=True)
+class Judge:
+    """How a deformation's result is chosen after the run (:mod:`.select`).
+
+    top_k : candidates the slicer judges besides the rest pose (0: the optimum,
+        stepped back into the limits, is returned)
+    archive : distinct candidates the optimizer keeps for it
+    slice_fn : support filament of meshes at one scale (None: no slicer)
+    """
+
+    top_k: int = 0
+    archive: int = 16
+    slice_fn: SliceFunction | None = None
+
+
 @dataclass(eq=False)
 class Solution:
     """What a solve found.
@@ -160,6 +179,8 @@ class Solution:
     result : the deformation's OptimizeResult; for ``orient``, the turned shape at x = 0
     oriented : the orientation search's outcome (None for ``deform``)
     evaluations, seconds : everything the solve spent, the orientation search included
+    selection : the final judge's pick among the candidates (None for ``orient``);
+        ``x`` is the point returned: the pick, within every limit
     """
 
     mode: Mode
@@ -168,6 +189,13 @@ class Solution:
     oriented: Oriented | None
     evaluations: int
     seconds: float
+    selection: Selection | None = None
+
+    @property
+    def x(self) -> np.ndarray:
+        if self.selection is not None:
+            return np.asarray(self.selection.chosen.x, dtype=float)
+        return np.asarray(self.result.x, dtype=float)
 
 
 @dataclass(frozen=True, eq=False)
@@ -191,20 +219,28 @@ class Plan:
         *,
         callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
         resume: Any = None,
+        judge: Judge | None = None,
     ) -> Solution:
-        """Optimise the deformation (or, for ``orient``, take the turned shape itself)."""
+        """Optimise the deformation (or, for ``orient``, take the turned shape itself),
+        then let the ``judge`` pick the result among the candidates, each within
+        the limits on the written surface (:mod:`.select`)."""
         if not self.mode.deforms:
             result = _orientation_only(self.problem, self.oriented)
             return Solution(self.mode, self.problem, result, self.oriented, result.nfev, result.seconds)
         if optimizer is None:
             raise ConfigError(f"mode {self.mode.value} optimises a deformation but no optimizer was given", "pass an optimizer")
         problem = self.problem
+        judge = judge if judge is not None else Judge()
         result = optimizer.minimize(
             problem, problem.lower, problem.upper,
             termination=self.termination, seed=self.seed, callbacks=callbacks, resume=resume,
+            archive=Archive(problem.lower, problem.upper, size=judge.archive),
         )
         searched = (self.oriented.evaluations, self.oriented.seconds) if self.oriented is not None else (0, 0.0)
-        return Solution(self.mode, problem, result, self.oriented, result.nfev + searched[0], result.seconds + searched[1])
+        # An interrupted run is stepped back into the limits but not sliced: it stops now.
+        top_k = 0 if result.status in (Status.INTERRUPTED, Status.ERROR) else judge.top_k
+        selection = select(problem, candidate_points(result, problem), top_k=top_k, slice_fn=judge.slice_fn)
+        return Solution(self.mode, problem, result, self.oriented, result.nfev + searched[0], result.seconds + searched[1], selection)
 
 
 def plan(
@@ -263,6 +299,7 @@ def solve(
     seed: int,
     callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
     resume: Any = None,
+    judge: Judge | None = None,
     **plan_options: Any,
 ) -> Solution:
     """:func:`plan`, then :meth:`Plan.run`: the whole solve in one call.
@@ -277,7 +314,7 @@ def solve(
         solution = solve(prepared, spec, "orient_deform", Budget(Termination(max_evaluations=3000)),
                          OPTIMIZERS.create("pso"), seed=0, orientation_term=TermSpec("overhang", 1.0, {"variant": "area"}))
     """
-    return plan(prepared, spec, mode, budget, seed=seed, **plan_options).run(optimizer, callbacks=callbacks, resume=resume)
+    return plan(prepared, spec, mode, budget, seed=seed, **plan_options).run(optimizer, callbacks=callbacks, resume=resume, judge=judge)
 
 
 def _search_limits(termination: Termination) -> Termination | None:

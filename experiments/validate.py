@@ -45,6 +45,9 @@ class Settings:
     resume: Any  # optimizers.checkpoint.Checkpoint or None
     mode: Mode = Mode.deform
     orientation_term: Any = None  # framework.pipeline.TermSpec the orientation search minimises
+    limits: Any = None  # framework.limits.Limits
+    slicer_top_k: int = 0  # the final judge's candidates (0: the optimum is returned)
+    archive_size: int = 16
 
     def problem_spec(self, dim: int):
         """The experiments.solve.ProblemSpec of these settings for a shape of dimension ``dim``."""
@@ -52,7 +55,7 @@ class Settings:
         from supportless.framework.energy import Printer
 
         printer = Printer(self.direction, self.alpha_max) if self.direction is not None else Printer.default(dim, self.alpha_max)
-        return ProblemSpec(printer, tuple(self.terms), self.max_angle_deg, self.max_translation)
+        return ProblemSpec(printer, tuple(self.terms), self.max_angle_deg, self.max_translation, self.limits)
 
 
 def _number(value: Any, name: str, *, low: float | None = None, high: float | None = None, open_low=False, open_high=False, fix: str) -> float:
@@ -297,6 +300,16 @@ def validate(cfg: DictConfig) -> Settings:
     if max_angle == 0 and max_translation == 0:
         raise ConfigError("bounds allow no motion (angle and translation both 0)", "give bounds.max_angle_deg or bounds.max_translation > 0")
 
+    # Limits and the final judge
+    limits = _limits(cfg.limits)
+    top_k = cfg.select.slicer_top_k
+    if top_k is None:
+        from supportless.experiments.measure.slicer import slicer_available
+
+        top_k = 4 if slicer_available() else 0
+    top_k = _integer(top_k, "select.slicer_top_k", 0, "slice 0 (off) or more candidates, or null for the default")
+    archive_size = _integer(cfg.select.archive, "select.archive", 1, "keep at least one candidate")
+
     # Volume mesh, cache, outputs, resume
     volume = VolumeOptions(**container["volume"])
     output = cfg.output
@@ -338,7 +351,25 @@ def validate(cfg: DictConfig) -> Settings:
         resume=resume,
         mode=Mode(cfg.mode),
         orientation_term=orientation_term(terms),
+        limits=limits,
+        slicer_top_k=top_k,
+        archive_size=archive_size,
     )
+
+
+def _limits(node: Any):
+    """framework.limits.Limits of the ``limits`` block, its errors in config terms."""
+    from supportless.framework.limits import Limits
+
+    values = {}
+    for name in ("hausdorff", "volume", "stretch", "overlap"):
+        value = node[name]
+        if value is not None:
+            value = _number(value, f"limits.{name}", low=0, open_low=True, fix=f"give limits.{name} a positive value, or limits.{name}=null to switch it off")
+        values[name] = value
+    if not isinstance(node.inverted, bool):
+        raise ConfigError(f"limits.inverted = {node.inverted!r} is not true or false", "set limits.inverted=true (forbid inverted elements) or false")
+    return Limits(**values, inverted=bool(node.inverted))
 
 
 def _read_checkpoint(path: Path, optimizer) -> Any:

@@ -118,7 +118,11 @@ def test_history_is_the_best_so_far_up_to_the_budget(sweeps):
         best = [line["best"] for line in lines]
         assert all(b1 >= b2 for b1, b2 in zip(best, best[1:]))
         result = json.loads((job / "result.json").read_text())
-        assert best[-1] == pytest.approx(result["objective"]["after"], rel=1e-9)
+        assert best[-1] == pytest.approx(result["optimum"]["objective"], rel=1e-9)
+        # What is returned is the judge's pick among the candidates, its objective recorded with it.
+        chosen = result["selection"]["candidates"][result["selection"]["chosen"]]
+        assert result["objective"]["after"] == pytest.approx(chosen["objective"], rel=1e-9)
+        assert result["x"] == pytest.approx(chosen["x"], rel=1e-12, abs=1e-15)
 
 
 def test_meshes_are_full_resolution_on_the_plate_and_match_x(sweeps, app_env):

@@ -17,6 +17,23 @@ budget: 6000       # objective evaluations, the same unit for every optimizer
 max_seconds: null  # optional wall-clock limit on the optimisation (not on loading and meshing)
 resume: null       # a checkpoint.pkl (or the run directory holding it) to continue (pso)
 
+# Limits the result keeps, checked on the written full-resolution surface
+# (framework/limits.py; null switches one off). The optimizer treats them as
+# constraints; a result that breaks one on the written surface is scaled back
+# towards the rest pose until it keeps them all.
+limits:
+  hausdorff: 0.05        # deviation after the best rigid alignment / bounding-box diagonal
+  volume: 0.01           # |volume change| / rest volume
+  stretch: 0.1           # largest edge strain |l'/l - 1| of the volume mesh
+  inverted: true         # no element turned inside out
+  overlap: 1.0e-06       # added doubly covered volume / rest volume
+
+# The final judge (experiments/select.py): the best distinct candidates of the
+# run and the rest pose, sliced by PrusaSlicer; the least support is returned.
+select:
+  slicer_top_k: null     # candidates sliced besides the rest pose; null: 4 when prusa-slicer is on PATH, else 0
+  archive: 16            # distinct candidates the run keeps
+
 bounds:
   max_angle_deg: 15.0    # handle rotations within +-15 degrees
   max_translation: 0.05  # handle translations within +-0.05 x bounding-box diagonal

@@ -1,0 +1,37 @@
+"""The app keeps its limits: measured on its written result by the independent outcome metrics."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from test_experiments import run_app
+
+pytestmark = pytest.mark.slow
+
+
+@pytest.mark.parametrize(
+    "override, metric, bound",
+    [("limits.hausdorff=0.02", "hausdorff_rel", 0.02), ("limits.volume=0.005", "volume_change_rel", 0.005)],
+)
+def test_the_mushroom_ends_within_a_tighter_limit(tmp_path, app_env, override, metric, bound):
+    # select.slicer_top_k=0: the optimum itself (stepped back into the limits) is returned,
+    # not a slicer pick that could be the untouched rest shape.
+    out = tmp_path / "run"
+    done = run_app(
+        ["run", override, "budget=3000", "select.slicer_top_k=0", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads((out / "result.json").read_text())
+    after = result["metrics"]["after"]
+    # The point-to-surface Hausdorff after alignment and the element volume of the outcome
+    # metrics, not the limits' own measure.
+    assert abs(after[metric]) <= bound
+    assert np.abs(result["x"]).max() > 0  # a deformation, not the rest pose
+    limits = result["limits"]
+    name = override.split(".")[1].split("=")[0]
+    assert limits["values"][name]["limit"] == bound and limits["values"][name]["value"] <= bound
+    assert result["selection"]["judged_by"] == "objective"
+    assert all(entry["margin"] >= 0 for entry in limits["values"].values())
