@@ -1,5 +1,6 @@
 """The ``supportless`` command.
 
+    supportless run PART [OVERRIDES]       one run on a mesh file (mesh=file mesh.path=PART)
     supportless run [OVERRIDES]            one run (the Hydra app)
     supportless run -m [SWEEPS]            a sweep (multirun), e.g. -m +experiment=optimizers
     supportless report DIR [DIR ...]       report.md, report.html, report.csv of runs and sweeps
@@ -19,6 +20,7 @@ from typing import Sequence
 USAGE = """usage: supportless COMMAND [ARGS]
 
 commands:
+  run PART [OVERRIDES]     run once on a mesh file, e.g. supportless run part.stl printer=y_up
   run [OVERRIDES]          run once with Hydra overrides, e.g. supportless run mesh=arch budget=500
   run -m [SWEEPS]          run a sweep, e.g. supportless run -m +experiment=optimizers
   report DIR [DIR ...]     write report.md / report.html / report.csv for runs and sweeps
@@ -78,6 +80,10 @@ def config_fix(error: BaseException) -> str:
     import difflib
     import re
 
+    from supportless.experiments.shortcut import quoting_fix
+
+    if quoting_fix(error):
+        return quoting_fix(error)
     text = "\n".join(str(e) for e in _chain(error))
     missing_group = re.search(r"Could not find '([^'/]+)/([^']+)'", text)
     if missing_group:
@@ -122,6 +128,7 @@ def _config_errors() -> tuple[type[BaseException], ...]:
 
 def run_command(args: Sequence[str]) -> int:
     """``supportless run``: the Hydra app, with one-line errors and exit status 2."""
+    from supportless.experiments.shortcut import expand_run_arguments
     from supportless.framework.errors import SupportlessError
 
     import logging
@@ -135,7 +142,7 @@ def run_command(args: Sequence[str]) -> int:
     # Hydra prints its own multi-line report and exits 1 unless this is set; we
     # want the exception, to print one line and exit 2.
     os.environ["HYDRA_FULL_ERROR"] = "1"
-    sys.argv = ["supportless run", *args]
+    sys.argv = ["supportless run", *expand_run_arguments(args)]
     # Python warnings (numpy, trimesh, an unwritable cache) go to the run's log
     # (stdout and supportless.log), so stderr holds only the error line.
     logging.captureWarnings(True)

@@ -55,13 +55,14 @@ def read_handles(path, dim: int) -> Handles:
     from pathlib import Path
 
     from .errors import HandleError
+    from .textio import read_text
 
     path = Path(path)
     if not path.is_file():
         raise HandleError(f"handles file {path} does not exist", "give an existing .json or .tgf handles file")
     suffix = path.suffix.lower()
     try:
-        text = path.read_text()
+        text = read_text(path)  # a byte-order mark and CRLF line ends are dropped
     except (OSError, UnicodeDecodeError) as err:
         raise HandleError(f"handles file {path} cannot be read as text ({err.__class__.__name__})", "give a .json or .tgf text file") from None
     if suffix == ".json":

@@ -39,6 +39,7 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 
+from . import textio
 from .errors import MeshError
 from .solid import facet_signed_volumes
 
@@ -185,6 +186,8 @@ def load_mesh(path_or_spec: str | Path, *, dim: int | None = None) -> InputMesh:
         raise MeshError(f"cannot read mesh file {path}: {err.strerror or err}", "check its permissions") from None
     if not data.strip():
         raise MeshError(f"mesh file {label} is empty", "export the mesh again")
+    if suffix == ".ply":
+        data = textio.ascii_ply(data)  # a byte-order mark or CRLF lines would break trimesh's header parser
 
     if suffix == ".mesh":
         vertices, triangles, tets = _parse_medit(data, label)
@@ -257,9 +260,9 @@ def _is_binary_stl(data: bytes) -> bool:
 
 
 def _decode_text(data: bytes, label: str, kind: str) -> str:
-    if b"\x00" in data[:65536]:
+    if b"\x00" in data[:65536] and not textio.is_utf16(data):
         raise MeshError(f"{label} holds binary data, not a text {kind} mesh", f"export the mesh again as {kind}")
-    return data.decode("utf-8", errors="replace")
+    return textio.decode(data)
 
 
 # Texture/normal references in OBJ faces ("f 1/2/3 4//6"): keep the vertex index only.
