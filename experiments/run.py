@@ -720,6 +720,7 @@ def slicer_metrics(problem, x: np.ndarray, alpha_max: float, rest_V: np.ndarray 
 
 def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     """Run one configuration and write its files into ``out_dir``."""
+    from supportless.experiments.print_direction import with_direction_notice
     from supportless.framework.energy import Printer
     from supportless.framework.handles import write_handles
     from supportless.framework.pipeline import build_problem, prepare
@@ -745,6 +746,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             if settings.direction is not None
             else Printer.default(dim, settings.alpha_max)
         )
+        prepared = with_direction_notice(prepared, settings.mesh_spec, printer.direction, label=settings.mesh_name, logger=log)
         def problem_for(rigged):
             return build_problem(
                 rigged,
