@@ -12,15 +12,15 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from . import skinning
+from . import skinning, small_parts
 from .cache import Cache, digest
 from .energy import EnergyContext, Printer, WeightedSum
-from .errors import ConfigError, HandleError, MeshError
+from .errors import ConfigError, HandleError
 from .handles import Handles, farthest_point_handles, read_handles
 from .problem import OutputSurface, Problem
 from .registry import ENERGIES
 from .rig import Rig
-from .solid import Solid, facet_signed_volumes, simplex_components
+from .solid import Solid
 from .volume import VolumeOptions, check_element_limit, estimated_elements, interpolate_weights, solid_from_elements, tetrahedralize
 from .weights import bbw_weights, connected_parts
 
@@ -128,44 +128,6 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | Non
     return solid_from_elements(arrays["vertices"], arrays["elements"]), digest("tetwild-mesh", arrays["vertices"], arrays["elements"])
 
 
-def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volume: VolumeOptions) -> None:
-    """Refuse a volume mesh that lost a separate part of the input surface.
-
-    fTetWild drops parts much thinner than its target edge. Such a part has no
-    elements of its own, so the full-resolution output would silently follow
-    the nearest other part. A part counts as kept when some element centroid
-    lies in its bounding box.
-
-    Parameters
-    ----------
-    vertices : (n, 3) array, faces : (f, 3) int array
-        The input surface.
-    """
-    faces = np.asarray(faces, dtype=np.int64)
-    labels, _ = simplex_components(len(vertices), faces)
-    used = np.unique(faces)
-    parts = np.unique(labels[used])
-    # A cavity's shell (wound inward by the loader: negative volume) bounds no material of its own.
-    enclosed = np.bincount(labels[faces[:, 0]], weights=facet_signed_volumes(vertices, faces), minlength=labels.max() + 1)
-    parts = parts[enclosed[parts] >= 0]
-    if len(parts) <= 1:
-        return
-    centroids = solid.vertices[solid.elements].mean(axis=1)
-    slack = 1e-9 * solid.diagonal
-    lost = []
-    for part in parts:
-        points = vertices[used[labels[used] == part]]
-        low, high = points.min(axis=0) - slack, points.max(axis=0) + slack
-        if not np.all((centroids >= low) & (centroids <= high), axis=1).any():
-            lost.append(part)
-    if lost:
-        raise MeshError(
-            f"the volume mesh lost {len(lost)} of the {len(parts)} separate parts of the surface "
-            f"(they are too small or thin for volume.edge_length = {volume.edge_length:g})",
-            f"use a smaller volume.edge_length, e.g. {volume.edge_length / 3:.3g}, or remove the small parts from the mesh",
-        )
-
-
 def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> Handles:
     """Handles as the spec says, validated against the solid's dimension."""
     if spec.source == "default" and defaults is not None:
@@ -197,8 +159,14 @@ def prepare(
             "facets (volume.max_input_facets); the result keeps the full resolution"
         )
     solid, solid_key = build_solid(mesh, volume, cache, builtin=builtin)
+    carried = None
     if mesh.dim == 3 and mesh.tets is None:
-        check_parts_kept(mesh.vertices, mesh.faces, solid, volume)
+        # Parts too small for the volume mesh move as one piece (framework/small_parts.py).
+        automatic = handles.source == "auto" or (handles.source == "default" and defaults is None)
+        carried = small_parts.plan(mesh.vertices, mesh.faces, solid, volume.edge_length, automatic_handles=automatic)
+        if carried.removed_elements:
+            solid, solid_key = carried.solid, digest(solid_key, "without-small-parts", carried.removed_elements)
+        notices.extend([carried.notice] if carried.notice else [])
     chosen = choose_handles(handles, solid, defaults)
     if chosen.dim != solid.dim:
         raise HandleError(f"handles are {chosen.dim}D but the shape is {solid.dim}D", f"give {solid.dim}D handles")
@@ -218,7 +186,7 @@ def prepare(
     output = OutputSurface(
         np.asarray(output_vertices, dtype=float),
         np.asarray(output_faces, dtype=np.int64),
-        arrays["output_weights"],
+        arrays["output_weights"] if carried is None else carried.carry(arrays["weights"], arrays["output_weights"]),
     )
     parts = connected_parts(solid)[1]
     if parts > 1:
