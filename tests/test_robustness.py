@@ -177,7 +177,60 @@ def make_files(folder: Path) -> dict[str, Path]:
     # A 20 mm box with a closed 8 mm cavity, both shells wound outward as some exporters do.
     hollow = trimesh.util.concatenate([_box((20, 20, 20), (0, 0, 10)), _box((8, 8, 8), (0, 0, 10))])
     files["hollow"] = _write(folder, "hollow.stl", _stl(hollow))
+    files.update(windows_files(folder))
+    # A plate modelled +y up: a prism 10 deep in z whose cross-section is a trapezoid, 10 wide at
+    # y = 0 and 4 at y = 1. Its base rests 100 mm2 for +y, 40 for -y, and its 7 mm2 end for +z.
+    section = [(-5, 0), (5, 0), (2, 1), (-2, 1)]
+    prism = trimesh.Trimesh([(x, y, z) for x, y in section for z in (-5.0, 5.0)]).convex_hull
+    files["plate_y_up"] = _write(folder, "plate_y_up.stl", _stl(prism))
+    # A user's file whose name Hydra cannot read unquoted: a space, a non-ASCII letter, '=' and ','.
+    files["odd_name"] = _write(folder, "my part ü=1,2 (copy).STL", _stl(_box()))
+    files["spaced_name"] = _write(folder, "my part ü.obj", _box().export(file_type="obj"))
     return files
+
+
+BOM = b"\xef\xbb\xbf"
+# A unit cube with quad faces, as OBJ, ASCII STL, ASCII PLY, OFF and MEDIT text (outward, counter-clockwise).
+CUBE_CORNERS = [(0, 0, 0), (1, 0, 0), (1, 1, 0), (0, 1, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1), (0, 1, 1)]
+CUBE_QUADS = [(0, 3, 2, 1), (4, 5, 6, 7), (0, 1, 5, 4), (1, 2, 6, 5), (2, 3, 7, 6), (3, 0, 4, 7)]
+CUBE_TRIANGLES = [t for a, b, c, d in CUBE_QUADS for t in ((a, b, c), (a, c, d))]
+
+
+def windows_text(text: str) -> bytes:
+    """Text as several Windows tools write it: a UTF-8 byte-order mark and CRLF line ends."""
+    return BOM + text.replace("\n", "\r\n").encode()
+
+
+def windows_files(folder: Path) -> dict[str, Path]:
+    """The cube in every text mesh format, and 2D handles files, each with a BOM and CRLF."""
+    vertex_lines = "".join(f"{x} {y} {z}\n" for x, y, z in CUBE_CORNERS)
+    obj = "".join(f"v {x} {y} {z}\n" for x, y, z in CUBE_CORNERS) + "".join(
+        "f " + " ".join(str(i + 1) for i in quad) + "\n" for quad in CUBE_QUADS
+    )
+    stl = "solid cube\n" + "".join(
+        "facet normal 0 0 0\nouter loop\n" + "".join(f"vertex {x} {y} {z}\n" for x, y, z in (CUBE_CORNERS[i] for i in t))
+        + "endloop\nendfacet\n" for t in CUBE_TRIANGLES
+    ) + "endsolid cube\n"
+    ply = (
+        f"ply\nformat ascii 1.0\nelement vertex 8\nproperty float x\nproperty float y\nproperty float z\n"
+        f"element face 6\nproperty list uchar int vertex_indices\nend_header\n{vertex_lines}"
+        + "".join("4 " + " ".join(map(str, quad)) + "\n" for quad in CUBE_QUADS)
+    )
+    off = "OFF\n8 6 0\n" + vertex_lines + "".join("4 " + " ".join(map(str, quad)) + "\n" for quad in CUBE_QUADS)
+    tets = [(0, 1, 3, 4), (1, 2, 3, 6), (1, 4, 5, 6), (3, 4, 6, 7), (1, 3, 4, 6)]
+    medit = (
+        "MeshVersionFormatted 1\nDimension 3\nVertices\n8\n" + "".join(f"{x} {y} {z} 0\n" for x, y, z in CUBE_CORNERS)
+        + "Tetrahedra\n5\n" + "".join(" ".join(str(i + 1) for i in t) + " 0\n" for t in tets) + "End\n"
+    )
+    return {
+        "windows_obj": _write(folder, "windows_cube.obj", windows_text(obj)),
+        "windows_stl": _write(folder, "windows_cube.stl", windows_text(stl)),
+        "windows_ply": _write(folder, "windows_cube.ply", windows_text(ply)),
+        "windows_off": _write(folder, "windows_cube.off", windows_text(off)),
+        "windows_medit": _write(folder, "windows_cube.mesh", windows_text(medit)),
+        "windows_tgf": _write(folder, "windows_rig.tgf", windows_text("1 6 3 0\n2 6 36 0\n3 41 36 0\n#\n1 2\n")),
+        "windows_json": _write(folder, "windows_rig.json", windows_text(json.dumps({"handles": [{"point": [6, 3]}, {"point": [41, 36]}]}, indent=1))),
+    }
 
 
 # --------------------------------------------------------------------------- cases
@@ -227,9 +280,11 @@ REFUSED = [
     Case("unsupported format", mesh_file("step"), ("unsupported mesh format '.step'", ".stl")),
     Case("truncated medit file", mesh_file("medit_truncated"), ("announces 4 entries but holds 2", "truncated")),
     Case("unknown built-in shape", fixed("mesh.spec=builtin:teacup"), ("unknown built-in shape", "mushroom")),
+    Case("mesh.path beside a built-in shape", lambda f: ["mesh=arch", f"mesh.path={f['windows_obj']}"],
+         ("is set but the mesh config builtin:arch does not read it", "supportless run mesh=file mesh.path=")),
+    Case("missing file named with a space and a non-ascii letter", lambda f: [f"mesh.path={f['windows_obj'].parent}/no such part ü.obj"],
+         ("token recognition error", "quote the value", "'mesh.path=\"", "no such part ü.obj\"'")),
     # --- separate bodies
-    Case("bodies lost by a coarse volume mesh", mesh_file("row", "volume.edge_length=0.1", "handles=auto", "handles.count=12"),
-         ("lost", "separate parts", "smaller volume.edge_length")),
     Case("fewer automatic handles than bodies", mesh_file("bodies", "handles=auto", "handles.count=4"),
          ("6 separate parts", "handles.count >= 6")),
     Case("a handles file that misses bodies", lambda f: ["mesh=file", f"mesh.path={f['bodies']}", "handles=file",
@@ -326,6 +381,20 @@ HANDLED = [
             ("6 separate parts", "its own handles")),
     Handled("dense surface is decimated first", mesh_file("dense", "volume.max_input_facets=1000", "handles=auto", "handles.count=3"),
             ("5120 facets", "decimated to 1000", "full resolution")),
+    Handled("small parts lost by a coarse volume mesh are carried", mesh_file("row", "volume.edge_length=0.1", "handles=auto", "handles.count=12"),
+            ("of the 12 separate parts", "lost by the volume mesh", "moves as one piece")),
+    Handled("mesh.path alone selects the file", lambda f: [f"mesh.path={f['windows_obj']}"], None),
+    Handled("a mesh file as the first argument", lambda f: [str(f["odd_name"]), "volume.edge_length=0.2"], None),
+    Handled("mesh.path with a space and a non-ascii letter", lambda f: [f"mesh.path={f['spaced_name']}", "volume.edge_length=0.2"], None),
+    Handled("obj with a byte-order mark, crlf and quads", lambda f: [str(f["windows_obj"])], None),
+    Handled("ascii stl with a byte-order mark and crlf", lambda f: [str(f["windows_stl"])], None),
+    Handled("ascii ply with a byte-order mark, crlf and quads", lambda f: [str(f["windows_ply"])], None),
+    Handled("off with a byte-order mark, crlf and quads", lambda f: [str(f["windows_off"])], None),
+    Handled("medit with a byte-order mark and crlf", lambda f: [str(f["windows_medit"]), "handles=auto", "handles.count=2"], None),
+    Handled("tgf handles with a byte-order mark and crlf", handles_file("windows_tgf"), None),
+    Handled("handles json with a byte-order mark and crlf", handles_file("windows_json"), None),
+    Handled("a part modelled +y up", lambda f: [str(f["plate_y_up"]), "volume.edge_length=0.2"],
+            ("print direction +z rests", "+y up would rest", "add printer=y_up", "this run keeps +z")),
     Handled("unwritable cache directory", fixed("mesh=cantilever2d", "cache.dir=/etc/hostname/cache"), None),
     Handled("coordinates of 1e12", mesh_file("huge", "volume.edge_length=0.2", "handles=auto", "handles.count=3"), None),
     Handled("coordinates of 1e-6", mesh_file("tiny", "volume.edge_length=0.2", "handles=auto", "handles.count=3"), None),
@@ -348,8 +417,10 @@ def run_case(name: str, args: list[str], root: Path) -> Outcome:
     run_dir = root / "runs" / "".join(c if c.isalnum() else "_" for c in name)  # no '=' in an override's value
     if not any(a.startswith("hydra.run.dir=") for a in args):
         args = [*args, f"hydra.run.dir={run_dir}"]
+    # A first argument that is not an override (the short form `supportless run PART ...`) stays first.
+    head = args[:1] if args and Path(args[0]).is_file() else []
     done = subprocess.run(
-        [*supportless_command(), "run", *QUICK, *args],
+        [*supportless_command(), "run", *head, *QUICK, *args[len(head):]],
         env=app_environment(), cwd=root, capture_output=True, text=True, timeout=600,
     )
     return Outcome(args, done.returncode, done.stdout, done.stderr, run_dir)
@@ -458,3 +529,68 @@ def test_an_unwritable_cache_is_a_warning_in_the_log_not_on_stderr(outcomes):
     assert outcome.stderr.strip() == ""
     assert "cache directory /etc/hostname/cache is not writable" in outcome.stdout
     assert "computing without cache" in (outcome.run_dir / "supportless.log").read_text()
+
+
+# The user's own file: the run processed it (result.json names it), whatever its name or line ends.
+USERS_FILE = {
+    "mesh.path alone selects the file": "windows_obj",
+    "a mesh file as the first argument": "odd_name",
+    "mesh.path with a space and a non-ascii letter": "spaced_name",
+    "obj with a byte-order mark, crlf and quads": "windows_obj",
+    "ascii stl with a byte-order mark and crlf": "windows_stl",
+    "ascii ply with a byte-order mark, crlf and quads": "windows_ply",
+    "off with a byte-order mark, crlf and quads": "windows_off",
+    "medit with a byte-order mark and crlf": "windows_medit",
+    "a part modelled +y up": "plate_y_up",
+}
+
+
+@pytest.mark.parametrize("name", list(USERS_FILE))
+def test_the_run_processed_the_users_file(name, outcomes):
+    outcome = outcomes[name]
+    assert outcome.status == 0, outcome.stderr
+    assert outcome.stderr.strip() == ""  # no error line, no warning on stderr
+    result = json.loads((outcome.run_dir / "result.json").read_text())
+    folder = outcome.run_dir.parents[1]
+    expected = folder / make_files_names()[USERS_FILE[name]]
+    assert result["mesh"]["spec"] == str(expected)
+    assert result["mesh"]["name"] == expected.stem
+    if USERS_FILE[name].startswith("windows_"):
+        # The cube, all of it: 8 corners and 12 triangles (the quads split in two).
+        assert (result["mesh"]["output_vertices"], result["mesh"]["output_faces"]) == (8, 12)
+        rest = trimesh.load(outcome.run_dir / "rest.stl", force="mesh")
+        np.testing.assert_allclose(rest.bounds, [[0, 0, 0], [1, 1, 1]], atol=1e-9)
+        assert abs(rest.volume - 1.0) < 1e-9
+
+
+def make_files_names() -> dict[str, str]:
+    """The file names make_files writes, by key (written into a throwaway folder)."""
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        return {key: path.name for key, path in make_files(Path(tmp)).items()}
+
+
+@pytest.mark.parametrize("name, points", [
+    ("tgf handles with a byte-order mark and crlf", [[6, 3], [6, 36], [41, 36]]),
+    ("handles json with a byte-order mark and crlf", [[6, 3], [41, 36]]),
+])
+def test_handles_files_with_a_byte_order_mark_are_read(name, points, outcomes):
+    outcome = outcomes[name]
+    assert outcome.status == 0 and outcome.stderr.strip() == "", outcome.stderr
+    handles = json.loads((outcome.run_dir / "handles.json").read_text())["handles"]
+    corners = [tuple(c) for h in handles for c in (h["bone"] if "bone" in h else [h["point"]])]
+    assert sorted(corners) == sorted(map(tuple, map(lambda p: [float(v) for v in p], points)))
+
+
+def test_the_print_direction_notice_leaves_the_run_as_it_was(outcomes):
+    outcome = outcomes["a part modelled +y up"]
+    result = json.loads((outcome.run_dir / "result.json").read_text())
+    assert result["printer"]["direction"] == [0.0, 0.0, 1.0]
+    # 100 mm2 of base for +y against the 7 mm2 end it stands on for +z.
+    notice = next(n for n in result["notices"] if n.startswith("print direction"))
+    assert "rests 7 of area" in notice and "would rest 100" in notice and "(14 times)" in notice
+    # Built-in shapes, and a file already printed along its best axis, get no notice.
+    for name in ("obj with a byte-order mark, crlf and quads", "separate bodies with a handle each"):
+        notices = json.loads((outcomes[name].run_dir / "result.json").read_text())["notices"]
+        assert not any(n.startswith("print direction") for n in notices), notices
