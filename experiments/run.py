@@ -215,7 +215,7 @@ def validate(cfg: DictConfig) -> Settings:
     SupportlessError
         (ConfigError, MeshError, HandleError) naming the key and the fix.
     """
-    from supportless.experiments.shortcut import check_mesh_path_is_used
+    from supportless.experiments.shortcut import check_paths_are_used
     from supportless.framework.cache import Cache
     from supportless.framework.energy import Printer
     from supportless.framework.mesh import parse_builtin_spec
@@ -246,7 +246,7 @@ def validate(cfg: DictConfig) -> Settings:
         max_seconds = _number(cfg.max_seconds, "max_seconds", low=0, open_low=True, fix="set max_seconds > 0 or null")
 
     # Mesh
-    check_mesh_path_is_used(cfg.mesh)
+    check_paths_are_used(cfg)  # a mesh.path or handles.path that nothing reads
     if cfg.mesh.spec is None:
         raise MeshError("no mesh is given (mesh.path is not set)", "add mesh.path=/path/to/part.stl, or pick a built-in shape: mesh=mushroom")
     mesh_spec = str(cfg.mesh.spec)

@@ -7,7 +7,8 @@ overrides the app reads:
   mesh file (any supported extension, any characters in its name) means
   ``mesh=file mesh.path=PART``;
 * ``mesh.path=PART`` without a ``mesh=`` choice selects ``mesh=file`` (the
-  built-in default shape would otherwise be optimised and the file ignored);
+  built-in default shape would otherwise be optimised and the file ignored),
+  and ``handles.path=RIG`` without a ``handles=`` choice ``handles=file``;
 * ``mesh.path=PART`` / ``handles.path=PART`` naming an existing file whose
   name Hydra's override lexer cannot read unquoted (a space, a non-ASCII
   letter, ``=``, a comma, ...) is quoted for it.
@@ -29,8 +30,6 @@ PATH_KEYS = ("mesh.path", "handles.path")
 # A value Hydra's lexer reads unquoted as the same string (conservative: the
 # characters of an ordinary POSIX path; anything else gets quoted).
 _PLAIN_VALUE = re.compile(r"[A-Za-z0-9_./+:@%^~-]+")
-# An override that chooses the mesh config group (mesh=NAME, +mesh=..., ~mesh).
-_MESH_CHOICE = re.compile(r"^[~+]*mesh(?:@[\w.]+)?(?:=|$)")
 
 
 def _mesh_suffixes() -> tuple[str, ...]:
@@ -94,7 +93,11 @@ def expand_run_arguments(args: Sequence[str]) -> list[str]:
     """
     args = list(args)
     if args and _is_mesh_file(args[0]):
-        args = ["mesh=file", path_override("mesh.path", args[0]), *args[1:]]
+        # Beside the other overrides: Hydra's argument parser reads one unbroken run of
+        # them (``PART -m seed=0,1`` becomes ``-m mesh=file mesh.path=PART seed=0,1``).
+        rest = args[1:]
+        at = next((i for i, a in enumerate(rest) if "=" in a and not a.startswith("-")), len(rest))
+        args = [*rest[:at], "mesh=file", path_override("mesh.path", args[0]), *rest[at:]]
     expanded = []
     for argument in args:
         split = _split_override(argument)
@@ -103,10 +106,12 @@ def expand_run_arguments(args: Sequence[str]) -> list[str]:
             if not _quoted_already(value) and Path(value).expanduser().exists():
                 argument = path_override(key, value)
         expanded.append(argument)
-    setting_path = [i for i, a in enumerate(expanded) if (_split_override(a) or ("",))[0].lstrip("+") == "mesh.path"]
-    if setting_path and not any(_MESH_CHOICE.match(a) for a in expanded):
-        # Where the path is set, so that flags such as --cfg keep their values.
-        expanded.insert(setting_path[0], "mesh=file")
+    for group in ("mesh", "handles"):
+        setting_path = [i for i, a in enumerate(expanded) if (_split_override(a) or ("",))[0].lstrip("+") == f"{group}.path"]
+        choice = re.compile(rf"^[~+]*{group}(?:@[\w.]+)?(?:=|$)")
+        if setting_path and not any(choice.match(a) for a in expanded):
+            # Where the path is set, so that flags such as --cfg keep their values.
+            expanded.insert(setting_path[0], f"{group}=file")
     return expanded
 
 
@@ -126,6 +131,19 @@ def quoting_fix(error: BaseException) -> str | None:
         return None
     quoted = f"{key}={hydra_quoted(value)}"
     return f"quote the value for Hydra, in the shell: {shlex.quote(quoted)}"
+
+
+def check_paths_are_used(cfg) -> None:
+    """:func:`check_mesh_path_is_used`, and the same for ``handles.path``."""
+    from supportless.framework.errors import ConfigError
+
+    check_mesh_path_is_used(cfg.mesh)
+    path = cfg.handles.get("path")
+    if path is not None and str(cfg.handles.get("source")) != str(path):
+        raise ConfigError(
+            f"handles.path={path} is set but handles.source is {cfg.handles.get('source')} (the file would be ignored)",
+            f"select the file: supportless run handles=file {shlex.quote(path_override('handles.path', str(path)))}",
+        )
 
 
 def check_mesh_path_is_used(mesh_cfg) -> None:

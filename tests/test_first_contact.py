@@ -193,6 +193,9 @@ def test_plain_paths_stay_unquoted_and_quoted_ones_are_quoted():
 def test_the_short_form_expands_to_mesh_file(tmp_path):
     part = cube_obj(tmp_path / "a part.obj")
     assert expand_run_arguments([str(part), "budget=5"]) == ["mesh=file", f'mesh.path="{part}"', "budget=5"]
+    assert expand_run_arguments([str(part), "-m", "seed=0,1"]) == ["-m", "mesh=file", f'mesh.path="{part}"', "seed=0,1"]
+    assert expand_run_arguments([str(part), "--cfg", "job"]) == ["--cfg", "job", "mesh=file", f'mesh.path="{part}"']
+    assert expand_run_arguments(["handles.path=rig.tgf"]) == ["handles=file", "handles.path=rig.tgf"]
     # mesh.path alone selects mesh=file; a mesh choice of the user's own is left alone.
     assert expand_run_arguments(["budget=5", "mesh.path=x.stl"]) == ["budget=5", "mesh=file", "mesh.path=x.stl"]
     assert expand_run_arguments(["mesh=arch", "mesh.path=x.stl"]) == ["mesh=arch", "mesh.path=x.stl"]
