@@ -245,3 +245,68 @@ def test_the_notice_names_the_override_and_needs_five_times_the_area():
     notice = direction_notice(thin.vertices, thin.faces, (1, 0, 0))
     assert notice is not None and "+z up would rest 100" in notice and "printer.direction=null" in notice
     assert override_for("+y") == "printer=y_up" and override_for("-x") == "'printer.direction=[-1,0,0]'"
+
+
+def _cube(size: float, offset) -> trimesh.Trimesh:
+    cube = trimesh.creation.box((size, size, size))
+    cube.apply_translation(offset)
+    return cube
+
+
+def _five_tets(cube: trimesh.Trimesh):
+    """The 5-tetrahedron split of a box: four corner tetrahedra (at corners 0, 3, 5, 6) and one inside."""
+    from supportless.framework.volume import solid_from_elements
+
+    lo, hi = cube.bounds
+    corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
+    # Corner index = 4 x + 2 y + z; the inner tet joins the four corners with an odd number of 1 bits.
+    tets = np.array([[0, 1, 2, 4], [3, 1, 2, 7], [5, 1, 4, 7], [6, 2, 4, 7], [1, 2, 4, 7]])
+    return solid_from_elements(corners, tets)
+
+
+def test_a_part_the_volume_lost_moves_with_the_weights_at_its_centre():
+    from supportless.framework.small_parts import plan
+    from supportless.framework.volume import interpolate_weights
+
+    body, tooth = _cube(10.0, (0, 0, 5)), _cube(0.3, (5.5, 0, 5))  # the tooth has no tetrahedra
+    surface = trimesh.util.concatenate([body, tooth])
+    solid = _five_tets(body)
+    carried = plan(surface.vertices, surface.faces, solid, 0.06, automatic_handles=False)
+    assert len(carried.groups) == 1 and set(carried.groups[0]) == set(range(8, 16))
+    assert "1 of the 2 separate parts" in carried.notice and "1 lost by the volume mesh" in carried.notice
+    rng = np.random.default_rng(0)
+    weights = rng.random((len(solid.vertices), 3))
+    weights /= weights.sum(axis=1, keepdims=True)
+    smooth = interpolate_weights(solid, weights, surface.vertices)
+    moved = carried.carry(weights, smooth)
+    centre = interpolate_weights(solid, weights, tooth.vertices.mean(axis=0, keepdims=True))[0]
+    np.testing.assert_allclose(moved[8:], np.tile(centre, (8, 1)), atol=1e-12)
+    np.testing.assert_array_equal(moved[:8], smooth[:8])  # the body keeps its own weights
+
+
+def test_only_parts_much_smaller_than_the_largest_count_as_small():
+    from supportless.framework.small_parts import plan
+    from supportless.framework.solid import Solid
+
+    # Two equal cubes, each with its own tetrahedra: neither is small, nothing is carried.
+    cubes = [_cube(1.0, (3.0 * i, 0, 0.5)) for i in range(2)]
+    surface = trimesh.util.concatenate(cubes)
+    parts = [_five_tets(c) for c in cubes]
+    vertices = np.vstack([p.vertices for p in parts])
+    elements = np.vstack([parts[0].elements, parts[1].elements + len(parts[0].vertices)])
+    from supportless.framework.volume import solid_from_elements
+
+    solid = solid_from_elements(vertices, elements)
+    assert plan(surface.vertices, surface.faces, solid, 0.5, automatic_handles=True).groups == ()
+    # A 0.1 cube beside a 10 cube, with tetrahedra of its own: small (under one tet edge of 0.06 x
+    # the diagonal and a quarter of the body); with automatic handles it is carried and its
+    # tetrahedra dropped, with a handles file it is kept.
+    body, tooth = _cube(10.0, (0, 0, 5)), _cube(0.1, (5.5, 0, 5))
+    surface = trimesh.util.concatenate([body, tooth])
+    a, b = _five_tets(body), _five_tets(tooth)
+    solid = solid_from_elements(np.vstack([a.vertices, b.vertices]), np.vstack([a.elements, b.elements + 8]))
+    automatic = plan(surface.vertices, surface.faces, solid, 0.06, automatic_handles=True)
+    assert len(automatic.groups) == 1 and automatic.removed_elements == 5 and len(automatic.solid.elements) == 5
+    assert isinstance(automatic.solid, Solid) and "1 less than one tet edge across" in automatic.notice
+    from_file = plan(surface.vertices, surface.faces, solid, 0.06, automatic_handles=False)
+    assert from_file.groups == () and from_file.solid is solid
