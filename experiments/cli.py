@@ -82,8 +82,9 @@ def config_fix(error: BaseException) -> str:
 
     from supportless.experiments.shortcut import quoting_fix
 
-    if quoting_fix(error):
-        return quoting_fix(error)
+    quoted = quoting_fix(error)  # a path Hydra's lexer cannot read: the quoted form that works
+    if quoted:
+        return quoted
     text = "\n".join(str(e) for e in _chain(error))
     missing_group = re.search(r"Could not find '([^'/]+)/([^']+)'", text)
     if missing_group:

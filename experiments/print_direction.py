@@ -66,7 +66,7 @@ def direction_notice(vertices: np.ndarray, faces: np.ndarray, direction) -> str 
         return None
     times = f"{areas[best] / given:.0f} times" if given > 0 else "where the given direction has none"
     return (
-        f"print direction {_name(direction)} rests {given:.4g} of area on the plate, {best} up would rest {areas[best]:.4g} "
+        f"print direction {_name(direction)} rests an area of {given:.4g} on the plate, {best} up would rest {areas[best]:.4g} "
         f"({times}): if the part is modelled {best} up, add {override_for(best)} (this run keeps {_name(direction)})"
     )
 

@@ -29,7 +29,7 @@ from typing import Sequence
 PATH_KEYS = ("mesh.path", "handles.path")
 # A value Hydra's lexer reads unquoted as the same string (conservative: the
 # characters of an ordinary POSIX path; anything else gets quoted).
-_PLAIN_VALUE = re.compile(r"[A-Za-z0-9_./+:@%^~-]+")
+_PLAIN_VALUE = re.compile(r"[A-Za-z0-9_./+@%-]+")
 
 
 def _mesh_suffixes() -> tuple[str, ...]:

@@ -170,7 +170,7 @@ def test_the_ogre_runs_with_its_small_parts_carried(tmp_path):
 
 WEIRD_NAMES = [
     "my part ü.obj", "a=b,c.stl", "it's.obj", 'say "hi".ply', "back\\slash\\.off", "trailing\\", "${oops}.obj",
-    "[brackets] {braces}.stl", "tab\tand  spaces.obj", "日本語.obj", "plain/part_1.stl",
+    "[brackets] {braces}.stl", "tab\tand  spaces.obj", "日本語.obj", "plain/part_1.stl", "~/a+b%c^d@e:f.stl", "-dash.obj",
 ]
 
 

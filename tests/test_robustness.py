@@ -589,7 +589,7 @@ def test_the_print_direction_notice_leaves_the_run_as_it_was(outcomes):
     assert result["printer"]["direction"] == [0.0, 0.0, 1.0]
     # 100 mm2 of base for +y against the 7 mm2 end it stands on for +z.
     notice = next(n for n in result["notices"] if n.startswith("print direction"))
-    assert "rests 7 of area" in notice and "would rest 100" in notice and "(14 times)" in notice
+    assert "rests an area of 7 on the plate" in notice and "would rest 100" in notice and "(14 times)" in notice
     # Built-in shapes, and a file already printed along its best axis, get no notice.
     for name in ("obj with a byte-order mark, crlf and quads", "separate bodies with a handle each"):
         notices = json.loads((outcomes[name].run_dir / "result.json").read_text())["notices"]
