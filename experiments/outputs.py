@@ -1,4 +1,4 @@
-"""Writers for a run's files: JSON, STL and OBJ, every one atomic.
+"""Writers for a run's files: JSON here, STL and OBJ from :mod:`framework.mesh_formats`, every one atomic.
 
 Each writer builds the whole file in memory and renames it into place
 (:mod:`framework.atomic`), so a reader (a report, a user watching a sweep)
@@ -8,17 +8,36 @@ version intact.
 
 from __future__ import annotations
 
-import io
 import json
-import math
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from supportless.framework.atomic import atomic_write_bytes, atomic_write_text
+from supportless.framework.atomic import atomic_write_text
+# The mesh writers have one home, the framework's formats module; a run's files use them from here.
+from supportless.framework.mesh_formats import as_3d, write_obj, write_stl
+from supportless.optimizers.result import json_float
 
-__all__ = ["jsonable", "write_json", "read_json", "write_stl", "write_obj", "as_3d"]
+__all__ = ["jsonable", "write_json", "read_json", "write_stl", "write_obj", "as_3d", "RUN_FILES"]
+
+# The names of the files a run writes into its folder, once: the run writes them,
+# the report and the tests read them.
+RESULT_JSON = "result.json"  # the outcome (also the best-so-far snapshot while running)
+ERROR_JSON = "error.json"  # why a run failed or was interrupted
+HISTORY_JSONL = "history.jsonl"  # one line per iteration
+CHECKPOINT_PKL = "checkpoint.pkl"  # resumable optimizer state (pso)
+HANDLES_JSON = "handles.json"
+REST_STL = "rest.stl"
+DEFORMED_STL = "deformed.stl"
+DEFORMED_OBJ = "deformed.obj"
+BEFORE_PNG = "before.png"
+AFTER_PNG = "after.png"
+CONVERGENCE_PNG = "convergence.png"
+RUN_FILES = (
+    RESULT_JSON, ERROR_JSON, HISTORY_JSONL, CHECKPOINT_PKL, HANDLES_JSON, REST_STL,
+    DEFORMED_STL, DEFORMED_OBJ, BEFORE_PNG, AFTER_PNG, CONVERGENCE_PNG,
+)
 
 
 def jsonable(value: Any) -> Any:
@@ -34,8 +53,7 @@ def jsonable(value: Any) -> Any:
     if isinstance(value, (int, np.integer)):
         return int(value)
     if isinstance(value, (float, np.floating)):
-        value = float(value)
-        return value if math.isfinite(value) else None
+        return json_float(value)
     if value is None or isinstance(value, str):
         return value
     return str(value)
@@ -48,50 +66,3 @@ def write_json(path: str | Path, data: Any) -> None:
 
 def read_json(path: str | Path) -> Any:
     return json.loads(Path(path).read_text(encoding="utf-8"))
-
-
-def as_3d(vertices: np.ndarray) -> np.ndarray:
-    """(n, 2) or (n, 3) -> (n, 3): 2D shapes lie in the plane z = 0."""
-    vertices = np.asarray(vertices, dtype=float)
-    if vertices.shape[1] == 2:
-        return np.column_stack([vertices, np.zeros(len(vertices))])
-    return vertices
-
-
-_STL_FACET = np.dtype([("normal", "<f4", (3,)), ("corners", "<f4", (3, 3)), ("attribute", "<u2")])
-
-
-def write_stl(path: str | Path, vertices: np.ndarray, faces: np.ndarray, header: str = "supportless") -> None:
-    """Binary STL of a triangle mesh.
-
-    Parameters
-    ----------
-    vertices : (n, 3) or (n, 2) float array (2D lies in z = 0)
-    faces : (f, 3) int array of outward-oriented triangles
-    """
-    V = as_3d(vertices)
-    F = np.asarray(faces, dtype=np.int64)
-    corners = V[F]
-    normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    lengths = np.linalg.norm(normals, axis=1, keepdims=True)
-    normals = np.divide(normals, lengths, out=np.zeros_like(normals), where=lengths > 0)
-    records = np.zeros(len(F), dtype=_STL_FACET)
-    records["normal"] = normals
-    records["corners"] = corners
-    head = header.encode("ascii", "replace")[:80].ljust(80, b" ")
-    atomic_write_bytes(path, head + np.uint32(len(F)).tobytes() + records.tobytes())
-
-
-def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray, comment: str = "supportless") -> None:
-    """Wavefront OBJ (vertices and triangles, 1-based), keeping the vertex order.
-
-    Parameters
-    ----------
-    vertices : (n, 3) or (n, 2) float array (2D lies in z = 0)
-    faces : (f, 3) int array
-    """
-    buffer = io.StringIO()
-    buffer.write(f"# {comment}\n")
-    np.savetxt(buffer, as_3d(vertices), fmt="v %.17g %.17g %.17g")  # every float64 reads back exactly
-    np.savetxt(buffer, np.asarray(faces, dtype=np.int64) + 1, fmt="f %d %d %d")
-    atomic_write_text(path, buffer.getvalue())
