@@ -61,6 +61,7 @@ schema.register_configs()
 
 def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     """Run one configuration and write its files into ``out_dir``."""
+    from supportless.experiments.print_direction import with_direction_notice
     from supportless.experiments.solve import Budget, plan
     from supportless.framework.handles import write_handles
     from supportless.framework.pipeline import prepare
@@ -83,6 +84,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         dim = prepared.rig.dim
         spec = settings.problem_spec(dim)
         printer = spec.printer
+        prepared = with_direction_notice(prepared, settings.mesh_spec, printer.direction, label=settings.mesh_name, logger=log)
         given = spec.build(prepared)
         # Outcomes (and the objective "before") are of the shape as given, whatever the mode.
         rest_V = given.rest()[0]
@@ -372,6 +374,7 @@ def command(args: Sequence[str]) -> int:
 
     from supportless.experiments.config_errors import config_error_types, config_fix, one_line
     from supportless.experiments.hooks import SweepRefused
+    from supportless.experiments.shortcut import expand_run_arguments
 
     saved_argv = sys.argv
     saved_full_error = os.environ.get("HYDRA_FULL_ERROR")
@@ -382,7 +385,7 @@ def command(args: Sequence[str]) -> int:
     # Hydra prints its own multi-line report and exits 1 unless this is set; we
     # want the exception, to print one line and exit 2.
     os.environ["HYDRA_FULL_ERROR"] = "1"
-    sys.argv = ["supportless run", *args]
+    sys.argv = ["supportless run", *expand_run_arguments(args)]
     # Python warnings (numpy, trimesh, an unwritable cache) go to the run's log
     # (stdout and supportless.log), so stderr holds only the error line.
     logging.captureWarnings(True)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import textio
 from .errors import MeshError
 from .mesh_formats import SUPPORTED_SUFFIXES, decode_text, parse_medit, read_surface
 from .mesh_repair import InputMesh, surface_mesh, volume_mesh
@@ -111,6 +112,8 @@ def load_mesh(path_or_spec: str | Path, *, dim: int | None = None) -> InputMesh:
         raise MeshError(f"cannot read mesh file {path}: {err.strerror or err}", "check its permissions") from None
     if not data.strip():
         raise MeshError(f"mesh file {label} is empty", "export the mesh again")
+    if suffix == ".ply":
+        data = textio.ascii_ply(data)  # a byte-order mark or CRLF lines would break trimesh's header parser
 
     if suffix == ".mesh":
         vertices, triangles, tets = parse_medit(data, label)
