@@ -210,7 +210,7 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
         if slicer and slicer.get("message"):
             log.warning("slicer: %s", slicer["message"])
     elif selection is not None and selection.judged_by == "slicer" and not settings.mode.orients:
-        slicer = selection_slicer_outcome(selection)
+        slicer = selection_slicer_outcome(selection, settings.judge_size_mm)
     if cfg.output.renders:
         up = problem.printer.up
         title = f"{settings.mesh_name}"
@@ -257,7 +257,7 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
 
 def _judge(settings, problem):
     """The final judge of the run's candidates: PrusaSlicer at the app's settings, when asked for."""
-    from supportless.experiments.measure.slicer import slice_meshes
+    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
     from supportless.experiments.solve import Judge
 
     if settings.slicer_top_k <= 0 or problem.dim != 3:
@@ -266,12 +266,12 @@ def _judge(settings, problem):
 
     def slice_fn(meshes):
         log.info("slicing %d candidates with PrusaSlicer (select.slicer_top_k=%d)", len(meshes), settings.slicer_top_k)
-        return [r.support_mm for r in slice_meshes(meshes, up, alpha_max)]
+        return [r.support_mm for r in slice_meshes(meshes, up, alpha_max, settings=SlicerSettings(size_mm=settings.judge_size_mm))]
 
     return Judge(settings.slicer_top_k, settings.archive_size, slice_fn)
 
 
-def selection_slicer_outcome(selection) -> dict[str, Any]:
+def selection_slicer_outcome(selection, size_mm: float) -> dict[str, Any]:
     """result.json's slicer section from the judge's own slices (rest and pick at one scale)."""
     rest = selection.candidates[-1].slicer_support_mm
     chosen = selection.chosen.slicer_support_mm
@@ -281,6 +281,7 @@ def selection_slicer_outcome(selection) -> dict[str, Any]:
         AFTER: {"slicer_support_mm": chosen, "slicer_support_reduction": reduction},
         "message": None,
         "source": "select",
+        "size_mm": size_mm,
     }
 
 

@@ -129,10 +129,13 @@ class SelectConf:
     """The final judge: ``slicer_top_k`` candidates (and the rest pose) sliced by
     PrusaSlicer after the run, the least support returned; null: 4 when
     prusa-slicer is on PATH, else 0 (the optimum). ``archive``: how many
-    distinct candidates the run keeps."""
+    distinct candidates the run keeps; ``size_mm``: the scale the judge slices
+    at (the rest shape's largest extent; 50 mm like the outcome judge in
+    ../shared/tools, and a small print slices fast)."""
 
     slicer_top_k: Optional[int] = None
     archive: int = 16
+    size_mm: float = 50.0
 
 
 @dataclass

@@ -48,6 +48,7 @@ class Settings:
     limits: Any = None  # framework.limits.Limits
     slicer_top_k: int = 0  # the final judge's candidates (0: the optimum is returned)
     archive_size: int = 16
+    judge_size_mm: float = 50.0
 
     def problem_spec(self, dim: int):
         """The experiments.solve.ProblemSpec of these settings for a shape of dimension ``dim``."""
@@ -311,6 +312,7 @@ def validate(cfg: DictConfig) -> Settings:
         top_k = 4 if slicer_available() else 0
     top_k = _integer(top_k, "select.slicer_top_k", 0, "slice 0 (off) or more candidates, or null for the default")
     archive_size = _integer(cfg.select.archive, "select.archive", 1, "keep at least one candidate")
+    judge_size_mm = _number(cfg.select.size_mm, "select.size_mm", low=0, open_low=True, fix="give the judge's print size in mm, e.g. 50")
 
     # Volume mesh, cache, outputs, resume
     volume = VolumeOptions(**container["volume"])
@@ -356,6 +358,7 @@ def validate(cfg: DictConfig) -> Settings:
         limits=limits,
         slicer_top_k=top_k,
         archive_size=archive_size,
+        judge_size_mm=judge_size_mm,
     )
 
 

@@ -18,6 +18,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 import supportless.experiments.schema  # noqa: F401  (stores the schema)
 from supportless.experiments import cli
 from supportless.experiments.validate import validate
+from supportless.framework.errors import ConfigError
 
 CONF = Path(__file__).resolve().parents[1] / "experiments" / "conf"
 GROUPS = ("mesh", "handles", "energy", "optimizer", "printer")
@@ -371,3 +372,42 @@ def test_every_alpha_max_default_in_the_package_is_the_printers():
                         seen.append((f"{info.name}.{name}", parameter.default))
     assert seen, "no function with an alpha_max default was found: the scan is broken"
     assert [site for site in seen if site[1] != DEFAULT_ALPHA_MAX] == []
+
+
+def test_limit_defaults_have_one_home():
+    import dataclasses
+
+    from omegaconf import OmegaConf
+
+    from supportless.experiments.schema import LimitsConf
+    from supportless.experiments.validate import validate
+    from supportless.framework.limits import Limits
+
+    cfg = compose_app([])
+    defaults = {f.name: f.default for f in dataclasses.fields(Limits)}
+    assert OmegaConf.to_container(cfg.limits) == defaults
+    assert {f.name: f.default for f in dataclasses.fields(LimitsConf)} == defaults
+    assert validate(cfg).limits == Limits()
+
+
+@pytest.mark.parametrize(
+    "override, message",
+    [
+        ("limits.hausdorff=-0.1", "limits.hausdorff = -0.1 is outside (0, inf)"),
+        ("limits.volume=0", "limits.volume = 0 is outside (0, inf)"),
+        ("select.slicer_top_k=-1", "select.slicer_top_k = -1 is not an integer >= 0"),
+    ],
+)
+def test_bad_limits_are_one_line_in_config_terms(override, message):
+    from supportless.experiments.validate import validate
+
+    with pytest.raises(ConfigError) as caught:
+        validate(compose_app([override]))
+    assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_a_limit_switched_off_is_not_a_constraint():
+    from supportless.experiments.validate import validate
+
+    settings = validate(compose_app(["limits.hausdorff=null", "limits.inverted=false"]))
+    assert settings.limits.active == ("volume", "stretch", "overlap")

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from test_experiments import run_app
+from test_experiments import app_env, run_app  # noqa: F401  (app_env is a fixture)
 
 pytestmark = pytest.mark.slow
 
@@ -35,3 +35,25 @@ def test_the_mushroom_ends_within_a_tighter_limit(tmp_path, app_env, override, m
     assert limits["values"][name]["limit"] == bound and limits["values"][name]["value"] <= bound
     assert result["selection"]["judged_by"] == "objective"
     assert all(entry["margin"] >= 0 for entry in limits["values"].values())
+
+
+def test_the_default_run_is_judged_by_the_slicer_and_never_worse_than_the_rest(tmp_path, app_env):
+    from supportless.experiments.measure.slicer import slicer_available
+
+    if not slicer_available():
+        pytest.skip("prusa-slicer is not installed (apt-get install prusa-slicer; .ci/run installs it)")
+    out = tmp_path / "run"
+    done = run_app(["run", "budget=1500", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    result = json.loads((out / "result.json").read_text())
+    selection = result["selection"]
+    assert selection["judged_by"] == "slicer"
+    candidates = selection["candidates"]
+    assert candidates[-1]["source"] == "rest" and len(candidates) == 5  # the top 4 and the rest shape
+    supports = [c["slicer_support_mm"] for c in candidates]
+    chosen = candidates[selection["chosen"]]
+    assert chosen["slicer_support_mm"] == min(supports) <= candidates[-1]["slicer_support_mm"]
+    assert result["slicer"]["after"]["slicer_support_mm"] == chosen["slicer_support_mm"]
+    assert "slicer support" in done.stdout
+    # Whatever was picked keeps every limit, by the independent outcome metrics too.
+    assert result["metrics"]["after"]["hausdorff_rel"] <= 0.05 and abs(result["metrics"]["after"]["volume_change_rel"]) <= 0.01

@@ -125,7 +125,9 @@ def test_markdown_lists_failures_and_summaries(sweep, tmp_path):
     markdown = written.files["md"].read_text()
     assert "6 runs, 3 failed" in markdown
     assert "- `3` (failed): mesh file x.stl is empty" in markdown
-    assert "| optimizer=pso | 2 | 0 | 2 ± 1.414 | 40.0% ± 14.1% | 3.0% ± 1.4% |" in markdown
+    # The slicer's column leads (no run of this sweep sliced: a dash), then the column-cast proxy.
+    assert "| optimizer=pso | 2 | 0 | 2 ± 1.414 | – | 40.0% ± 14.1% | 3.0% ± 1.4% |" in markdown
+    assert "| support reduction (slicer) | support reduction (column-cast) | distortion (Hausdorff) |" in markdown
     for plot in ("report_convergence.png", "report_pareto.png", "report_meshes.png"):
         assert f"]({plot})" in markdown and (tmp_path / "out" / plot).is_file()
 

@@ -33,6 +33,7 @@ limits:
 select:
   slicer_top_k: null     # candidates sliced besides the rest pose; null: 4 when prusa-slicer is on PATH, else 0
   archive: 16            # distinct candidates the run keeps
+  size_mm: 50.0          # the scale the judge slices at: the rest shape's largest extent
 
 bounds:
   max_angle_deg: 15.0    # handle rotations within +-15 degrees

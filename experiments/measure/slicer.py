@@ -358,21 +358,38 @@ def slice_meshes(
     if not frames:
         return [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
     scale = common_scale(frames, (0.0, 0.0, 1.0), settings.size_mm)
-    results: list[SliceResult] = []
+    from concurrent.futures import ThreadPoolExecutor
+
     with tempfile.TemporaryDirectory(prefix="supportless-slice-") as tmp:
         workdir = Path(keep_dir) if keep_dir is not None else Path(tmp)
         workdir.mkdir(parents=True, exist_ok=True)
         frames_iter = iter(frames)
-        for (V, F), ok, name in zip(meshes, sliceable, names):
+        jobs = []
+        for index, ((V, F), ok, name) in enumerate(zip(meshes, sliceable, names)):
             if not ok:
-                results.append(SliceResult.unavailable(name, "2D shapes cannot be sliced (the slicer needs a 3D solid)"))
+                jobs.append(None)
                 continue
             placed = next(frames_iter) * scale
             placed -= [0.0, 0.0, placed[:, 2].min()]  # on the bed
             safe = re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "mesh"
-            result = _slice_one(executable, placed, np.asarray(F, dtype=np.int64), alpha_max, settings, workdir, safe)
-            results.append(SliceResult(**{**result.as_dict(), "name": name, "scale": scale}))
-    return results
+            if safe in {job[3] for job in jobs if job is not None}:
+                safe = f"{safe}-{index}"  # each slice its own files
+            jobs.append((placed, np.asarray(F, dtype=np.int64), name, safe))
+
+        def run(job):
+            if job is None:
+                return None
+            placed, F, name, safe = job
+            result = _slice_one(executable, placed, F, alpha_max, settings, workdir, safe)
+            return SliceResult(**{**result.as_dict(), "name": name, "scale": scale})
+
+        # PrusaSlicer runs as its own process: one per core at a time (the threads only wait).
+        with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
+            done = list(pool.map(run, jobs))
+    return [
+        result if result is not None else SliceResult.unavailable(name, "2D shapes cannot be sliced (the slicer needs a 3D solid)")
+        for result, name in zip(done, names)
+    ]
 
 
 def slicer_metrics(

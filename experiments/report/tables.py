@@ -33,9 +33,9 @@ __all__ = [
 
 #: (column, result path, description) of the metric columns, in order.
 METRIC_COLUMNS = (
-    ("support_before", ("metrics", "before", "support_volume"), "support volume of the rest shape"),
-    ("support_after", ("metrics", "after", "support_volume"), "support volume of the result"),
-    ("support_reduction", ("metrics", "after", "support_reduction"), "1 - after / before"),
+    ("support_before", ("metrics", "before", "support_volume"), "column-cast support volume of the rest shape"),
+    ("support_after", ("metrics", "after", "support_volume"), "column-cast support volume of the result"),
+    ("support_reduction", ("metrics", "after", "support_reduction"), "1 - after / before, column-cast"),
     ("risky_area_before", ("metrics", "before", "risky_area"), "risky area, rest"),
     ("risky_area_after", ("metrics", "after", "risky_area"), "risky area, result"),
     ("hausdorff_rel", ("metrics", "after", "hausdorff_rel"), "Hausdorff distance after rigid alignment / diagonal"),
@@ -45,8 +45,22 @@ METRIC_COLUMNS = (
     ("slicer_support_before", ("slicer", "before", "slicer_support_mm"), "PrusaSlicer support filament (mm), rest"),
     ("slicer_support_after", ("slicer", "after", "slicer_support_mm"), "PrusaSlicer support filament (mm), result"),
     ("slicer_support_reduction", ("slicer", "after", "slicer_support_reduction"), "1 - after / before, slicer"),
+    ("limit_hausdorff", ("limits", "values", "hausdorff", "value"), "aligned deviation bound / diagonal, as the limit measures it"),
+    ("limit_volume", ("limits", "values", "volume", "value"), "|volume change| as the limit measures it"),
+    ("limit_stretch", ("limits", "values", "stretch", "value"), "largest edge strain of the volume mesh"),
+    ("step_back", ("limits", "step_back"), "scale t of the optimizer's point kept (1: as found)"),
 )
-SUMMARY_COLUMNS = ("objective", "support_reduction", "hausdorff_rel", "seconds")
+#: The summary leads with the slicer's figure (where a run measured it), then the column-cast proxy.
+SUMMARY_COLUMNS = ("objective", "slicer_support_reduction", "support_reduction", "hausdorff_rel", "volume_change_rel", "seconds")
+SUMMARY_HEADINGS = {
+    "objective": "objective",
+    "slicer_support_reduction": "support reduction (slicer)",
+    "support_reduction": "support reduction (column-cast)",
+    "hausdorff_rel": "distortion (Hausdorff)",
+    "volume_change_rel": "volume change",
+    "seconds": "seconds",
+}
+PERCENT_COLUMNS = ("slicer_support_reduction", "support_reduction", "hausdorff_rel", "volume_change_rel")
 MODES_CAPTION = (
     "Support volume by column casting (medians over runs; the change against the rest shape in brackets), "
     "PrusaSlicer's support filament where measured, and the distortion after rigid alignment."
@@ -125,8 +139,10 @@ class Group:
     def values(self, column: str) -> np.ndarray:
         picks = {
             "objective": ("objective", "after"),
+            "slicer_support_reduction": ("slicer", "after", "slicer_support_reduction"),
             "support_reduction": ("metrics", "after", "support_reduction"),
             "hausdorff_rel": ("metrics", "after", "hausdorff_rel"),
+            "volume_change_rel": ("metrics", "after", "volume_change_rel"),
             "seconds": ("seconds",),
         }[column]
         data = np.array([r.number(*picks) for r in self.ok_rows], float)
@@ -169,13 +185,13 @@ def percent(value: float) -> str:
 
 
 def summary_table(groups: Sequence[Group]) -> tuple[list[str], list[list[str]]]:
-    header = ["group", "runs", "failed", "objective", "support reduction", "distortion (Hausdorff)", "seconds"]
+    header = ["group", "runs", "failed"] + [SUMMARY_HEADINGS[c] for c in SUMMARY_COLUMNS]
     body = []
     for g in groups:
         cells = [g.label, str(len(g.ok_rows)), str(len(g.rows) - len(g.ok_rows))]
         for column in SUMMARY_COLUMNS:
             mean, spread, n = g.stats(column)
-            as_percent = column in ("support_reduction", "hausdorff_rel")
+            as_percent = column in PERCENT_COLUMNS
             show = percent if as_percent else (lambda v: fmt(float(v)))
             cells.append("–" if n == 0 else show(mean) + ("" if not math.isfinite(spread) else f" ± {show(spread)}"))
         body.append(cells)
