@@ -458,6 +458,49 @@ def test_checkpoint_resume_is_bit_identical(options, tmp_path):
         _assert_same_run(reference, resumed)
 
 
+@pytest.mark.parametrize("entry", ["minimize", "method", "module-from-file"])
+def test_resume_continues_from_the_checkpoint_instead_of_restarting(entry, tmp_path):
+    """What only a real resume does. A restart with the checkpoint's seed reproduces the
+    uninterrupted run's result too, so comparing results cannot tell the two apart; the
+    evaluations made, the first batch and the iteration numbers can."""
+    lower, upper = -2.0 * np.ones(DIM), 2.0 * np.ones(DIM)
+    budget = 1000
+    termination = Termination(max_evaluations=budget)
+    pso = ParticleSwarm(swarm_size=30)
+    uninterrupted = Recorder(shifted_rosenbrock)
+    reference = pso.minimize(uninterrupted, lower, upper, termination=termination, seed=21)
+    stopped = pso.minimize(Recorder(shifted_rosenbrock, interrupt_at_call=14), lower, upper, termination=termination, seed=21)
+    checkpoint = stopped.checkpoint
+    assert stopped.status == Status.INTERRUPTED and checkpoint.nit == 13 and checkpoint.nfev == 13 * 30
+    stored_positions = np.array(checkpoint.state.positions)
+
+    resumed_objective = Recorder(shifted_rosenbrock)
+    iterations, counts = [], []
+
+    def listen(info):
+        iterations.append(info.iteration)
+        counts.append(info.nfev)
+
+    if entry == "minimize":
+        resumed = pso.minimize(resumed_objective, lower, upper, resume=checkpoint, callbacks=[listen])
+    elif entry == "method":
+        resumed = pso.resume(resumed_objective, checkpoint, callbacks=[listen])
+    else:
+        path = save_checkpoint(checkpoint, tmp_path / "swarm.pkl")
+        resumed = resume(resumed_objective, path, callbacks=[listen])
+    _assert_same_run(reference, resumed)
+    # It evaluates only what the checkpoint had left of the budget...
+    assert resumed_objective.rows == budget - checkpoint.nfev == resumed.nfev - checkpoint.nfev
+    # ...starting with the stored swarm's next positions (not a fresh initial swarm)...
+    np.testing.assert_array_equal(resumed_objective.inputs[0], stored_positions)
+    assert not np.array_equal(resumed_objective.inputs[0], uninterrupted.inputs[0])
+    # ...and exactly the points the uninterrupted run evaluated after the checkpoint.
+    np.testing.assert_array_equal(np.concatenate(resumed_objective.inputs), np.concatenate(uninterrupted.inputs)[checkpoint.nfev :])
+    # Its history continues at the checkpoint's iteration + 1, with the counts carried on.
+    assert iterations == list(range(checkpoint.nit + 1, reference.nit + 1))
+    assert counts[0] == checkpoint.nfev + 30 and counts[-1] == budget
+
+
 def test_ctrl_c_inside_the_iteration_bookkeeping_leaves_a_whole_checkpoint(monkeypatch):
     """Ctrl-C can land anywhere, also while the driver records a finished iteration.
     The checkpoint must then be the previous iteration's, whole: once (in CI) it paired
