@@ -21,6 +21,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from supportless.optimizers import load_checkpoint
+
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["budget=40", "mesh=cantilever", "volume.edge_length=0.1", "output.metrics_resolution=64"]
 RUN_FILES = [
@@ -231,6 +233,17 @@ def test_resume_continues_a_pso_run(tmp_path, app_env):
     b = json.loads((tmp_path / "b" / "result.json").read_text())
     assert a["evaluations"] == 60 and b["evaluations"] == 120
     assert b["objective"]["after"] <= a["objective"]["after"]
+    # A real resume, not a restart with the checkpoint's seed (which would end the same):
+    # the resumed process's history continues at the checkpoint's iteration + 1 with its
+    # counts carried on, and it evaluates only the 120 - 60 the checkpoint had left.
+    checkpoint = load_checkpoint(tmp_path / "a" / "checkpoint.pkl")
+    first_history = [json.loads(line) for line in (tmp_path / "a" / "history.jsonl").read_text().splitlines()]
+    resumed_history = [json.loads(line) for line in (tmp_path / "b" / "history.jsonl").read_text().splitlines()]
+    swarm = first_history[0]["nfev"]
+    assert checkpoint.nfev == 60 and checkpoint.nit == first_history[-1]["iteration"]
+    assert [h["iteration"] for h in resumed_history] == list(range(checkpoint.nit + 1, checkpoint.nit + 1 + len(resumed_history)))
+    assert resumed_history[0]["nfev"] == checkpoint.nfev + swarm and resumed_history[-1]["nfev"] == 120
+    assert b["iterations"] == checkpoint.nit + len(resumed_history)
     other = run_app(["run", *TINY, "optimizer.options.swarm_size=10", f"resume={tmp_path / 'a'}", f"hydra.run.dir={tmp_path / 'c'}"], app_env, tmp_path)
     assert other.returncode == 2 and "was written by pso with options" in other.stderr
     assert not (tmp_path / "c" / "history.jsonl").exists()  # refused before optimising

@@ -29,6 +29,7 @@ import numpy as np
 import pytest
 import trimesh
 
+from supportless.optimizers import load_checkpoint
 from test_robustness import app_environment, supportless_command
 
 # A 2D shape: no fTetWild, thousands of evaluations per second, so the budget
@@ -109,9 +110,13 @@ def test_a_signal_keeps_the_best_so_far_and_resume_is_bit_identical(signum, tmp_
     assert error["status"] == "interrupted"
 
     second = tmp_path / "resumed"
+    checkpoint = load_checkpoint(first / "checkpoint.pkl")
     done = run([*SIGNAL_RUN, f"resume={first}", f"hydra.run.dir={second}"], tmp_path)
     assert done.returncode == 0, done.stderr
     resumed = result(second)
+    # Resumed, not restarted: the new history starts at the checkpoint's next iteration.
+    history = [json.loads(line) for line in (second / "history.jsonl").read_text().splitlines()]
+    assert history[0]["iteration"] == checkpoint.nit + 1 and history[0]["nfev"] > checkpoint.nfev > 0
     assert resumed["status"] == "max_evaluations" and resumed["evaluations"] == uninterrupted["evaluations"] == 15000
     # Bit for bit: JSON floats round-trip exactly, so compare them with ==.
     assert resumed["x"] == uninterrupted["x"]
