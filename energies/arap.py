@@ -237,12 +237,19 @@ class ArapEnergy:
         self.scale = 1.0 / self.rest_term if normalize else 1.0
         self.dim = dim
 
-    def __call__(self, batch: DeformationBatch) -> np.ndarray:
+    def unclamped(self, batch: DeformationBatch) -> np.ndarray:
+        """(P,) the energy before the clamp at 0 in :meth:`__call__`.
+
+        Exact arithmetic gives >= 0, and 0 under any rigid motion; tests check
+        this value, because the clamp would hide a rest term that is too small.
+        """
         T = batch.transforms  # (P, cols, d)
         P = T.shape[0]
         quadratic = 0.5 * np.einsum("pcd,pcd->p", T, self.laplacian @ T)
         S = (self.covariance @ T).reshape(P, self.num_clusters, self.dim, self.dim)
         rotated = max_rotation_trace(S).sum(axis=1)
-        energy = quadratic - rotated + self.rest_term
+        return (quadratic - rotated + self.rest_term) * self.scale
+
+    def __call__(self, batch: DeformationBatch) -> np.ndarray:
         # Exact arithmetic gives energy >= 0; clamp the round-off of the cancellation.
-        return np.maximum(energy, 0.0) * self.scale
+        return np.maximum(self.unclamped(batch), 0.0)

@@ -71,6 +71,69 @@ def test_zero_at_rest_and_under_rigid_motions(dim, clusters):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
+@pytest.mark.parametrize("clusters", [None, 64, 3])
+def test_value_before_the_clamp_is_zero_under_rigid_motions(dim, clusters):
+    """The energy is clamped at 0, so a rest term that is too small (the quadratic
+    minus the rotations plus too little) still reads 0 at a rigid motion: check
+    the value before the clamp, relative to a bending's."""
+    context = bar_context(dim)
+    energy = ArapEnergy(context, clusters=clusters)
+    rng = np.random.default_rng(17)
+    rows = [np.zeros(context.rig.num_parameters)]
+    for _ in range(4):
+        angles = rng.uniform(-np.pi, np.pi, size=3 if dim == 3 else 1)
+        rows.append(rigid_parameters(context.rig.handles.centroids, angles, rng.normal(size=dim) * 3))
+    batch = DeformationBatch(context, np.array(rows))
+    assert np.all(np.abs(energy.unclamped(batch)) < 1e-9), energy.unclamped(batch)
+    # Away from rigid motions the clamp does nothing.
+    bent = DeformationBatch(context, random_deformations(context, 3, rng))
+    np.testing.assert_array_equal(energy(bent), energy.unclamped(bent))
+    assert np.all(energy(bent) > 1e-4)
+
+
+def brute_force_clustered_arap(context, x: np.ndarray, labels: np.ndarray) -> float:
+    """One rotation per cluster by brute force: per element F and vol; the cluster's
+    rotation minimises sum_e vol_e |F_e - R|^2, i.e. it is the polar factor of
+    sum_e vol_e F_e (last singular vector flipped when det < 0); the energy is
+    sum_e 1/2 vol_e |F_e - R_g(e)|^2 over the rest term d * volume / 2."""
+    solid = context.rig.solid
+    dim = solid.dim
+    deformed = deform(context.rig.lbs, transforms(x[None], context.rig.handles.centroids))[0]
+    gradients, volumes = [], []
+    for element in solid.elements:
+        rest = (solid.vertices[element[1:]] - solid.vertices[element[0]]).T
+        now = (deformed[element[1:]] - deformed[element[0]]).T
+        gradients.append(now @ np.linalg.inv(rest))
+        volumes.append(abs(np.linalg.det(rest)) / (6.0 if dim == 3 else 2.0))
+    gradients, volumes = np.array(gradients), np.array(volumes)
+    total = 0.0
+    for g in np.unique(labels):
+        members = labels == g
+        U, _, Vt = np.linalg.svd(np.einsum("e,eij->ij", volumes[members], gradients[members]))
+        flip = np.eye(dim)
+        flip[-1, -1] = np.sign(np.linalg.det(U @ Vt))
+        R = U @ flip @ Vt
+        total += 0.5 * np.sum(volumes[members] * np.sum((gradients[members] - R) ** 2, axis=(1, 2)))
+    return total / (0.5 * dim * volumes.sum())
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_default_clusters_equal_a_per_cluster_brute_force(dim):
+    """The default (64 rotation clusters) exactly, not only bounded by the per-element case."""
+    context = bar_context(dim)
+    energy = ArapEnergy(context)  # the default number of clusters
+    assert len(context.rig.solid.elements) > 64 and 32 < energy.num_clusters <= 64
+    X = random_deformations(context, 3, np.random.default_rng(23))
+    values = energy(DeformationBatch(context, X))
+    reference = np.array([brute_force_clustered_arap(context, x, energy.labels) for x in X])
+    assert np.all(reference > 1e-4)
+    np.testing.assert_allclose(values, reference, rtol=1e-9)
+    # The same brute force with one cluster per element is the per-element reference.
+    elements = np.arange(len(context.rig.solid.elements))
+    assert brute_force_clustered_arap(context, X[0], elements) == pytest.approx(brute_force_arap(context, X[0]), rel=1e-12)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
 def test_positive_for_a_bending(dim):
     context = bar_context(dim)
     x = np.zeros(context.rig.num_parameters)
