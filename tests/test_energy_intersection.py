@@ -34,7 +34,9 @@ def test_two_boxes_give_their_overlap_at_the_default_resolution(dim):
     solid, overlap = two_boxes(dim)
     context, batch = rest_batch(solid)
     value = IntersectionEnergy(context, normalize=False)(batch)[0]
-    assert value == pytest.approx(overlap, rel=0.02)
+    # The rays' own discretisation error here is below 0.1 % (the exact per-ray
+    # sum below); 0.5 % fails a bias of 1.5 %.
+    assert value == pytest.approx(overlap, rel=0.005)
     normalised = IntersectionEnergy(context)(batch)[0]
     assert normalised == pytest.approx(value / solid.volume, rel=1e-12)
 
@@ -43,14 +45,68 @@ def test_two_boxes_give_their_overlap_at_the_default_resolution(dim):
 def test_overlap_does_not_depend_on_the_print_direction(direction):
     solid, overlap = two_boxes(3)
     value = RayGrid(direction, 96).overlap(solid.vertices[None], solid.boundary)[0]
-    assert value == pytest.approx(overlap, rel=0.02)
+    assert value == pytest.approx(overlap, rel=0.005)
 
 
 @pytest.mark.parametrize("direction", [(1.0, 0.0), (0.6, -0.8)])
 def test_overlap_area_does_not_depend_on_the_print_direction(direction):
     solid, overlap = two_boxes(2)
     value = RayGrid(direction, 256).overlap(solid.vertices[None], solid.boundary)[0]
-    assert value == pytest.approx(overlap, rel=0.02)
+    assert value == pytest.approx(overlap, rel=0.005)
+
+
+def exact_ray_sum(grid: RayGrid, solid, lo, hi) -> float:
+    """What the grid's rays measure of the box [lo, hi] (the two boxes' intersection),
+    computed exactly: each ray's chord through the box by the slab method, times the
+    cell area. Only the rays' positions come from the code under test."""
+    hits = grid.hits(solid.vertices, solid.boundary)
+    starts = hits.origins @ grid.frame[:-1]  # a point of each ray, in world coordinates
+    direction = grid.frame[-1]
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    enter, leave = np.full(len(starts), -np.inf), np.full(len(starts), np.inf)
+    for axis in range(len(lo)):
+        if abs(direction[axis]) < 1e-15:
+            inside = (starts[:, axis] >= lo[axis]) & (starts[:, axis] <= hi[axis])
+            leave = np.where(inside, leave, -np.inf)
+            continue
+        a = (lo[axis] - starts[:, axis]) / direction[axis]
+        b = (hi[axis] - starts[:, axis]) / direction[axis]
+        enter, leave = np.maximum(enter, np.minimum(a, b)), np.minimum(leave, np.maximum(a, b))
+    return hits.cell_area * float(np.maximum(leave - enter, 0.0).sum())
+
+
+def overlap_box(dim: int):
+    if dim == 3:
+        a, b = ((0, 0, 0), (1.2, 1.0, 0.9)), ((0.45, 0.3, 0.2), (1.7, 1.35, 1.4))
+    else:
+        a, b = ((0, 0), (1.2, 0.9)), ((0.45, 0.2), (1.7, 1.4))
+    return np.maximum(a[0], b[0]), np.minimum(a[1], b[1])
+
+
+@pytest.mark.parametrize(
+    "direction, resolution",
+    [((0, 0, 1), None), ((1.0, 0.0, 0.0), 96), ((0.3, -0.5, 0.8), 96), ((0.3, -0.5, 0.8), 17),
+     ((0, 1), None), ((1.0, 0.0), 256), ((0.6, -0.8), 256), ((0.6, -0.8), 13)],
+)
+def test_overlap_equals_the_exact_sum_over_its_rays(direction, resolution):
+    """Tighter than the analytic volume allows at a finite resolution: the overlap
+    equals, to the vertices' fixed-point snapping (~1e-5 of a cell), the exact
+    chords of its own rays through the intersection box."""
+    dim = len(direction)
+    solid, overlap = two_boxes(dim)
+    lo, hi = overlap_box(dim)
+    assert np.prod(hi - lo) == overlap
+    if resolution is None:  # the energy at its default resolution, as the app calls it
+        context = make_context(solid, [solid.vertices.mean(axis=0)], weights=np.ones((len(solid.vertices), 1)))
+        energy = IntersectionEnergy(context, normalize=False)
+        grid = energy.grid
+        value = energy(DeformationBatch(context, np.zeros(context.rig.num_parameters)))[0]
+    else:
+        grid = RayGrid(direction, resolution)
+        value = grid.overlap(solid.vertices[None], solid.boundary)[0]
+    reference = exact_ray_sum(grid, solid, lo, hi)
+    assert value == pytest.approx(reference, rel=1e-4)
+    assert reference == pytest.approx(overlap, rel=0.05 if resolution in (13, 17) else 0.005)
 
 
 def test_overlap_converges_with_resolution():
