@@ -110,6 +110,49 @@ def test_tee_upside_down_gives_zero(dim, variant):
     assert OverhangEnergy(context, variant=variant)(batch)[0] == pytest.approx(0.0, abs=1e-12)
 
 
+def prism_volumes_by_convex_hulls(vertices: np.ndarray, faces: np.ndarray, up: np.ndarray, tau: float) -> float:
+    """Second library: the volume (area in 2D) under each risky facet down to the
+    plate, as the convex hull (scipy's qhull) of the facet and its shadow on the
+    plate, summed. Normals and heights are worked out here from the vertices."""
+    from scipy.spatial import ConvexHull
+
+    heights = vertices @ up - (vertices @ up).min()
+    corners = vertices[faces]
+    if vertices.shape[1] == 3:
+        normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    else:  # 2D outward normal: the edge turned right
+        edge = corners[:, 1] - corners[:, 0]
+        normals = np.stack([edge[:, 1], -edge[:, 0]], axis=1)
+    normals /= np.linalg.norm(normals, axis=1, keepdims=True)
+    total = 0.0
+    for face, normal in zip(faces, normals):
+        centroid_height = heights[face].mean()
+        if normal @ up < -tau and centroid_height > 1e-9:
+            shadow = vertices[face] - heights[face][:, None] * up
+            total += ConvexHull(np.vstack([vertices[face], shadow])).volume
+    return total
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_prism_on_a_tilted_tee_is_the_volume_under_its_risky_facets(dim):
+    """Tilted, the T's down-facing facets are no longer horizontal, so a facet's
+    true area and its projected area differ (by cos 20 degrees and more): the
+    prism volume must use the projected one."""
+    angles = [0.35, 0.2, 0.0] if dim == 3 else [0.35]
+    context, batch = tee_batch(dim, angles=angles)
+    up = np.eye(dim)[-1]
+    prism = OverhangEnergy(context, variant="prism", normalize=False)
+    vertices = batch.surface_vertices[0]
+    reference = prism_volumes_by_convex_hulls(vertices, context.rig.surface_faces, up, np.sin(np.radians(45.0)))
+    # The cap underside alone is 15 (3 in 2D) at about height 2: a sizeable volume.
+    assert reference > (20.0 if dim == 3 else 4.0)
+    np.testing.assert_allclose(prism(batch), [reference], rtol=1e-9)
+    # The flat T, too, by the same second library.
+    flat_context, flat = tee_batch(dim)
+    flat_reference = prism_volumes_by_convex_hulls(flat.surface_vertices[0], flat_context.rig.surface_faces, up, np.sin(np.radians(45.0)))
+    assert flat_reference == pytest.approx(2.0 * (15.0 if dim == 3 else 3.0), rel=1e-9)
+
+
 def test_print_direction_is_configurable():
     """The T turned so that its up is +x, printed along +x: same prism volume."""
     context, batch = tee_batch(3, direction=(1.0, 0.0, 0.0), angles=[0.0, np.pi / 2, 0.0])
