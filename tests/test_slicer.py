@@ -263,3 +263,44 @@ def test_a_slicer_timeout_is_reported_not_raised():
     result = slice_meshes([(vertices, faces)], settings=SlicerSettings(size_mm=30.0, timeout_s=0.001))[0]
     assert not result.ok and "longer than" in result.message
     assert math.isnan(result.support_mm)
+
+
+@needs_slicer
+@pytest.mark.slow
+def test_the_app_slices_with_ninety_minus_its_alpha_max(tmp_path):
+    """End to end at another angle than 45 (where alpha_max and 90 - alpha_max agree):
+    ``supportless run printer.alpha_max=30 output.slicer=true`` on a cube turned 40
+    degrees about y, whose lower faces slope 40 and 50 degrees. PrusaSlicer's
+    threshold must be 60, where both faces need support; a threshold of 30 (alpha_max
+    itself) supports neither."""
+    import json
+    import subprocess
+
+    from test_robustness import app_environment, supportless_command
+
+    cube = trimesh.creation.box([20.0, 20.0, 20.0])
+    path = tmp_path / "turned_cube.stl"
+    trimesh.Trimesh(cube.vertices @ Rotation.from_euler("y", 40, degrees=True).as_matrix().T, cube.faces).export(path)
+    run_dir = tmp_path / "run"
+    done = subprocess.run(
+        [*supportless_command(), "run", "mesh=file", f"mesh.path={path}", "printer.alpha_max=30", "output.slicer=true",
+         "budget=30", "output.renders=false", "volume.edge_length=0.2", "output.metrics_resolution=64",
+         f"hydra.run.dir={run_dir}"],
+        env=dict(app_environment(), SUPPORTLESS_CACHE_DIR=str(tmp_path / "cache")), cwd=tmp_path,
+        capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    record = json.loads((run_dir / "result.json").read_text())
+    slicer = record["slicer"]
+    assert slicer["message"] is None, slicer
+    before = slicer["before"]["slicer_support_mm"]
+    assert before > 0.0
+    # The same rest surface sliced directly: 60 degrees of threshold supports it as the
+    # app did, 30 degrees (alpha_max = 60) not at all.
+    rest = trimesh.load(run_dir / "rest.stl", process=False)
+    direct = {
+        alpha: slicer_metrics(rest.vertices, rest.vertices, rest.faces, (0, 0, 1), alpha)["rest_slicer_support_mm"]
+        for alpha in (30.0, 60.0)
+    }
+    assert direct[60.0] == 0.0
+    assert before == pytest.approx(direct[30.0], rel=0.02)
