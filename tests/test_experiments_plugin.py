@@ -38,7 +38,8 @@ def plugin_path(tmp_path_factory) -> Path:
         if done.returncode == 0:
             return target
         attempts.append(done.stderr.strip().splitlines()[-1] if done.stderr.strip() else f"exit {done.returncode}")
-    pytest.skip(f"cannot build the plugin example here (no `wheel` and no package index?): {attempts}")
+    # A failure, not a skip: a broken example (or packaging) must not turn both tests into skips.
+    pytest.fail(f"pip could not install examples/plugin_example (offline, then with build isolation): {attempts}", pytrace=False)
 
 
 def test_plugin_energy_and_optimizer_run_through_the_app(plugin_path, tmp_path, app_env):  # noqa: F811

@@ -24,6 +24,7 @@ from pathlib import Path
 import pytest
 
 from supportless.experiments import report
+from conftest import CHROMIUM_HINT, chromium_executable, missing
 from test_report import make_run
 
 PROBE = """
@@ -42,11 +43,11 @@ window.addEventListener("load", () => {
 
 
 def chromium() -> str:
-    for name in ("chromium", "chromium-browser", "google-chrome"):
-        path = shutil.which(name)
-        if path:
-            return path
-    pytest.skip("no chromium on PATH (Debian package `chromium`, installed by .ci/run)")
+    """The browser's executable; skip without one (fail with CI=true)."""
+    path = chromium_executable()
+    if path is None:
+        missing(CHROMIUM_HINT)
+    return path
 
 
 def browser(executable: str, profile: Path, *args: str) -> subprocess.CompletedProcess:

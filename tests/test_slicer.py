@@ -1,7 +1,7 @@
 """Slicer-measured support: the G-code parser on hand-written G-code, and
 PrusaSlicer itself on shapes whose need for support is known.
 
-Tests marked ``needs_slicer`` skip with a reason when ``prusa-slicer`` is not
+Tests marked ``needs_slicer`` skip with a reason (fail with ``CI=true``) when ``prusa-slicer`` is not
 installed (``apt-get install prusa-slicer``; ``.ci/run`` installs it).
 """
 
@@ -27,10 +27,8 @@ from supportless.experiments.slicer import (
     slicer_threshold,
 )
 
-needs_slicer = pytest.mark.skipif(
-    not slicer_available(),
-    reason="prusa-slicer is not installed (apt-get install prusa-slicer; .ci/run installs it)",
-)
+# Skips with the reason when prusa-slicer is missing; fails instead with CI=true (conftest).
+needs_slicer = pytest.mark.usefixtures("prusa_slicer")
 
 # Every line's increment, by hand, in the trailing comment.
 HAND_WRITTEN_GCODE = """\
