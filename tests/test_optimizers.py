@@ -120,11 +120,11 @@ class TwoTerms:
 
 
 # Budgets and tolerances per method on the 10-D problems (seed 0). The tolerances
-# are what each method reached with about a 10x margin, so they guard against a
-# method getting worse; that it optimises at all is checked against an
-# independent yardstick, uniform random search with the same budget (below).
-# ISRES, an evolution strategy, is slow on smooth problems and is given a larger
-# budget and a loose tolerance.
+# are what each method reached with a margin (about 10x where the yardstick
+# allows), so they guard against a method getting worse; that each is
+# meaningful is checked against an independent yardstick, uniform random search
+# with the same budget (SPHERE_MARGIN, ROSENBROCK_MARGIN below). ISRES, an
+# evolution strategy, is slow on smooth problems and is given larger budgets.
 SPHERE = {  # id -> (budget, tolerance on f)
     "pso": (5000, 1e-6),
     "LN_BOBYQA": (5000, 1e-10),
@@ -133,7 +133,7 @@ SPHERE = {  # id -> (budget, tolerance on f)
     "LN_SBPLX": (5000, 1e-10),
     "GN_DIRECT_L": (5000, 1e-8),
     "GN_CRS2_LM": (5000, 1e-4),
-    "GN_ISRES": (20000, 1.0),
+    "GN_ISRES": (20000, 0.4),
     "G_MLSL_LDS": (5000, 1e-10),
     "G_MLSL": (5000, 1e-10),
 }
@@ -143,13 +143,19 @@ ROSENBROCK = {
     "LN_COBYLA": (10000, 0.05),
     "LN_NELDERMEAD": (10000, 1e-8),
     "LN_SBPLX": (10000, 1.0),
-    "GN_DIRECT_L": (10000, 100.0),
+    "GN_DIRECT_L": (10000, 26.0),  # deterministic: reaches 22.9 (a local basin) and stays
     "GN_CRS2_LM": (10000, 0.05),
-    "GN_ISRES": (10000, 330.0),
+    "GN_ISRES": (20000, 25.0),  # reaches 9.5 (33 with 10,000: too close to random search)
     "G_MLSL_LDS": (10000, 1e-6),
     "G_MLSL": (10000, 1e-6),
 }
 UNKNOWN_PLUGIN = (10000, 1e-2)  # an optimizer registered by a plugin gets a generic target
+# Every stated tolerance must be this many times below the best value that uniform
+# random search reaches with the same budget, for the luckiest of five seeds (the
+# independent yardstick; test_stated_tolerances_beat_random_search_by_a_margin):
+# otherwise the tolerance asserts nothing that no search at all would not pass.
+SPHERE_MARGIN = 20.0
+ROSENBROCK_MARGIN = 4.0
 
 
 def random_search_best(objective, lower, upper, budget: int, seed: int = 0) -> float:
@@ -196,6 +202,21 @@ def test_shifted_rosenbrock_reaches_tolerance_within_budget(config):
     assert result.nfev == objective.rows <= budget
     # At least three times better than random search with the same budget (which gets 100-300 here).
     assert result.fun <= random_search_best(shifted_rosenbrock, -2.048 * np.ones(DIM), 2.048 * np.ones(DIM), budget) / 3.0
+
+
+@pytest.mark.parametrize(
+    "table, objective, half_width, margin",
+    [(SPHERE, shifted_sphere, 5.0, SPHERE_MARGIN), (ROSENBROCK, shifted_rosenbrock, 2.048, ROSENBROCK_MARGIN)],
+    ids=["sphere", "rosenbrock"],
+)
+def test_stated_tolerances_beat_random_search_by_a_margin(table, objective, half_width, margin):
+    """The tolerances above were read off runs; this keeps each one meaningful: at
+    least ``margin`` times below what random search with the same budget reaches
+    (the best of five seeds), so that no method passes its test by chance."""
+    lower, upper = -half_width * np.ones(DIM), half_width * np.ones(DIM)
+    for name, (budget, tolerance) in table.items():
+        luckiest = min(random_search_best(objective, lower, upper, budget, seed=seed) for seed in range(5))
+        assert tolerance * margin <= luckiest, (name, tolerance, luckiest)
 
 
 @pytest.mark.parametrize("config", CONFIGS, ids=config_id)
