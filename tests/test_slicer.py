@@ -302,3 +302,35 @@ def test_the_app_slices_with_ninety_minus_its_alpha_max(tmp_path):
     }
     assert direct[60.0] == 0.0
     assert before == pytest.approx(direct[30.0], rel=0.02)
+
+
+@needs_slicer
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="defaults break the limits until issue 12 lands")
+def test_end_to_end_with_the_app_defaults_needs_less_support_within_the_distortion_limits(tmp_path):
+    """``supportless run`` with nothing but its defaults (the built-in T, the default
+    energy, bounds, budget and seed) must lower the support PrusaSlicer prints and keep
+    the part: aligned Hausdorff distance at most 5 % of the diagonal and volume within
+    1 %. Today the defaults shrink the T (Hausdorff 10.6 %, volume -27 %) and the slicer
+    prints more support after than before: xfail, strict, until the default limits land."""
+    import json
+    import subprocess
+
+    from test_robustness import app_environment, supportless_command
+
+    run_dir = tmp_path / "run"
+    done = subprocess.run(
+        [*supportless_command(), "run", "output.slicer=true", "output.renders=false", f"hydra.run.dir={run_dir}"],
+        env=dict(app_environment(), SUPPORTLESS_CACHE_DIR=str(tmp_path / "cache")), cwd=tmp_path,
+        capture_output=True, text=True, timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    record = json.loads((run_dir / "result.json").read_text())
+    assert record["mesh"]["name"] == "mushroom" and record["evaluations"] == record["budget"]
+    after = record["metrics"]["after"]
+    slicer = record["slicer"]
+    assert slicer["message"] is None
+    distortion = {"hausdorff_rel": after["hausdorff_rel"], "volume_change_rel": after["volume_change_rel"]}
+    assert after["hausdorff_rel"] <= 0.05, distortion
+    assert abs(after["volume_change_rel"]) <= 0.01, distortion
+    assert slicer["after"]["slicer_support_mm"] < slicer["before"]["slicer_support_mm"], slicer
