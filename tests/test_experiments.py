@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
 
 from supportless.optimizers import load_checkpoint
 
@@ -123,6 +124,57 @@ def test_history_is_the_best_so_far_up_to_the_budget(sweeps):
         assert best[-1] == pytest.approx(result["objective"]["after"], rel=1e-9)
 
 
+def read_png(path: Path) -> np.ndarray:
+    """The decoded picture (height, width, channels), floats in [0, 1]."""
+    import matplotlib.image
+
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", path
+    return matplotlib.image.imread(path)
+
+
+def red_share(image: np.ndarray) -> float:
+    """Share of the pixels drawn in the risky red (shaded), not grey, blue or black."""
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    return float(((r > 0.3) & (r > 2.5 * g) & (r > 2.5 * b)).mean())
+
+
+def test_every_job_writes_pictures_and_meshes_that_read_back(sweeps, app_env):
+    """Beyond their existence: the renders decode at the size they are drawn at, show
+    the rest pose's risky facets in red, and the meshes are problem.deform(x) of the
+    recorded x, vertex for vertex and facet for facet, in every job of the sweep."""
+    import trimesh
+
+    from supportless.framework.cache import Cache
+    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.volume import VolumeOptions
+
+    root, _, _ = sweeps
+    prepared = prepare(
+        "builtin:cantilever", handles=HandleSpec(), volume=VolumeOptions(edge_length=0.1),
+        cache=Cache(app_env["SUPPORTLESS_CACHE_DIR"]),
+    )
+    problem = build_problem(prepared)
+    rest_V, rest_F = problem.rest()
+    tolerance = 1e-5 * problem.diagonal  # STL stores float32
+    for job in job_dirs(root / "sweep"):
+        result = json.loads((job / "result.json").read_text())
+        before, after = read_png(job / "before.png"), read_png(job / "after.png")
+        # render.render_shape draws 9.0 x 4.4 inches at 110 dpi; plot_convergence 9.0 x 3.6.
+        assert before.shape[:2] == after.shape[:2] == (484, 990)
+        assert read_png(job / "convergence.png").shape[:2] == (396, 990)
+        for image in (before, after):
+            assert image[..., :3].std() > 0.05  # a drawn shape, not a blank canvas
+        assert red_share(before) > 1e-3  # the cantilever's arm underside needs support
+        expected_V, expected_F = problem.deform(np.array(result["x"]))
+        obj = trimesh.load(job / "deformed.obj", process=False, force="mesh")
+        np.testing.assert_allclose(obj.vertices, expected_V, atol=1e-6 * problem.diagonal)
+        np.testing.assert_array_equal(obj.faces, expected_F)
+        for name, (V, F) in (("deformed.stl", (expected_V, expected_F)), ("rest.stl", (rest_V, rest_F))):
+            stl = trimesh.load(job / name, process=False, force="mesh")
+            # Every triangle, in order, with its corners in order (orientation kept).
+            np.testing.assert_allclose(stl.triangles, V[F], atol=tolerance, err_msg=f"{job.name}/{name}")
+
+
 def test_meshes_are_full_resolution_on_the_plate_and_match_x(sweeps, app_env):
     """Read the files back with trimesh and compare with the deformation of the recorded x."""
     import trimesh
@@ -197,7 +249,8 @@ def test_report_lists_every_run_and_the_failed_one(sweeps, app_env):
     html = (out / "report.html").read_text()
     assert "broken.json" in html
     for name in ("report_convergence.png", "report_pareto.png", "report_meshes.png"):
-        assert (out / name).is_file()
+        picture = read_png(out / name)  # decodes, with a drawing on it
+        assert min(picture.shape[:2]) >= 200 and picture[..., :3].std() > 0.02, name
 
 
 def test_sigterm_keeps_the_best_so_far(tmp_path, app_env):
@@ -222,6 +275,11 @@ def test_sigterm_keeps_the_best_so_far(tmp_path, app_env):
     assert result["status"] == "interrupted" and result["success"] is False
     assert 0 < result["evaluations"] < 100000000
     assert (tmp_path / "run" / "deformed.stl").is_file() and (tmp_path / "run" / "after.png").is_file()
+    # The files of the best-so-far point read back: the picture decodes, and the mesh
+    # is the 2D shape's whole triangulation, flat in z = 0.
+    assert read_png(tmp_path / "run" / "after.png")[..., :3].std() > 0.05
+    stl = trimesh.load(tmp_path / "run" / "deformed.stl", force="mesh")
+    assert len(stl.faces) == result["mesh"]["output_faces"] and np.all(stl.vertices[:, 2] == 0.0)
 
 
 def test_resume_continues_a_pso_run(tmp_path, app_env):

@@ -6,8 +6,9 @@ from __future__ import annotations
 import json
 
 import pytest
+import trimesh
 
-from test_experiments import RUN_FILES, TINY, app_env, job_dirs, run_app  # noqa: F401  (fixture)
+from test_experiments import RUN_FILES, TINY, app_env, job_dirs, read_png, run_app  # noqa: F401  (fixture)
 
 
 def launched_sweep(launcher: str, options: list[str], sweep: list[str], tmp_path, env) -> set:
@@ -22,6 +23,10 @@ def launched_sweep(launcher: str, options: list[str], sweep: list[str], tmp_path
             assert (job / name).is_file(), f"{launcher}: {job.name}/{name} missing"
         result = json.loads((job / "result.json").read_text())
         assert result["status"] == "max_evaluations" and result["evaluations"] == 40
+        # Written by the launched process in full: the mesh and the picture read back.
+        obj = trimesh.load(job / "deformed.obj", process=False, force="mesh")
+        assert obj.vertices.shape == (result["mesh"]["output_vertices"], 3) and len(obj.faces) == result["mesh"]["output_faces"]
+        assert read_png(job / "after.png").shape[:2] == (484, 990)
         seen.add((result["optimizer"]["label"], result["seed"]))
     return seen
 

@@ -68,6 +68,17 @@ def test_renders_count_the_risky_facets(tmp_path):
     assert counts2d["risky"] == 2 * (20 - 6) / 2.0
     for name in ("m.png", "m2.png"):
         assert (tmp_path / name).read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    # Read back: drawn at figsize x 110 dpi (9.0 x 4.4 in, 6.0 x 4.6 in in 2D), with
+    # the risky underside in red; the T upside down (cap on the plate) has nothing red.
+    import matplotlib.image
+
+    from test_experiments import red_share
+
+    pictures = {name: matplotlib.image.imread(tmp_path / name) for name in ("m.png", "m2.png")}
+    assert pictures["m.png"].shape[:2] == (484, 990) and pictures["m2.png"].shape[:2] == (506, 660)
+    assert red_share(pictures["m.png"]) > 1e-3 and red_share(pictures["m2.png"]) > 1e-4
+    render.render_shape(tmp_path / "flipped.png", V * [1.0, 1.0, -1.0], F[:, ::-1], np.array([0.0, 0, 1]), 45.0, "flipped")
+    assert red_share(matplotlib.image.imread(tmp_path / "flipped.png")) == 0.0
 
 
 def test_convergence_plot_with_and_without_history(tmp_path, monkeypatch):
