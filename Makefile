@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench clean
+.PHONY: run test bench bench-all clean
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -20,8 +20,14 @@ run: $(STAMP)
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
+# The timing benchmarks (docs/benchmarks.md, "Against the goals" rows 1-8).
 bench: $(STAMP)
 	$(BIN)/python -m benchmarks
+
+# Every figure in docs/: the timings, the outcome tables (bench_outcome; needs
+# prusa-slicer) and the pyswarms/pymoo comparison (pip install pyswarms pymoo).
+bench-all: $(STAMP)
+	$(BIN)/python -m benchmarks all
 
 clean:
 	rm -rf $(VENV) outputs multirun

@@ -1,12 +1,17 @@
-"""``make bench``: run every benchmark and append the results to docs/benchmarks.md.
+"""``make bench`` / ``make bench-all``: run the benchmarks and append their output to docs/benchmarks.md.
 
 Each benchmark is its own module (``python -m benchmarks.NAME`` runs one);
 this runner calls them in turn in fresh interpreters (so one's JIT or cache
 warm-up never flatters another), prints their output and appends it, under a
 dated heading with the machine description, to docs/benchmarks.md.
 
-    python -m benchmarks                 # everything (tens of minutes on 2 cores)
+    python -m benchmarks                 # the timing benchmarks (SUITE; make bench; tens of minutes on 2 cores)
+    python -m benchmarks all             # every figure in docs/ (SUITE + OUTCOME; make bench-all)
     python -m benchmarks reference       # a subset, by name
+
+OUTCOME needs prusa-slicer (the slicer columns) and, for ``compare``,
+``pip install pyswarms pymoo`` (not project dependencies); a missing one fails
+that entry, it is never skipped.
 """
 
 from __future__ import annotations
@@ -17,36 +22,66 @@ import sys
 
 from .common import ROOT, machine
 
+# name -> the commands (argument lists after ``python -m``) that produce its figures.
 SUITE = {
-    "preprocessing": ["benchmarks.bench_preprocessing"],
-    "energies": ["benchmarks.bench_energies"],
-    "optimizers": ["benchmarks.bench_optimizers", "--only", "overhead"],
-    "reference": ["benchmarks.bench_reference"],
-    "scaling": ["benchmarks.bench_scaling"],
-    "cores": ["benchmarks.bench_cores"],
+    "preprocessing": [["benchmarks.bench_preprocessing"]],
+    "energies": [["benchmarks.bench_energies"]],
+    "optimizers": [["benchmarks.bench_optimizers", "--only", "overhead"]],
+    "reference": [["benchmarks.bench_reference"]],
+    "scaling": [["benchmarks.bench_scaling"]],
+    "cores": [["benchmarks.bench_cores"]],
 }
+_BUNNY_DEFORM = ["benchmarks.bench_outcome", "--meshes", "bunny", "--modes", "rest", "deform"]
+# The outcome figures of docs/benchmarks.md and docs/bench/results.md, and the
+# comparison with other libraries of docs/bench/optimizers.md.
+OUTCOME = {
+    # pyswarms and pymoo against our PSO and the nlopt baselines (docs/bench/optimizers.md section 2).
+    "compare": [["benchmarks.bench_optimizers", "--only", "compare"]],
+    # The results table, medians and goal rows (its defaults are the first table's settings).
+    "outcome": [["benchmarks.bench_outcome", "--meshes", "all"]],
+    # The second table, tighter box.
+    "outcome-tight": [["benchmarks.bench_outcome", "--meshes", "all", "--max-angle", "10", "--max-translation", "0.02"]],
+    # The bunny with seeds 1 and 2 (seed 0 is in the table).
+    "bunny-seeds": [[*_BUNNY_DEFORM, "--seed", str(seed)] for seed in (1, 2)],
+    # The published setting: 11 automatic handles, 200 particles x 120 iterations, seeds 0-2.
+    "published": [[*_BUNNY_DEFORM, "--handles", "11", "--swarm", "200", "--evaluations", "24000", "--seed", str(seed)] for seed in (0, 1, 2)],
+}
+EVERYTHING = {**SUITE, **OUTCOME}
+
+
+def selection(argv: list[str]) -> dict[str, list[list[str]]] | str:
+    """The benchmarks named in ``argv`` (none: SUITE; ``all``: everything), or an error line."""
+    if not argv:
+        return dict(SUITE)
+    if argv == ["all"]:
+        return dict(EVERYTHING)
+    unknown = [n for n in argv if n not in EVERYTHING]
+    if unknown:
+        return f"error: unknown benchmark {unknown[0]!r}; known: all, {', '.join(EVERYTHING)}"
+    return {name: EVERYTHING[name] for name in argv}
 
 
 def main(argv: list[str]) -> int:
-    names = argv or list(SUITE)
-    unknown = [n for n in names if n not in SUITE]
-    if unknown:
-        print(f"error: unknown benchmark {unknown[0]!r}; known: {', '.join(SUITE)}", file=sys.stderr)
+    chosen = selection(argv)
+    if isinstance(chosen, str):
+        print(chosen, file=sys.stderr)
         return 2
     stamp = _dt.datetime.now().strftime("%Y-%m-%d %H:%M")
     sections = [f"\n## Benchmark run {stamp}\n\nMachine: {machine()}\n"]
     status = 0
-    for name in names:
-        print(f"== {name}", flush=True)
-        proc = subprocess.run([sys.executable, "-m", *SUITE[name]], cwd=ROOT, capture_output=True, text=True)
-        output = proc.stdout.strip()
-        print(output, flush=True)
-        if proc.returncode != 0:
-            status = 1
-            tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
-            output += f"\n\n(failed with exit status {proc.returncode}: {tail})"
-            print(tail, file=sys.stderr)
-        sections.append(f"### {name}\n\n{output}\n")
+    for name, commands in chosen.items():
+        for command in commands:
+            shown = "python -m " + " ".join(command)
+            print(f"== {name}: {shown}", flush=True)
+            proc = subprocess.run([sys.executable, "-m", *command], cwd=ROOT, capture_output=True, text=True)
+            output = proc.stdout.strip()
+            print(output, flush=True)
+            if proc.returncode != 0:
+                status = 1
+                tail = "\n".join(proc.stderr.strip().splitlines()[-5:])
+                output += f"\n\n(failed with exit status {proc.returncode}: {tail})"
+                print(tail, file=sys.stderr)
+            sections.append(f"### {name}\n\n`{shown}`\n\n{output}\n")
     with open(ROOT / "docs" / "benchmarks.md", "a") as fh:
         fh.write("\n".join(sections))
     print(f"appended to {ROOT / 'docs' / 'benchmarks.md'}")
