@@ -45,9 +45,13 @@ def test_elsewhere_a_missing_slicer_skips_with_the_reason_shown():
 
 
 def test_on_ci_a_missing_requirement_inside_a_test_is_a_failure(monkeypatch):
+    # Catch both outcomes: a skip escaping pytest.raises would skip this test itself.
+    outcomes = (pytest.fail.Exception, pytest.skip.Exception)
     monkeypatch.setattr(conftest, "IN_CI", True)
-    with pytest.raises(pytest.fail.Exception, match="CI=true and shared test mesh"):
+    with pytest.raises(outcomes, match="CI=true and shared test mesh") as on_ci:
         conftest.shared_mesh("no-such-mesh.obj")
+    assert on_ci.type is pytest.fail.Exception
     monkeypatch.setattr(conftest, "IN_CI", False)
-    with pytest.raises(pytest.skip.Exception, match="shared test mesh"):
+    with pytest.raises(outcomes, match="shared test mesh") as elsewhere:
         conftest.shared_mesh("no-such-mesh.obj")
+    assert elsewhere.type is pytest.skip.Exception
