@@ -126,8 +126,12 @@ def test_markdown_lists_failures_and_summaries(sweep, tmp_path):
     assert "6 runs, 3 failed" in markdown
     assert "- `3` (failed): mesh file x.stl is empty" in markdown
     assert "| optimizer=pso | 2 | 0 | 2 ± 1.414 | 40.0% ± 14.1% | 3.0% ± 1.4% |" in markdown
+    import matplotlib.image
+
     for plot in ("report_convergence.png", "report_pareto.png", "report_meshes.png"):
         assert f"]({plot})" in markdown and (tmp_path / "out" / plot).is_file()
+        picture = matplotlib.image.imread(tmp_path / "out" / plot)  # decodes, and is drawn on
+        assert min(picture.shape[:2]) >= 200 and picture[..., :3].std() > 0.02, plot
 
 
 def test_pareto_front_by_hand():

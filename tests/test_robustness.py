@@ -426,6 +426,9 @@ def test_repairable_input_runs_with_a_notice(case, outcomes):
     assert result["status"] == "max_evaluations" and result["evaluations"] == 20
     assert np.isfinite(result["objective"]["before"]) and np.isfinite(result["objective"]["after"])
     assert (outcome.run_dir / "deformed.stl").is_file()
+    # The repaired mesh was written whole: every facet the result reports.
+    written = trimesh.load(outcome.run_dir / "deformed.stl", process=False, force="mesh")
+    assert len(written.faces) == result["mesh"]["output_faces"] > 0, report
     if case.words is not None:
         notices = [n for n in result["notices"] if all(w.lower() in n.lower() for w in case.words)]
         assert notices, f"no notice with {case.words} in {result['notices']}"

@@ -211,6 +211,8 @@ def test_a_joblib_sweep_survives_a_killed_job_and_the_report_marks_it(tmp_path):
         finished = result(sweep / job)
         assert finished["status"] == "max_evaluations" and finished["evaluations"] == 15000
         assert (sweep / job / "deformed.stl").is_file()
+        written = trimesh.load(sweep / job / "deformed.stl", process=False, force="mesh")
+        assert len(written.faces) == finished["mesh"]["output_faces"] > 0
     dead = sweep / "1"
     assert result(dead)["status"] == "running"  # the best point so far, as the last snapshot left it
     assert json.loads((dead / "error.json").read_text())["status"] == "failed"
