@@ -8,20 +8,24 @@ overhangs are.
 
 from __future__ import annotations
 
+import io
 import math
 from pathlib import Path
 from typing import Mapping, Sequence
 
 import numpy as np
 
-__all__ = ["render_shape", "plot_convergence", "read_history", "risky_mask", "figure_to_png"]
+from supportless.framework.frames import to_z_up
+
+__all__ = ["render_shape", "plot_convergence", "read_history", "risky_mask", "figure_to_png", "figure_png_bytes", "pyplot"]
 
 RISKY = (0.84, 0.15, 0.16)
 SAFE = (0.72, 0.74, 0.78)
 PLATE = (0.30, 0.45, 0.70)
 
 
-def _pyplot():
+def pyplot():
+    """matplotlib.pyplot on the Agg backend (headless: no display needed, works on a cluster node)."""
     import matplotlib
 
     matplotlib.use("Agg", force=True)
@@ -30,13 +34,19 @@ def _pyplot():
     return plt
 
 
+def figure_png_bytes(figure, dpi: int = 110) -> bytes:
+    """A figure as PNG bytes; the figure is closed."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=dpi)
+    pyplot().close(figure)
+    return buffer.getvalue()
+
+
 def figure_to_png(figure, path: str | Path, dpi: int = 110) -> None:
     """Save a figure as PNG atomically and close it."""
-    from supportless.framework.atomic import atomic_path
+    from supportless.framework.atomic import atomic_write_bytes
 
-    with atomic_path(path) as tmp:
-        figure.savefig(tmp, format="png", dpi=dpi)
-    _pyplot().close(figure)
+    atomic_write_bytes(path, figure_png_bytes(figure, dpi))
 
 
 def _boundary_edges(faces: np.ndarray) -> np.ndarray:
@@ -52,23 +62,9 @@ def risky_mask(vertices: np.ndarray, facets: np.ndarray, up: np.ndarray, alpha_m
     ----------
     vertices : (n, d); facets : (f, d) surface facets (triangles in 3D, edges in 2D)
     """
-    from supportless.experiments.metrics import risky_facets
+    from supportless.experiments.measure.support import risky_facets
 
     return risky_facets(vertices, facets, up, alpha_max)
-
-
-def _to_z_up(vertices: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """Rotate 3D points so that ``up`` becomes +z (Rodrigues' formula)."""
-    up = np.asarray(up, float) / np.linalg.norm(up)
-    z = np.array([0.0, 0.0, 1.0])
-    axis = np.cross(up, z)
-    s, c = np.linalg.norm(axis), float(up @ z)
-    if s < 1e-12:
-        return vertices if c > 0 else vertices * np.array([1.0, -1.0, -1.0])
-    k = axis / s
-    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    R = np.eye(3) + s * K + (1 - c) * K @ K
-    return vertices @ R.T
 
 
 def render_shape(
@@ -96,7 +92,7 @@ def render_shape(
     -------
     dict with ``facets`` and ``risky`` (counts of surface facets drawn as risky)
     """
-    plt = _pyplot()
+    plt = pyplot()
     V = np.asarray(vertices, float)
     F = np.asarray(faces, np.int64)
     up = np.asarray(up, float)
@@ -111,7 +107,7 @@ def render_shape(
 
         V, F = decimate(V, F, max_facets)
         risky = risky_mask(V, F, up, alpha_max)
-    W = _to_z_up(V, up)
+    W = to_z_up(V, up)
     W = W - np.array([W[:, 0].mean(), W[:, 1].mean(), W[:, 2].min()])
     corners = W[F]
     normals = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
@@ -197,7 +193,7 @@ def plot_convergence(path: str | Path, history: Sequence[Mapping], title: str = 
         (``nfev``, ``best``, ``mean``, ``terms``)
     weights : term weights, to label the terms (values are unweighted)
     """
-    plt = _pyplot()
+    plt = pyplot()
     figure, (left, right) = plt.subplots(1, 2, figsize=(9.0, 3.6))
     nfev = np.array([r["nfev"] for r in history], float)
     best = np.array([np.nan if r.get("best") is None else r["best"] for r in history], float)

@@ -4,7 +4,7 @@ Every YAML file under ``experiments/conf`` is merged onto :class:`Config`, so
 OmegaConf checks names (struct mode: a typo is an error) and types (``budget=abc``
 is an error) while composing, before the app runs. Ranges and names that need
 the registries (a weight below zero, ``alpha_max`` outside (0, 90), an unknown
-energy or optimizer) are checked by :func:`experiments.run.validate`, which also
+energy or optimizer) are checked by :func:`experiments.validate.validate`, which also
 runs before any work starts.
 
 The schema is stored under the name ``supportless_schema``; ``config.yaml``
@@ -20,6 +20,8 @@ from typing import Any, Dict, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
+from supportless.framework.energy import DEFAULT_ALPHA_MAX
+from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 from supportless.framework.volume import VolumeOptions
 
 SCHEMA_NAME = "supportless_schema"
@@ -93,7 +95,7 @@ class PrinterConf:
     """Build direction (null: +z in 3D, +y in 2D) and the overhang angle in degrees."""
 
     direction: Optional[List[float]] = None
-    alpha_max: float = 45.0
+    alpha_max: float = DEFAULT_ALPHA_MAX
 
 
 @dataclass
@@ -101,8 +103,8 @@ class BoundsConf:
     """The search box: rotation angles within +-max_angle_deg, translations within
     +-max_translation times the bounding-box diagonal."""
 
-    max_angle_deg: float = 15.0
-    max_translation: float = 0.05
+    max_angle_deg: float = DEFAULT_MAX_ANGLE_DEG
+    max_translation: float = DEFAULT_MAX_TRANSLATION
 
 
 @dataclass
@@ -133,6 +135,16 @@ class Mode(str, enum.Enum):
     deform = "deform"
     orient = "orient"
     orient_deform = "orient_deform"
+
+    @property
+    def orients(self) -> bool:
+        """True when the mode searches an orientation first."""
+        return self is not Mode.deform
+
+    @property
+    def deforms(self) -> bool:
+        """True when the mode optimises a deformation."""
+        return self is not Mode.orient
 
 
 class Progress(str, enum.Enum):

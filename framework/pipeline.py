@@ -17,6 +17,7 @@ from .cache import Cache, digest
 from .energy import EnergyContext, Printer, WeightedSum
 from .errors import ConfigError, HandleError, MeshError
 from .handles import Handles, farthest_point_handles, read_handles
+from .limits import Limits, LimitSet
 from .problem import OutputSurface, Problem
 from .registry import ENERGIES
 from .rig import Rig
@@ -101,7 +102,7 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | Non
 
         # Estimated first: the grid itself would not fit in memory at a tiny edge length.
         estimate = estimated_elements(mesh.vertices, mesh.faces, volume.edge_length)
-        check_element_limit(estimate, volume, f"at volume.edge_length = {volume.edge_length:g} the built-in shape {mesh.name} (estimated)")
+        check_element_limit(estimate, volume, f"at VolumeOptions.edge_length = {volume.edge_length:g} the built-in shape {mesh.name} (estimated)")
         vertices, tets = builtin_volume(builtin, cell=volume.edge_length * mesh.diagonal)
         check_element_limit(len(tets), volume, f"the built-in shape {mesh.name}")
         return solid_from_elements(vertices, tets), digest("builtin-grid", vertices, tets)
@@ -161,8 +162,8 @@ def check_parts_kept(vertices: np.ndarray, faces: np.ndarray, solid: Solid, volu
     if lost:
         raise MeshError(
             f"the volume mesh lost {len(lost)} of the {len(parts)} separate parts of the surface "
-            f"(they are too small or thin for volume.edge_length = {volume.edge_length:g})",
-            f"use a smaller volume.edge_length, e.g. {volume.edge_length / 3:.3g}, or remove the small parts from the mesh",
+            f"(they are too small or thin for VolumeOptions.edge_length = {volume.edge_length:g})",
+            f"use a smaller VolumeOptions.edge_length, e.g. {volume.edge_length / 3:.3g}, or remove the small parts from the mesh",
         )
 
 
@@ -172,7 +173,7 @@ def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> 
         return defaults
     if spec.source in ("auto", "default"):
         if spec.count < 1:
-            raise HandleError(f"handles.count = {spec.count} is below 1", "ask for at least one handle")
+            raise HandleError(f"HandleSpec.count = {spec.count} is below 1", "ask for at least one handle")
         interior = np.ones(len(solid.vertices), dtype=bool)
         interior[np.unique(solid.boundary)] = False
         parts, count = connected_parts(solid)
@@ -194,7 +195,7 @@ def prepare(
     if mesh.dim == 3 and mesh.tets is None and len(mesh.faces) > volume.max_input_facets:
         notices.append(
             f"{len(mesh.faces)} facets: the volume mesh is built from a copy decimated to {volume.max_input_facets} "
-            "facets (volume.max_input_facets); the result keeps the full resolution"
+            "facets (VolumeOptions.max_input_facets); the result keeps the full resolution"
         )
     solid, solid_key = build_solid(mesh, volume, cache, builtin=builtin)
     if mesh.dim == 3 and mesh.tets is None:
@@ -248,8 +249,10 @@ def build_problem(
     terms: tuple[TermSpec, ...] | list[TermSpec] = DEFAULT_TERMS,
     max_angle_deg: float = 15.0,
     max_translation: float = 0.05,
+    limits: Limits | None = None,
 ) -> Problem:
-    """A Problem over the prepared rig with box bounds for x."""
+    """A Problem over the prepared rig with box bounds for x, and the distortion
+    ``limits`` as its constraints (None: unconstrained)."""
     rig = prepared.rig
     printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
     context = EnergyContext(rig, printer)
@@ -261,41 +264,11 @@ def build_problem(
         max_translation=max_translation,
         diagonal=rig.solid.diagonal,
     )
-    return Problem(context, energy, lower, upper, prepared.output)
+    limit_set = None
+    if limits is not None and limits.active:
+        # The overlap limit measures what the intersection term measures; both read
+        # one ray cast per batch (DeformationBatch.shared).
+        overlap = ENERGIES.create("intersection", context) if limits.overlap is not None else None
+        limit_set = LimitSet(context, limits, overlap=overlap)
+    return Problem(context, energy, lower, upper, prepared.output, limits=limit_set)
 
-
-def orient(
-    prepared: Prepared,
-    printer: Printer | None = None,
-    *,
-    terms: tuple[TermSpec, ...] | list[TermSpec] = DEFAULT_TERMS,
-    seed: int = 0,
-    **options,
-) -> tuple[Prepared, Any]:
-    """The prepared rig turned to its best orientation for the overhang energy.
-
-    The rotation is found on the volume mesh's boundary (the same surface the
-    energies see) by :func:`framework.orientation.best_orientation`, for the
-    overhang term of ``terms`` (its variant and threshold); the
-    weights are kept (a rigid motion does not change them) and the
-    full-resolution output surface is turned with the rig.
-
-    Returns
-    -------
-    (Prepared, OrientationResult)
-    """
-    from .orientation import best_orientation, rotate_rig
-
-    rig = prepared.rig
-    printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
-    solid = rig.solid
-    # The same overhang term (variant, threshold) as the deformation uses.
-    overhang = next((t for t in terms if t.name == "overhang"), TermSpec("overhang", 1.0, {"variant": "area"}))
-    result = best_orientation(
-        solid.vertices, solid.boundary, printer, elements=solid.elements, seed=seed,
-        energy="overhang", energy_params=dict(overhang.params), **options,
-    )
-    turned = rotate_rig(rig, result)
-    output = OutputSurface(result.apply(prepared.output.vertices), prepared.output.faces, prepared.output.weights)
-    notice = f"oriented: overhang {result.energy_before:.4g} -> {result.energy_after:.4g}"
-    return Prepared(prepared.name, turned, output, prepared.notices + (notice,)), result

@@ -11,17 +11,11 @@ import pytest
 import trimesh
 from scipy.spatial.transform import Rotation
 
-from supportless.experiments.metrics import (
-    cell_union_surface,
-    column_origins,
-    enclosed_volume,
-    hausdorff_after_alignment,
-    inverted_elements,
-    kabsch,
-    outcome_metrics,
-    risky_facets,
-    support_volume,
-)
+from solids import cell_union_surface
+
+from supportless.experiments.measure.distortion import enclosed_volume, hausdorff_after_alignment, inverted_elements, kabsch
+from supportless.experiments.measure.metrics import outcome_metrics
+from supportless.experiments.measure.support import column_origins, risky_facets, support_volume
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -307,7 +301,7 @@ def test_chunking_does_not_change_the_result():
 def test_column_casting_agrees_with_the_energies_ray_grid():
     """Two independent column casters (this module's, and the compiled one the
     self-intersection energy uses) on a real mesh, each on its own grid."""
-    from supportless.framework import raygrid
+    from supportless.energies import raygrid
     from conftest import shared_mesh
 
     mesh = trimesh.load(shared_mesh("cow.obj"), force="mesh")
