@@ -45,6 +45,8 @@ OUTCOME = {
     "bunny-seeds": [[*_BUNNY_DEFORM, "--seed", str(seed)] for seed in (1, 2)],
     # The published setting: 11 automatic handles, 200 particles x 120 iterations, seeds 0-2.
     "published": [[*_BUNNY_DEFORM, "--handles", "11", "--swarm", "200", "--evaluations", "24000", "--seed", str(seed)] for seed in (0, 1, 2)],
+    # Constrained optimisers on the bunny within the default distortion limits (pymoo optional).
+    "constrained": [["benchmarks.bench_constrained"]],
 }
 EVERYTHING = {**SUITE, **OUTCOME}
 

@@ -56,7 +56,7 @@ def chromium_executable() -> str | None:
 
 def ci_missing_requirements() -> list[str]:
     """What CI needs and this machine lacks: the slicer, the browser, the shared meshes."""
-    from supportless.experiments.slicer import slicer_available
+    from supportless.experiments.measure.slicer import slicer_available
 
     lacking = []
     if not slicer_available():
@@ -88,7 +88,7 @@ def shared_meshes() -> Path:
 @pytest.fixture
 def prusa_slicer() -> None:
     """Tests that run PrusaSlicer: skip without it (fail on CI)."""
-    from supportless.experiments.slicer import slicer_available
+    from supportless.experiments.measure.slicer import slicer_available
 
     if not slicer_available():
         missing(SLICER_HINT)
