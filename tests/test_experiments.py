@@ -20,6 +20,9 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import trimesh
+
+from supportless.optimizers import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY = ["budget=40", "mesh=cantilever", "volume.edge_length=0.1", "output.metrics_resolution=64"]
@@ -125,6 +128,57 @@ def test_history_is_the_best_so_far_up_to_the_budget(sweeps):
         assert result["x"] == pytest.approx(chosen["x"], rel=1e-12, abs=1e-15)
 
 
+def read_png(path: Path) -> np.ndarray:
+    """The decoded picture (height, width, channels), floats in [0, 1]."""
+    import matplotlib.image
+
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", path
+    return matplotlib.image.imread(path)
+
+
+def red_share(image: np.ndarray) -> float:
+    """Share of the pixels drawn in the risky red (shaded), not grey, blue or black."""
+    r, g, b = image[..., 0], image[..., 1], image[..., 2]
+    return float(((r > 0.3) & (r > 2.5 * g) & (r > 2.5 * b)).mean())
+
+
+def test_every_job_writes_pictures_and_meshes_that_read_back(sweeps, app_env):
+    """Beyond their existence: the renders decode at the size they are drawn at, show
+    the rest pose's risky facets in red, and the meshes are problem.deform(x) of the
+    recorded x, vertex for vertex and facet for facet, in every job of the sweep."""
+    import trimesh
+
+    from supportless.framework.cache import Cache
+    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.volume import VolumeOptions
+
+    root, _, _ = sweeps
+    prepared = prepare(
+        "builtin:cantilever", handles=HandleSpec(), volume=VolumeOptions(edge_length=0.1),
+        cache=Cache(app_env["SUPPORTLESS_CACHE_DIR"]),
+    )
+    problem = build_problem(prepared)
+    rest_V, rest_F = problem.rest()
+    tolerance = 1e-5 * problem.diagonal  # STL stores float32
+    for job in job_dirs(root / "sweep"):
+        result = json.loads((job / "result.json").read_text())
+        before, after = read_png(job / "before.png"), read_png(job / "after.png")
+        # render.render_shape draws 9.0 x 4.4 inches at 110 dpi; plot_convergence 9.0 x 3.6.
+        assert before.shape[:2] == after.shape[:2] == (484, 990)
+        assert read_png(job / "convergence.png").shape[:2] == (396, 990)
+        for image in (before, after):
+            assert image[..., :3].std() > 0.05  # a drawn shape, not a blank canvas
+        assert red_share(before) > 1e-3  # the cantilever's arm underside needs support
+        expected_V, expected_F = problem.deform(np.array(result["x"]))
+        obj = trimesh.load(job / "deformed.obj", process=False, force="mesh")
+        np.testing.assert_allclose(obj.vertices, expected_V, atol=1e-6 * problem.diagonal)
+        np.testing.assert_array_equal(obj.faces, expected_F)
+        for name, (V, F) in (("deformed.stl", (expected_V, expected_F)), ("rest.stl", (rest_V, rest_F))):
+            stl = trimesh.load(job / name, process=False, force="mesh")
+            # Every triangle, in order, with its corners in order (orientation kept).
+            np.testing.assert_allclose(stl.triangles, V[F], atol=tolerance, err_msg=f"{job.name}/{name}")
+
+
 def test_meshes_are_full_resolution_on_the_plate_and_match_x(sweeps, app_env):
     """Read the files back with trimesh and compare with the deformation of the recorded x."""
     import trimesh
@@ -199,7 +253,8 @@ def test_report_lists_every_run_and_the_failed_one(sweeps, app_env):
     html = (out / "report.html").read_text()
     assert "broken.json" in html
     for name in ("report_convergence.png", "report_pareto.png", "report_meshes.png"):
-        assert (out / name).is_file()
+        picture = read_png(out / name)  # decodes, with a drawing on it
+        assert min(picture.shape[:2]) >= 200 and picture[..., :3].std() > 0.02, name
 
 
 def test_sigterm_keeps_the_best_so_far(tmp_path, app_env):
@@ -224,6 +279,11 @@ def test_sigterm_keeps_the_best_so_far(tmp_path, app_env):
     assert result["status"] == "interrupted" and result["success"] is False
     assert 0 < result["evaluations"] < 100000000
     assert (tmp_path / "run" / "deformed.stl").is_file() and (tmp_path / "run" / "after.png").is_file()
+    # The files of the best-so-far point read back: the picture decodes, and the mesh
+    # is the 2D shape's whole triangulation, flat in z = 0.
+    assert read_png(tmp_path / "run" / "after.png")[..., :3].std() > 0.05
+    stl = trimesh.load(tmp_path / "run" / "deformed.stl", force="mesh")
+    assert len(stl.faces) == result["mesh"]["output_faces"] and np.all(stl.vertices[:, 2] == 0.0)
 
 
 def test_resume_continues_a_pso_run(tmp_path, app_env):
@@ -235,6 +295,17 @@ def test_resume_continues_a_pso_run(tmp_path, app_env):
     b = json.loads((tmp_path / "b" / "result.json").read_text())
     assert a["evaluations"] == 60 and b["evaluations"] == 120
     assert b["objective"]["after"] <= a["objective"]["after"]
+    # A real resume, not a restart with the checkpoint's seed (which would end the same):
+    # the resumed process's history continues at the checkpoint's iteration + 1 with its
+    # counts carried on, and it evaluates only the 120 - 60 the checkpoint had left.
+    checkpoint = load_checkpoint(tmp_path / "a" / "checkpoint.pkl")
+    first_history = [json.loads(line) for line in (tmp_path / "a" / "history.jsonl").read_text().splitlines()]
+    resumed_history = [json.loads(line) for line in (tmp_path / "b" / "history.jsonl").read_text().splitlines()]
+    swarm = first_history[0]["nfev"]
+    assert checkpoint.nfev == 60 and checkpoint.nit == first_history[-1]["iteration"]
+    assert [h["iteration"] for h in resumed_history] == list(range(checkpoint.nit + 1, checkpoint.nit + 1 + len(resumed_history)))
+    assert resumed_history[0]["nfev"] == checkpoint.nfev + swarm and resumed_history[-1]["nfev"] == 120
+    assert b["iterations"] == checkpoint.nit + len(resumed_history)
     other = run_app(["run", *TINY, "optimizer.options.swarm_size=10", f"resume={tmp_path / 'a'}", f"hydra.run.dir={tmp_path / 'c'}"], app_env, tmp_path)
     assert other.returncode == 2 and "was written by pso with options" in other.stderr
     assert not (tmp_path / "c" / "history.jsonl").exists()  # refused before optimising

@@ -128,8 +128,12 @@ def test_markdown_lists_failures_and_summaries(sweep, tmp_path):
     # The slicer's column leads (no run of this sweep sliced: a dash), then the column-cast proxy.
     assert "| optimizer=pso | 2 | 0 | 2 ± 1.414 | – | 40.0% ± 14.1% | 3.0% ± 1.4% |" in markdown
     assert "| support reduction (slicer) | support reduction (column-cast) | distortion (Hausdorff) |" in markdown
+    import matplotlib.image
+
     for plot in ("report_convergence.png", "report_pareto.png", "report_meshes.png"):
         assert f"]({plot})" in markdown and (tmp_path / "out" / plot).is_file()
+        picture = matplotlib.image.imread(tmp_path / "out" / plot)  # decodes, and is drawn on
+        assert min(picture.shape[:2]) >= 200 and picture[..., :3].std() > 0.02, plot
 
 
 def test_pareto_front_by_hand():

@@ -1,7 +1,7 @@
 """Slicer-measured support: the G-code parser on hand-written G-code, and
 PrusaSlicer itself on shapes whose need for support is known.
 
-Tests marked ``needs_slicer`` skip with a reason when ``prusa-slicer`` is not
+Tests marked ``needs_slicer`` skip with a reason (fail with ``CI=true``) when ``prusa-slicer`` is not
 installed (``apt-get install prusa-slicer``; ``.ci/run`` installs it).
 """
 
@@ -28,10 +28,8 @@ from supportless.experiments.measure.slicer import (
     slicer_threshold,
 )
 
-needs_slicer = pytest.mark.skipif(
-    not slicer_available(),
-    reason="prusa-slicer is not installed (apt-get install prusa-slicer; .ci/run installs it)",
-)
+# Skips with the reason when prusa-slicer is missing; fails instead with CI=true (conftest).
+needs_slicer = pytest.mark.usefixtures("prusa_slicer")
 
 # Every line's increment, by hand, in the trailing comment.
 HAND_WRITTEN_GCODE = """\
@@ -264,3 +262,76 @@ def test_a_slicer_timeout_is_reported_not_raised():
     result = slice_meshes([(vertices, faces)], settings=SlicerSettings(size_mm=30.0, timeout_s=0.001))[0]
     assert not result.ok and "longer than" in result.message
     assert math.isnan(result.support_mm)
+
+
+@needs_slicer
+@pytest.mark.slow
+def test_the_app_slices_with_ninety_minus_its_alpha_max(tmp_path):
+    """End to end at another angle than 45 (where alpha_max and 90 - alpha_max agree):
+    ``supportless run printer.alpha_max=30 output.slicer=true`` on a cube turned 40
+    degrees about y, whose lower faces slope 40 and 50 degrees. PrusaSlicer's
+    threshold must be 60, where both faces need support; a threshold of 30 (alpha_max
+    itself) supports neither."""
+    import json
+    import subprocess
+
+    from test_robustness import app_environment, supportless_command
+
+    cube = trimesh.creation.box([20.0, 20.0, 20.0])
+    path = tmp_path / "turned_cube.stl"
+    trimesh.Trimesh(cube.vertices @ Rotation.from_euler("y", 40, degrees=True).as_matrix().T, cube.faces).export(path)
+    run_dir = tmp_path / "run"
+    done = subprocess.run(
+        [*supportless_command(), "run", "mesh=file", f"mesh.path={path}", "printer.alpha_max=30", "output.slicer=true",
+         "budget=30", "output.renders=false", "volume.edge_length=0.2", "output.metrics_resolution=64",
+         f"hydra.run.dir={run_dir}"],
+        env=dict(app_environment(), SUPPORTLESS_CACHE_DIR=str(tmp_path / "cache")), cwd=tmp_path,
+        capture_output=True, text=True, timeout=300,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    record = json.loads((run_dir / "result.json").read_text())
+    slicer = record["slicer"]
+    assert slicer["message"] is None, slicer
+    before = slicer["before"]["slicer_support_mm"]
+    assert before > 0.0
+    # The same rest surface sliced directly: 60 degrees of threshold supports it as the
+    # app did, 30 degrees (alpha_max = 60) not at all.
+    rest = trimesh.load(run_dir / "rest.stl", process=False)
+    direct = {
+        alpha: slicer_metrics(rest.vertices, rest.vertices, rest.faces, (0, 0, 1), alpha)["rest_slicer_support_mm"]
+        for alpha in (30.0, 60.0)
+    }
+    assert direct[60.0] == 0.0
+    assert before == pytest.approx(direct[30.0], rel=0.02)
+
+
+@needs_slicer
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, raises=AssertionError, reason="defaults break the limits until issue 12 lands")
+def test_end_to_end_with_the_app_defaults_needs_less_support_within_the_distortion_limits(tmp_path):
+    """``supportless run`` with nothing but its defaults (the built-in T, the default
+    energy, bounds, budget and seed) must lower the support PrusaSlicer prints and keep
+    the part: aligned Hausdorff distance at most 5 % of the diagonal and volume within
+    1 %. Today the defaults shrink the T (Hausdorff 10.6 %, volume -27 %) and the slicer
+    prints more support after than before: xfail, strict, until the default limits land."""
+    import json
+    import subprocess
+
+    from test_robustness import app_environment, supportless_command
+
+    run_dir = tmp_path / "run"
+    done = subprocess.run(
+        [*supportless_command(), "run", "output.slicer=true", "output.renders=false", f"hydra.run.dir={run_dir}"],
+        env=dict(app_environment(), SUPPORTLESS_CACHE_DIR=str(tmp_path / "cache")), cwd=tmp_path,
+        capture_output=True, text=True, timeout=600,
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    record = json.loads((run_dir / "result.json").read_text())
+    assert record["mesh"]["name"] == "mushroom" and record["evaluations"] == record["budget"]
+    after = record["metrics"]["after"]
+    slicer = record["slicer"]
+    assert slicer["message"] is None
+    distortion = {"hausdorff_rel": after["hausdorff_rel"], "volume_change_rel": after["volume_change_rel"]}
+    assert after["hausdorff_rel"] <= 0.05, distortion
+    assert abs(after["volume_change_rel"]) <= 0.01, distortion
+    assert slicer["after"]["slicer_support_mm"] < slicer["before"]["slicer_support_mm"], slicer
