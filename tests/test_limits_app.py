@@ -37,11 +37,7 @@ def test_the_mushroom_ends_within_a_tighter_limit(tmp_path, app_env, override, m
     assert all(entry["margin"] >= 0 for entry in limits["values"].values())
 
 
-def test_the_default_run_is_judged_by_the_slicer_and_never_worse_than_the_rest(tmp_path, app_env):
-    from supportless.experiments.measure.slicer import slicer_available
-
-    if not slicer_available():
-        pytest.skip("prusa-slicer is not installed (apt-get install prusa-slicer; .ci/run installs it)")
+def test_the_default_run_is_judged_by_the_slicer_and_never_worse_than_the_rest(tmp_path, app_env, prusa_slicer):
     out = tmp_path / "run"
     done = run_app(["run", "budget=1500", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]

@@ -56,8 +56,7 @@ def test_the_least_support_wins_and_nan_is_never_chosen(mushroom_run):
     assert record["chosen"] == 1 and record["candidates"][2]["slicer_support_mm"] is None
 
 
-@needs_slicer
-def test_where_every_deformation_is_worse_the_rest_shape_is_returned(mushroom_run):
+def test_where_every_deformation_is_worse_the_rest_shape_is_returned(mushroom_run, prusa_slicer):
     # The mushroom's flat cap underside is a bridge the slicer leaves unsupported;
     # every tilt of it within the limits needs more support (measured below).
     from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
@@ -70,8 +69,7 @@ def test_where_every_deformation_is_worse_the_rest_shape_is_returned(mushroom_ru
     assert selection.chosen is rest
 
 
-@needs_slicer
-def test_a_known_better_pose_is_the_slicer_pick(mushroom_run):
+def test_a_known_better_pose_is_the_slicer_pick(mushroom_run, prusa_slicer):
     from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
 
     problem, result = mushroom_run

@@ -307,13 +307,18 @@ def test_the_app_slices_with_ninety_minus_its_alpha_max(tmp_path):
 
 @needs_slicer
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="defaults break the limits until issue 12 lands")
+@pytest.mark.xfail(
+    strict=True, raises=AssertionError,
+    reason="within the limits the default energy finds no deformation of the T the slicer prefers (the judge returns the rest shape) until a slicer-faithful support energy is the default (issue 15)",
+)
 def test_end_to_end_with_the_app_defaults_needs_less_support_within_the_distortion_limits(tmp_path):
     """``supportless run`` with nothing but its defaults (the built-in T, the default
     energy, bounds, budget and seed) must lower the support PrusaSlicer prints and keep
     the part: aligned Hausdorff distance at most 5 % of the diagonal and volume within
-    1 %. Today the defaults shrink the T (Hausdorff 10.6 %, volume -27 %) and the slicer
-    prints more support after than before: xfail, strict, until the default limits land."""
+    1 %. The limits hold now (issue 12); but every candidate the default energy finds
+    needs more support by the slicer than the T as given (its bridged cap), so the
+    final judge returns the rest shape and the support does not fall: xfail, strict,
+    until a slicer-faithful support energy is the default."""
     import json
     import subprocess
 
