@@ -1,4 +1,8 @@
-"""Constrained optimisers on the bunny within the default distortion limits.
+"""Constrained optimisers on the bunny within the default distortion limits, and what the limits cost.
+
+``python -m benchmarks.bench_constrained --cost``: one batch of P = 200 on the
+bunny proxy, the full weighted sum against the same with the limits (best of
+20), and the limits alone on a batch whose energies are already computed.
 
 ``python -m benchmarks.bench_constrained [--seeds 5] [--budget 24000]``: the
 shared bunny (11 automatic handles, default energy, default limits), each
@@ -61,14 +65,52 @@ def run_pymoo(problem, budget: int, seed: int, swarm_size: int = 30):
     return x
 
 
+def cost(problem, particles: int = 200, repeat: int = 20) -> str:
+    """The limits' share of one evaluation at P = ``particles`` (module docstring)."""
+    rng = np.random.default_rng(0)
+    X = 0.3 * rng.uniform(problem.lower, problem.upper, (particles, problem.num_parameters))
+    problem.evaluate_constrained(X)  # JIT warm-up
+
+    def best(fn):
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            fn()
+            times.append(time.perf_counter() - start)
+        return min(times)
+
+    full = best(lambda: problem.evaluate(X))
+    both = best(lambda: problem.evaluate_constrained(X))
+
+    def limits_alone():
+        batch = problem.batch(X)
+        problem.energy.evaluate_terms(batch)
+        start = time.perf_counter()
+        batch.volume_vertices  # the limits' own skinning of the interior vertices
+        problem.limits(batch)
+        return time.perf_counter() - start
+
+    alone = min(limits_alone() for _ in range(repeat))
+    return (
+        f"P = {particles}: weighted sum {1e3 * full:.1f} ms per batch ({particles / full:,.0f} evaluations/s), "
+        f"with the limits {1e3 * both:.1f} ms (+{both / full - 1:.1%}); the limits alone on a batch whose energies "
+        f"are computed: {1e3 * alone:.1f} ms = {alone / full:.1%} of one evaluation"
+    )
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--budget", type=int, default=24_000)
     parser.add_argument("--no-slicer", action="store_true")
+    parser.add_argument("--cost", action="store_true", help="only measure what the limits cost per evaluation")
     args = parser.parse_args(argv)
     prepared = prepare(str(require_bunny()), handles=HandleSpec("auto", 11))
     problem = build_problem(prepared, printer=Printer((0.0, 1.0, 0.0)), limits=Limits())
+    if args.cost:
+        print(f"Machine: {machine()}\n")
+        print(cost(problem))
+        return 0
     methods = dict(METHODS)
     try:
         import pymoo  # noqa: F401

@@ -13,8 +13,9 @@ is inside it and positive breaks it (``value / limit - 1``):
     is a convex combination of its corners, and so is its counterpart on the
     rest facet).
 ``volume``
-    |enclosed volume / rest volume - 1| (area in 2D), by the divergence
-    theorem over the proxy surface.
+    |volume / rest volume - 1| (area in 2D): the sum of the volume mesh's
+    signed element volumes, which is the enclosed volume of its boundary
+    (the written surface is measured by the divergence theorem).
 ``stretch``
     The largest edge strain of the volume mesh, max over its edges of
     |l' / l - 1|: an edge along any direction of an element sees a stretch
@@ -146,28 +147,29 @@ def enclosed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return (a[..., 0] * b[..., 1] - b[..., 0] * a[..., 1]).sum(axis=1) / 2.0
 
 
-@njit(parallel=True, cache=True)
-def _surface_limits(V, rest_centred, faces):
-    """Per shape: largest corresponding-vertex distance after Kabsch, and the
-    enclosed volume (area in 2D), in one compiled pass over the batch.
+@njit(parallel=True, fastmath=True, cache=True)
+def _aligned_deviations(V, rest_centred):
+    """Per shape: the largest corresponding-vertex distance after Kabsch, compiled.
 
     numpy needs several (P, s, d) temporaries and a batched SVD for the same
     thing, five times slower at P = 200 on the bunny proxy.
     """
     P, s, d = V.shape
     deviation = np.empty(P)
-    volume = np.empty(P)
     for p in prange(P):
+        W = V[p]
         centre = np.zeros(d)
         for i in range(s):
             for k in range(d):
-                centre[k] += V[p, i, k]
+                centre[k] += W[i, k]
         centre /= s
         H = np.zeros((d, d))
         for i in range(s):
             for a in range(d):
+                ra = rest_centred[i, a]
                 for b in range(d):
-                    H[a, b] += rest_centred[i, a] * (V[p, i, b] - centre[b])
+                    H[a, b] += ra * W[i, b]
+        # sum_i r_i (w_i - c)^T = sum_i r_i w_i^T, the rest points being centred.
         U, _, Vt = np.linalg.svd(H)
         R = Vt.T @ U.T
         if np.linalg.det(R) < 0.0:
@@ -181,26 +183,11 @@ def _surface_limits(V, rest_centred, faces):
                 rotated = 0.0
                 for b in range(d):
                     rotated += R[a, b] * rest_centred[i, b]
-                g = V[p, i, a] - centre[a] - rotated
+                g = W[i, a] - centre[a] - rotated
                 gap += g * g
-            if gap > worst:
-                worst = gap
+            worst = max(worst, gap)
         deviation[p] = np.sqrt(worst)
-        total = 0.0
-        if d == 3:
-            for f in range(faces.shape[0]):
-                i, j, k = faces[f, 0], faces[f, 1], faces[f, 2]
-                ax, ay, az = V[p, i, 0] - centre[0], V[p, i, 1] - centre[1], V[p, i, 2] - centre[2]
-                bx, by, bz = V[p, j, 0] - centre[0], V[p, j, 1] - centre[1], V[p, j, 2] - centre[2]
-                cx, cy, cz = V[p, k, 0] - centre[0], V[p, k, 1] - centre[1], V[p, k, 2] - centre[2]
-                total += ax * (by * cz - bz * cy) - ay * (bx * cz - bz * cx) + az * (bx * cy - by * cx)
-            volume[p] = total / 6.0
-        else:
-            for f in range(faces.shape[0]):
-                i, j = faces[f, 0], faces[f, 1]
-                total += (V[p, i, 0] - centre[0]) * (V[p, j, 1] - centre[1]) - (V[p, j, 0] - centre[0]) * (V[p, i, 1] - centre[1])
-            volume[p] = total / 2.0
-    return deviation, volume
+    return deviation
 
 
 def mesh_edges(elements: np.ndarray) -> np.ndarray:
@@ -211,51 +198,56 @@ def mesh_edges(elements: np.ndarray) -> np.ndarray:
     return np.unique(np.sort(pairs, axis=1), axis=0)
 
 
-@njit(parallel=True, cache=True)
-def _strain_and_flattest(V, edges, inverse_squared_lengths, elements, inverse_volumes):
-    """Largest |l'/l - 1| over edges and smallest vol'/vol over elements, per shape.
+@njit(parallel=True, fastmath=True, cache=True)
+def _element_limits(V, edges, inverse_squared_lengths, elements, inverse_volumes):
+    """Largest |l'/l - 1| over edges, smallest vol'/vol over elements and the
+    total volume (the enclosed volume of the boundary, for a tet mesh), per shape.
 
     One compiled pass per shape (numpy needs (P, e, d) temporaries for each);
     ``prange`` is the loop over the batch. The strain takes the extreme squared
-    length ratios and one square root each, not one per edge.
+    length ratios and one square root each, not one per edge; ``fastmath`` lets
+    the min/max reductions vectorise (values agree with the strict order to 1e-15).
     """
     P, d = V.shape[0], V.shape[2]
     strain = np.zeros(P)
     flattest = np.full(P, np.inf)
+    volume = np.zeros(P)
     for p in prange(P):
+        W = V[p]
         high = 1.0
         low = 1.0
         for e in range(edges.shape[0]):
             i, j = edges[e, 0], edges[e, 1]
             s = 0.0
             for k in range(d):
-                g = V[p, i, k] - V[p, j, k]
+                g = W[i, k] - W[j, k]
                 s += g * g
             ratio = s * inverse_squared_lengths[e]
-            if ratio > high:
-                high = ratio
-            elif ratio < low:
-                low = ratio
+            high = max(high, ratio)
+            low = min(low, ratio)
         strain[p] = max(np.sqrt(high) - 1.0, 1.0 - np.sqrt(low))
         least = np.inf
-        for t in range(elements.shape[0]):
-            a = elements[t, 0]
-            if d == 3:
-                b, c, q = elements[t, 1], elements[t, 2], elements[t, 3]
-                ux, uy, uz = V[p, b, 0] - V[p, a, 0], V[p, b, 1] - V[p, a, 1], V[p, b, 2] - V[p, a, 2]
-                vx, vy, vz = V[p, c, 0] - V[p, a, 0], V[p, c, 1] - V[p, a, 1], V[p, c, 2] - V[p, a, 2]
-                wx, wy, wz = V[p, q, 0] - V[p, a, 0], V[p, q, 1] - V[p, a, 1], V[p, q, 2] - V[p, a, 2]
+        total = 0.0
+        if d == 3:
+            for t in range(elements.shape[0]):
+                a, b, c, q = elements[t, 0], elements[t, 1], elements[t, 2], elements[t, 3]
+                ux, uy, uz = W[b, 0] - W[a, 0], W[b, 1] - W[a, 1], W[b, 2] - W[a, 2]
+                vx, vy, vz = W[c, 0] - W[a, 0], W[c, 1] - W[a, 1], W[c, 2] - W[a, 2]
+                wx, wy, wz = W[q, 0] - W[a, 0], W[q, 1] - W[a, 1], W[q, 2] - W[a, 2]
                 vol = (ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx)) / 6.0
-            else:
-                b, c = elements[t, 1], elements[t, 2]
-                ux, uy = V[p, b, 0] - V[p, a, 0], V[p, b, 1] - V[p, a, 1]
-                vx, vy = V[p, c, 0] - V[p, a, 0], V[p, c, 1] - V[p, a, 1]
+                least = min(least, vol * inverse_volumes[t])
+                total += vol
+        else:
+            for t in range(elements.shape[0]):
+                a, b, c = elements[t, 0], elements[t, 1], elements[t, 2]
+                ux, uy = W[b, 0] - W[a, 0], W[b, 1] - W[a, 1]
+                vx, vy = W[c, 0] - W[a, 0], W[c, 1] - W[a, 1]
                 vol = (ux * vy - uy * vx) / 2.0
-            ratio = vol * inverse_volumes[t]
-            if ratio < least:
-                least = ratio
+                least = min(least, vol * inverse_volumes[t])
+                total += vol
         flattest[p] = least
-    return strain, flattest
+        volume[p] = total
+    return strain, flattest, volume
 
 
 class ElementGauge:
@@ -283,8 +275,12 @@ class ElementGauge:
 
     def __call__(self, deformed: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(strain (P,), flattest volume ratio (P,)) of deformed positions (P, n, d)."""
+        return self.measure(deformed)[:2]
+
+    def measure(self, deformed: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(strain, flattest volume ratio, total element volume), each (P,)."""
         V = np.ascontiguousarray(deformed, dtype=np.float64)
-        return _strain_and_flattest(V, self.edges, self._inverse_squared_lengths, self.elements, self._inverse_volumes)
+        return _element_limits(V, self.edges, self._inverse_squared_lengths, self.elements, self._inverse_volumes)
 
 
 # --------------------------------------------------------------------------- batched constraints
@@ -313,12 +309,13 @@ class LimitSet:
         self.rest_surface = np.asarray(rig.rest_surface, dtype=float)
         self.surface_faces = rig.surface_faces
         self.diagonal = float(solid.diagonal)
-        self.rest_volume = float(enclosed_volumes(self.rest_surface[None], self.surface_faces)[0])
         self._rest_centred = np.ascontiguousarray(self.rest_surface - self.rest_surface.mean(axis=0))
-        self._faces = np.ascontiguousarray(self.surface_faces, dtype=np.int64)
+        # The volume of a tet mesh is its elements' sum (= the boundary's enclosed
+        # volume), which the element pass computes anyway.
+        self.gauge = ElementGauge(solid.vertices, solid.elements) if {"volume", "stretch", "inverted"} & set(self.names) else None
+        self.rest_volume = float(self.gauge.rest_volumes.sum()) if self.gauge is not None else float(solid.volume)
         if ("volume" in self.names) and not abs(self.rest_volume) > 0:
             raise ConfigError("the solid encloses no volume, so its volume change has no meaning", "switch the volume limit off (limits.volume=null)")
-        self.gauge = ElementGauge(solid.vertices, solid.elements) if {"stretch", "inverted"} & set(self.names) else None
         if "overlap" in self.names and overlap is None:
             raise ValueError("the overlap limit needs an overlap measure")
         self.overlap = overlap
@@ -334,13 +331,12 @@ class LimitSet:
         """Raw (P,) values of every active limit: deviation/diagonal, |dV|/V, strain,
         -(flattest volume ratio), overlap fraction."""
         out: dict[str, np.ndarray] = {}
-        if "hausdorff" in self.names or "volume" in self.names:
+        if "hausdorff" in self.names:
             V = np.ascontiguousarray(batch.surface_vertices, dtype=np.float64)
-            deviation, volume = _surface_limits(V, self._rest_centred, self._faces)
-            out["hausdorff"] = deviation / self.diagonal
-            out["volume"] = np.abs(volume / self.rest_volume - 1.0)
+            out["hausdorff"] = _aligned_deviations(V, self._rest_centred) / self.diagonal
         if self.gauge is not None:
-            strain, flattest = self.gauge(batch.volume_vertices)
+            strain, flattest, volume = self.gauge.measure(batch.volume_vertices)
+            out["volume"] = np.abs(volume / self.rest_volume - 1.0)
             if "stretch" in self.names:
                 out["stretch"] = strain
             if "inverted" in self.names:
