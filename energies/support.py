@@ -1,0 +1,391 @@
+"""Layer-based support energy: PrusaSlicer 2.5's support rules on a ray grid, batched.
+
+What PrusaSlicer 2.5 supports (``SupportMaterial.cpp``, ``BridgeDetector.cpp``,
+tag version_2.5.2), and how each rule is read on a grid of columns along the
+print direction d_p (the rays of :mod:`framework.raygrid`, one grid per shape
+over its own projected bounding box):
+
+* Overhang. Layer n sticks out where it lies beyond layer n-1 grown by
+  ``layer_height / tan(threshold + 1 deg)`` (threshold from the horizontal);
+  that part is grown back to the full region outside layer n-1. On a surface
+  of slope phi from the horizontal the layer outline moves
+  ``layer_height / tan(phi)`` per layer, so the region is an overhang exactly
+  where phi < threshold + 1 deg: the bottom hits of the columns (where a
+  column enters the solid from below) on facets with
+  ``n . d_p < -cos(threshold + 1 deg)`` are the overhangs, each standing for
+  its cell's area. There is no minimum area. A bottom within the first layer
+  stands on the plate.
+* Bridges (``bridges=True``, PrusaSlicer's ``dont_support_bridges``, on by
+  default). A flat downward region with lines anchored at both ends on the
+  layer below gets no support, however long the span. Per overhang cell, a
+  walk along each of four grid directions (both ways) moves through cells
+  whose own bottom lies within one layer of it (the same flat region) and
+  ends either on an anchor (a cell with material one layer below the bottom)
+  or in the air (a cell empty at that layer, or the grid's edge). A cell with
+  both ends anchored in some direction is bridged. Curved and sloped
+  overhangs end in the air on their upper side, so they are never bridges, as
+  in PrusaSlicer. Not modelled: the 1.5 mm of support PrusaSlicer keeps
+  along a bridge's unanchored edges that cross its direction.
+* Columns. Support goes down from the overhang to the top of the model below
+  it, or to the plate: ``z - z_below`` per cell.
+* Interface. PrusaSlicer puts dense interface layers under every supported
+  overhang on top of the sparse columns, so the filament grows like
+  ``a * volume + b * area``; ``interface_mm`` is the column height (in mm
+  at the slicer's scale) that costs as much as those layers, and each
+  supported cell adds that height to its column.
+
+Value: sum over supported cells of ``(z - z_below + interface) x cell area``,
+a volume. ``normalize=True`` (default) divides by the rest volume, like the
+overhang energy's prism variant; :meth:`SupportEnergy.volume_mm3` gives the
+slicer-scale volume in mm^3 that one global factor turns into PrusaSlicer's
+support filament (docs/bench/fidelity.md).
+
+Scale. The slicer sees the shape with its largest rest extent at ``size_mm``
+(experiments.slicer uses 120 mm); the layer height and the interface height
+are converted to model units with that scale.
+
+Smooth surrogate (``softness`` > 0, degrees): a facet's weight goes from 1 to
+0 over ``softness`` degrees around the threshold (a cubic smoothstep of the
+slope), so the value is continuous in the deformation; 0 (default) is the
+slicer's hard rule.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from supportless.framework.energy import DeformationBatch, EnergyContext
+from supportless.framework.errors import ConfigError
+from supportless.framework.registry import ENERGIES
+
+try:  # the ray grid is moving from framework/ to energies/
+    from supportless.energies.raygrid import GRID_TWIST, _cast_one, print_frame
+except ImportError:  # pragma: no cover - depends on the tree this merges into
+    from supportless.framework.raygrid import GRID_TWIST, _cast_one, print_frame
+
+__all__ = ["SupportEnergy", "support_columns", "DEFAULT_RESOLUTION"]
+
+#: Columns per side of each shape's projected bounding box.
+DEFAULT_RESOLUTION = 64
+
+# Walk directions on the grid: +u, +v and the two diagonals (each walked both ways).
+# The grid is twisted about d_p (framework.raygrid), so a few rational slopes
+# are added: a bridge along a world axis has a walk within 2 degrees of it.
+_DIRECTIONS = np.array([[1, 0], [0, 1], [1, 1], [1, -1], [2, 1], [1, 2], [2, -1], [1, -2], [3, -2], [2, 3]], np.int64)
+
+_AIR = 0
+_SAME = 1
+_ANCHOR = 2
+
+
+@njit(cache=True)
+def _material_at(offsets, heights, facets, entering, ray, z):
+    """Bottom height of the material interval of ``ray`` containing height z,
+    or NaN where the ray is outside the solid at z (depth counted from the
+    entering and leaving hits; overlapping parts count as one solid)."""
+    depth = 0
+    bottom = np.nan
+    for k in range(offsets[ray], offsets[ray + 1]):
+        hz = heights[k]
+        if hz > z:
+            break
+        if entering[facets[k]]:
+            if depth == 0:
+                bottom = hz
+            depth += 1
+        else:
+            depth -= 1
+    return bottom if depth > 0 else np.nan
+
+
+@njit(cache=True)
+def _step(offsets, heights, facets, entering, ray, z, layer):
+    """One step of a walk along a flat bottom at height z into column ``ray``:
+    (_ANCHOR, -1) where that column has material one layer below z, (_SAME,
+    k) where it has a bottom hit k within one layer of z (the flat region
+    goes on), else (_AIR, -1)."""
+    if not np.isnan(_material_at(offsets, heights, facets, entering, ray, z - layer)):
+        return _ANCHOR, -1
+    depth = 0
+    for k in range(offsets[ray], offsets[ray + 1]):
+        hz = heights[k]
+        if hz > z + layer:
+            break
+        if entering[facets[k]]:
+            if depth == 0 and hz > z - layer:
+                return _SAME, k
+            depth += 1
+        else:
+            depth -= 1
+    return _AIR, -1
+
+
+@njit(cache=True)
+def _walk_ends(offsets, heights, facets, entering, ray_of, candidate, nu, nv, layer, dx, dy):
+    """For every candidate bottom hit, how a walk in direction (dx, dy) ends
+    (_ANCHOR or _AIR). Each step goes to the neighbouring column's bottom hit
+    within one layer, so the walks form chains; every hit's end is computed
+    once and shared by the chain (linear time, not a walk per cell)."""
+    n = heights.size
+    ends = np.zeros(n, np.int8)  # 0: not computed yet
+    chain = np.empty(max(nu, nv) + 1, np.int64)
+    for start in range(n):
+        if not candidate[start] or ends[start] != 0:
+            continue
+        length = 0
+        k = start
+        state = _AIR
+        while True:
+            chain[length] = k
+            length += 1
+            ray = ray_of[k]
+            x = ray % nu + dx
+            y = ray // nu + dy
+            if not (0 <= x < nu and 0 <= y < nv):
+                state = _AIR
+                break
+            state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
+            if state != _SAME:
+                break
+            if ends[nxt] != 0:
+                state = ends[nxt]
+                break
+            k = nxt
+        for i in range(length):
+            ends[chain[i]] = state
+    return ends
+
+
+@njit(cache=True)
+def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridges, directions):
+    """(volume, supported area, bridged area) of one shape."""
+    offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, h, faces, counts, 0)
+    if cell_area <= 0.0:
+        return 0.0, 0.0, 0.0
+    nu = counts[0]
+    nv = counts[1]
+    n = hs.size
+    # Bottom hits (a column enters the solid from outside) and what lies below them.
+    ray_of = np.empty(n, np.int64)
+    candidate = np.zeros(n, np.bool_)
+    walks = np.zeros(n, np.bool_)  # flat candidates: the only ones that can be bridges
+    below = np.zeros(n)
+    for ray in range(nu * nv):
+        depth = 0
+        top = 0.0
+        for k in range(offsets[ray], offsets[ray + 1]):
+            ray_of[k] = ray
+            if entering[fs[k]]:
+                if depth == 0 and weight[fs[k]] > 0.0 and hs[k] >= layer:
+                    candidate[k] = True
+                    walks[k] = flat[fs[k]]
+                    below[k] = top
+                depth += 1
+            else:
+                depth -= 1
+                if depth == 0:
+                    top = hs[k]
+    bridged = np.zeros(n, np.bool_)
+    if bridges:
+        open_ = walks.copy()  # flat candidates not yet found bridged
+        for d in range(directions.shape[0]):
+            if not open_.any():
+                break
+            forward = _walk_ends(offsets, hs, fs, entering, ray_of, open_, nu, nv, layer, directions[d, 0], directions[d, 1])
+            # Only hits anchored ahead need the walk back.
+            both = open_ & (forward == _ANCHOR)
+            backward = _walk_ends(offsets, hs, fs, entering, ray_of, both, nu, nv, layer, -directions[d, 0], -directions[d, 1])
+            for k in range(n):
+                if both[k] and backward[k] == _ANCHOR:
+                    bridged[k] = True
+                    open_[k] = False
+    volume = 0.0
+    area = 0.0
+    bridged_area = 0.0
+    for k in range(n):
+        if not candidate[k]:
+            continue
+        if bridged[k]:
+            bridged_area += cell_area
+        else:
+            w = weight[fs[k]]
+            volume += w * (hs[k] - below[k] + interface) * cell_area
+            area += w * cell_area
+    return volume, area, bridged_area
+
+
+@njit(parallel=True, cache=True)
+def _support_batch(plane, heights, faces, counts, weights, flat, layer, interface, bridges, directions):
+    P = plane.shape[0]
+    out = np.zeros((P, 3))
+    for p in prange(P):
+        v, a, b = _support_one(plane[p], heights[p], faces, counts, weights[p], flat[p], layer, interface, bridges, directions)
+        out[p, 0] = v
+        out[p, 1] = a
+        out[p, 2] = b
+    return out
+
+
+def overhang_weights(up_dot_normals: np.ndarray, threshold_deg: float, softness_deg: float = 0.0) -> np.ndarray:
+    """(P, f) weight of each facet as an overhang: 1 where its slope from the
+    horizontal is below ``threshold + 1`` degrees (PrusaSlicer's inclusive
+    rule), 0 elsewhere; with ``softness`` a smoothstep over that many degrees
+    centred on the threshold. Only down-facing facets (n . d_p < 0) count."""
+    down = -np.asarray(up_dot_normals, dtype=float)
+    limit = np.radians(threshold_deg + 1.0)
+    if softness_deg <= 0.0:
+        return np.where(down > np.cos(limit), 1.0, 0.0)
+    slope = np.arccos(np.clip(down, -1.0, 1.0))  # angle of the facet from the horizontal
+    t = np.clip((limit + 0.5 * np.radians(softness_deg) - slope) / np.radians(softness_deg), 0.0, 1.0)
+    return np.where(down > 0.0, t * t * (3.0 - 2.0 * t), 0.0)
+
+
+def support_columns(
+    vertices: np.ndarray,
+    faces: np.ndarray,
+    weights: np.ndarray,
+    up,
+    *,
+    layer_height: float,
+    interface: float = 0.0,
+    bridges: bool = True,
+    flat: np.ndarray | None = None,
+    resolution: int = DEFAULT_RESOLUTION,
+    heights: np.ndarray | None = None,
+) -> np.ndarray:
+    """The layer model on a batch of surfaces, in the surfaces' length unit.
+
+    Parameters
+    ----------
+    vertices : (P, s, 3) surfaces; faces : (f, 3) outward triangles
+    weights : (P, f) overhang weight per facet (:func:`overhang_weights`)
+    up : (3,) print direction
+    layer_height, interface : lengths in the surfaces' unit
+    bridges : leave anchored flat regions unsupported
+    flat : (P, f) bool, the facets that may be bridges (default: all overhangs)
+    resolution : columns per side of each shape's projected bounding box
+    heights : optional (P, s) heights above the plate (default: from each
+        shape's lowest vertex)
+
+    Returns
+    -------
+    (P, 3) array: support volume (with the interface), supported overhang
+    area, bridged area
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    frame = print_frame(np.asarray(up, dtype=float), GRID_TWIST)
+    plane = np.ascontiguousarray(vertices @ frame[:2].T)
+    if heights is None:
+        heights = vertices @ frame[2]
+        heights = heights - heights.min(axis=-1, keepdims=True)
+    counts = np.array([resolution, resolution], np.int64)
+    weights = np.ascontiguousarray(weights, dtype=float)
+    flat = np.ascontiguousarray(weights > 0.0 if flat is None else flat, dtype=np.bool_)
+    return _support_batch(
+        plane, np.ascontiguousarray(heights, dtype=float), np.ascontiguousarray(faces, dtype=np.int64), counts,
+        weights, flat, float(layer_height), float(interface), bool(bridges), _DIRECTIONS,
+    )
+
+
+def _positive(name: str, value, fix: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)) or not (0.0 < value < np.inf):
+        raise ConfigError(f"support {name} = {value!r} is not a positive number", fix)
+    return float(value)
+
+
+@ENERGIES.register("support", kind="printability")
+class SupportEnergy:
+    """Support volume by PrusaSlicer's layer rules (see the module docstring).
+
+    Parameters
+    ----------
+    context : EnergyContext (3D only)
+    threshold : float, optional
+        Slicer overhang threshold in degrees from the horizontal; default
+        ``90 - alpha_max`` of the printer (what experiments.slicer passes).
+    bridges : bool
+        PrusaSlicer's ``dont_support_bridges`` (default True).
+    bridge_slope : float
+        Overhang facets steeper than this (degrees from the horizontal) are
+        never bridges (sloped and curved overhangs are perimeter bands in
+        PrusaSlicer); it also keeps the bridge walks off most of a mesh.
+    resolution : int
+        Columns per side of each shape's grid (default 64).
+    size_mm, layer_height_mm, interface_mm : float
+        The slicer's scale (largest rest extent), layer height and the
+        interface's equivalent column height (see the module docstring).
+    softness : float
+        Degrees of the smooth surrogate; 0 is the hard rule.
+    normalize : bool
+        Divide by the rest volume.
+
+    Calling it on a batch returns (P,) values >= 0.
+    """
+
+    name = "support"
+
+    def __init__(
+        self,
+        context: EnergyContext,
+        *,
+        threshold: float | None = None,
+        bridges: bool = True,
+        bridge_slope: float = 10.0,
+        resolution: int = DEFAULT_RESOLUTION,
+        size_mm: float = 120.0,
+        layer_height_mm: float = 0.2,
+        interface_mm: float = 4.0,
+        softness: float = 0.0,
+        normalize: bool = True,
+    ):
+        if context.dim != 3:
+            raise ConfigError("the support energy slices 3D shapes only", "use the overhang energy for 2D shapes")
+        if threshold is None:
+            threshold = 90.0 - context.printer.alpha_max
+        if isinstance(threshold, bool) or not (isinstance(threshold, (int, float, np.integer, np.floating)) and 0.0 < threshold < 90.0):
+            raise ConfigError(f"support threshold = {threshold!r} is not an angle in (0, 90) degrees", "use e.g. 45 (from the horizontal)")
+        if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or not 1 <= resolution <= 1024:
+            raise ConfigError(f"support resolution = {resolution!r} is not a whole number in [1, 1024]", "use e.g. 64")
+        if isinstance(softness, bool) or not (isinstance(softness, (int, float, np.integer, np.floating)) and 0.0 <= softness < 45.0):
+            raise ConfigError(f"support softness = {softness!r} is not in [0, 45) degrees", "use 0 (the slicer's rule) or e.g. 4")
+        size_mm = _positive("size_mm", size_mm, "give the slicer's largest extent, e.g. 120")
+        layer_height_mm = _positive("layer_height_mm", layer_height_mm, "give the slicer's layer height, e.g. 0.2")
+        if isinstance(interface_mm, bool) or not (isinstance(interface_mm, (int, float, np.integer, np.floating)) and 0.0 <= interface_mm < np.inf):
+            raise ConfigError(f"support interface_mm = {interface_mm!r} is not a number >= 0", "use e.g. 4, or 0 for columns only")
+        rig = context.rig
+        self.up = context.printer.up
+        self.faces = rig.surface_faces
+        self.threshold = float(threshold)
+        self.softness = float(softness)
+        self.bridges = bool(bridges)
+        if isinstance(bridge_slope, bool) or not (isinstance(bridge_slope, (int, float, np.integer, np.floating)) and 0.0 <= bridge_slope < 90.0):
+            raise ConfigError(f"support bridge_slope = {bridge_slope!r} is not in [0, 90) degrees", "use e.g. 10")
+        self.flat_cos = float(np.cos(np.radians(bridge_slope)))
+        self.resolution = int(resolution)
+        frame = print_frame(self.up)
+        extent = float(np.ptp(rig.rest_surface @ frame.T, axis=0).max())
+        if not extent > 0:
+            raise ConfigError("the rest shape has zero extent", "check the mesh")
+        #: mm per model unit at the slicer's scale
+        self.mm_per_unit = size_mm / extent
+        self.layer = layer_height_mm / self.mm_per_unit
+        self.interface = float(interface_mm) / self.mm_per_unit
+        volume = abs(rig.solid.volume)
+        self.scale = 1.0 / volume if normalize else 1.0
+
+    def columns(self, batch: DeformationBatch) -> np.ndarray:
+        """(P, 3): volume with interface, supported area, bridged area, in model units."""
+        weights = overhang_weights(batch.up_dot_normals, self.threshold, self.softness)
+        flat = (weights > 0.0) & (-batch.up_dot_normals >= self.flat_cos)
+        return support_columns(
+            batch.surface_vertices, self.faces, weights, self.up, layer_height=self.layer, interface=self.interface,
+            bridges=self.bridges, flat=flat, resolution=self.resolution, heights=batch.vertex_heights,
+        )
+
+    def volume_mm3(self, batch: DeformationBatch) -> np.ndarray:
+        """(P,) the model's support volume at the slicer's scale, mm^3."""
+        return self.columns(batch)[:, 0] * self.mm_per_unit**3
+
+    def __call__(self, batch: DeformationBatch) -> np.ndarray:
+        return self.columns(batch)[:, 0] * self.scale
