@@ -21,8 +21,9 @@ over its own projected bounding box):
   walk along each of four grid directions (both ways) moves through cells
   whose own bottom lies within one layer of it (the same flat region) and
   ends either on an anchor (a cell with material one layer below the bottom)
-  or in the air (a cell empty at that layer, or the grid's edge). A cell with
-  both ends anchored in some direction is bridged. Curved and sloped
+  or in the air (a cell empty at that layer, or the grid's edge). Once a
+  cell has both ends anchored in some direction, its whole flat region is
+  bridged (PrusaSlicer decides per region, with one bridge direction). Curved and sloped
   overhangs end in the air on their upper side, so they are never bridges, as
   in PrusaSlicer. Not modelled: the 1.5 mm of support PrusaSlicer keeps
   along a bridge's unanchored edges that cross its direction.
@@ -158,6 +159,34 @@ def _walk_ends(offsets, heights, facets, entering, ray_of, candidate, nu, nv, la
 
 
 @njit(cache=True)
+def _spread(offsets, heights, facets, entering, ray_of, walks, bridged, nu, nv, layer):
+    """PrusaSlicer bridges a whole bottom region once some line across it is
+    anchored at both ends: spread ``bridged`` over each flat region (bottom
+    hits of 4-neighbouring columns within one layer of each other)."""
+    queue = np.empty(heights.size, np.int64)
+    size = 0
+    for k in range(heights.size):
+        if bridged[k]:
+            queue[size] = k
+            size += 1
+    head = 0
+    while head < size:
+        k = queue[head]
+        head += 1
+        ray = ray_of[k]
+        for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            x = ray % nu + dx
+            y = ray // nu + dy
+            if not (0 <= x < nu and 0 <= y < nv):
+                continue
+            state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
+            if state == _SAME and walks[nxt] and not bridged[nxt]:
+                bridged[nxt] = True
+                queue[size] = nxt
+                size += 1
+
+
+@njit(cache=True)
 def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridges, directions):
     """(volume, supported area, bridged area) of one shape."""
     offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, h, faces, counts, 0)
@@ -200,6 +229,7 @@ def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridge
                 if both[k] and backward[k] == _ANCHOR:
                     bridged[k] = True
                     open_[k] = False
+        _spread(offsets, hs, fs, entering, ray_of, walks, bridged, nu, nv, layer)
     volume = 0.0
     area = 0.0
     bridged_area = 0.0
