@@ -365,7 +365,7 @@ class SupportEnergy:
         resolution: int = DEFAULT_RESOLUTION,
         size_mm: float = 120.0,
         layer_height_mm: float = 0.2,
-        interface_mm: float = 4.0,
+        interface_mm: float = 6.0,
         softness: float = 0.0,
         normalize: bool = True,
     ):

@@ -128,3 +128,74 @@ def test_bad_parameters_are_config_errors(params):
     context, _ = rest_batch(tee(30.0, 20.0))
     with pytest.raises(ConfigError):
         SupportEnergy(context, **params)
+
+
+# ----------------------------------------------------------------------------- the polygon reference
+
+
+def reference_volume(solid: Solid, **params) -> float:
+    from supportless.energies.support_reference import reference_support
+
+    return reference_support(solid.vertices, solid.boundary, **params).volume_mm3
+
+
+def test_the_reference_gives_the_analytic_volumes():
+    assert reference_volume(box_union([((0, 0, 0), (20, 20, 20))])) == 0.0
+    assert reference_volume(tee(30.0, 20.0)) == pytest.approx(800.0 * 20.0, rel=0.01)
+    slab, span = slab_on_pillars()
+    assert reference_volume(slab, bridges=False) == pytest.approx(span, rel=0.01)
+    # Only the corners of the span, where the pillars' edges meet the slab's, stay supported.
+    assert reference_volume(slab, bridges=True) < 0.01 * span
+    shallow, wedge = leaning_wall(30.0)
+    assert reference_volume(shallow) == pytest.approx(wedge, rel=0.03)
+    assert reference_volume(leaning_wall(60.0)[0]) == 0.0
+
+
+@pytest.mark.parametrize("bridges", [True, False])
+def test_the_fast_model_agrees_with_the_polygon_reference(bridges):
+    shapes = [tee(30.0, 20.0), tee(50.0, 8.0), slab_on_pillars()[0], leaning_wall(30.0)[0], leaning_wall(40.0)[0]]
+    for solid in shapes:
+        fast = model_volume(solid, bridges=bridges, size_mm=float(np.ptp(solid.vertices, axis=0).max()))
+        exact = reference_volume(solid, bridges=bridges)
+        assert fast == pytest.approx(exact, rel=0.05, abs=0.01 * 800.0 * 20.0)
+
+
+def test_the_fast_model_agrees_with_the_reference_on_a_turned_tee():
+    from supportless.framework.skinning import rotation_matrices
+
+    solid = tee(30.0, 20.0)
+    R = rotation_matrices(np.radians([20.0, 0.0, 0.0]), 3)  # the cap tilts 20 degrees: still an overhang
+    turned = Solid(solid.vertices @ R.T, solid.elements, solid.boundary)
+    fast = model_volume(turned, size_mm=float(np.ptp(turned.vertices, axis=0).max()))
+    exact = reference_volume(turned)
+    assert exact > 0
+    assert fast == pytest.approx(exact, rel=0.05)
+
+
+# ----------------------------------------------------------------------------- PrusaSlicer
+
+
+@pytest.mark.slow
+def test_the_model_agrees_with_prusaslicer_on_a_family_of_tees_after_one_calibration():
+    from supportless.experiments.slicer import SlicerSettings, slice_meshes, slicer_available
+
+    if not slicer_available():
+        pytest.skip("PrusaSlicer is not installed (apt-get install prusa-slicer)")
+    # PrusaSlicer 2.5 bridges part of a T's cap when dont_support_bridges is on,
+    # which neither the model nor the reference reproduces (docs/bench/fidelity.md):
+    # the family is compared with bridges supported on both sides. Caps of
+    # 40 mm and less get 10-40 % more filament than the model says (the
+    # contact margin and the support's outline, not modelled; see
+    # docs/bench/fidelity.md), so the family starts at 50 mm.
+    family = [tee(w, h) for w in (50.0, 60.0, 70.0) for h in (10.0, 25.0)]
+    settings = SlicerSettings(extra=("--dont-support-bridges=0",))
+    sliced = slice_meshes([(s.vertices, s.boundary) for s in family], (0, 0, 1), 45.0, settings=settings)
+    assert all(r.ok for r in sliced), [r.message for r in sliced]
+    scale = sliced[0].scale
+    model = np.array([
+        model_volume(s, bridges=False, interface_mm=6.0, size_mm=scale * float(np.ptp(s.vertices, axis=0).max())) * scale**3
+        for s in family
+    ])
+    filament = np.array([r.support_mm for r in sliced])
+    factor = np.median(filament / model)  # the one global calibration: mm of filament per mm^3
+    np.testing.assert_array_less(np.abs(factor * model - filament) / filament, 0.10)
