@@ -71,11 +71,15 @@ __all__ = ["SupportEnergy", "support_columns", "DEFAULT_RESOLUTION"]
 DEFAULT_RESOLUTION = 64
 
 # Walk directions on the grid: +u, +v and the two diagonals (each walked both ways).
-# The grid is twisted about d_p (framework.raygrid), so a few rational slopes
-# are added: a bridge along a world axis has a walk within 2 degrees of it.
-_DIRECTIONS = np.array([[1, 0], [0, 1], [1, 1], [1, -1], [2, 1], [1, 2], [2, -1], [1, -2], [3, -2], [2, 3]], np.int64)
 
 _AIR = 0
+#: Neighbours of a cell: the four sides first, then the corners.
+_NEIGHBOURS = ((1, 0), (-1, 0), (0, 1), (0, -1), (1, 1), (-1, -1), (1, -1), (-1, 1))
+#: Bins of the anchored edges' directions (15 degrees).
+_BINS = 12
+#: A bridged region whose edges in the air cross its direction at no more
+#: than this fraction of their cells runs along it (the rest is staircase).
+_ALONG_ONLY = 0.2
 _SAME = 1
 _ANCHOR = 2
 
@@ -123,77 +127,204 @@ def _step(offsets, heights, facets, entering, ray, z, layer):
 
 
 @njit(cache=True)
-def _walk_ends(offsets, heights, facets, entering, ray_of, candidate, nu, nv, layer, dx, dy):
-    """For every candidate bottom hit, how a walk in direction (dx, dy) ends
-    (_ANCHOR or _AIR). Each step goes to the neighbouring column's bottom hit
-    within one layer, so the walks form chains; every hit's end is computed
-    once and shared by the chain (linear time, not a walk per cell)."""
-    n = heights.size
-    ends = np.zeros(n, np.int8)  # 0: not computed yet
-    chain = np.empty(max(nu, nv) + 1, np.int64)
-    for start in range(n):
-        if not candidate[start] or ends[start] != 0:
-            continue
-        length = 0
-        k = start
-        state = _AIR
-        while True:
-            chain[length] = k
-            length += 1
-            ray = ray_of[k]
-            x = ray % nu + dx
-            y = ray // nu + dy
-            if not (0 <= x < nu and 0 <= y < nv):
-                state = _AIR
-                break
-            state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
-            if state != _SAME:
-                break
-            if ends[nxt] != 0:
-                state = ends[nxt]
-                break
-            k = nxt
-        for i in range(length):
-            ends[chain[i]] = state
-    return ends
-
-
-@njit(cache=True)
-def _spread(offsets, heights, facets, entering, ray_of, walks, bridged, nu, nv, layer):
-    """PrusaSlicer bridges a whole bottom region once some line across it is
-    anchored at both ends: spread ``bridged`` over each flat region (bottom
-    hits of 4-neighbouring columns within one layer of each other)."""
-    queue = np.empty(heights.size, np.int64)
-    size = 0
-    for k in range(heights.size):
-        if bridged[k]:
-            queue[size] = k
-            size += 1
+def _flood_steps(offsets, heights, facets, entering, ray_of, label, region, queue, size, steps, nu, nv, layer, limit):
+    """Multi-source flood inside one region from the ``size`` hits in
+    ``queue`` (steps 0), up to ``limit`` steps: grid steps to the nearest."""
     head = 0
     while head < size:
         k = queue[head]
         head += 1
+        if steps[k] + 1.5 >= limit:
+            continue
         ray = ray_of[k]
         for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
             x = ray % nu + dx
             y = ray // nu + dy
-            if not (0 <= x < nu and 0 <= y < nv):
-                continue
-            state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
-            if state == _SAME and walks[nxt] and not bridged[nxt]:
-                bridged[nxt] = True
-                queue[size] = nxt
-                size += 1
+            if 0 <= x < nu and 0 <= y < nv:
+                state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
+                if state == _SAME and label[nxt] == region and steps[nxt] < 0:
+                    steps[nxt] = steps[k] + 1
+                    queue[size] = nxt
+                    size += 1
 
 
 @njit(cache=True)
-def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridges, directions):
+def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du, dv, layer, perimeter, band):
+    """PrusaSlicer 2.5's bridges on the grid: (P,) bool, the bottom hits that
+    are bridged.
+
+    Flat overhang hits are joined into regions (4-neighbouring columns whose
+    bottoms lie within one layer). A region with an anchor (a neighbour with
+    material one layer below) is a bridge: BridgeDetector's test lines span
+    the anchors' bounding box, so a region that rests on the layer below along
+    an edge always has lines with both ends anchored, along that edge. The
+    bridge direction is the most common direction of the anchored edges. The perimeters
+    (``perimeter`` wide) along the region's edges in the air stay supported
+    (a closed or bent overhanging perimeter is no bridge), and so does a
+    ``band`` inside them along the edges that cross the direction by more
+    than 30 degrees (PrusaSlicer's SUPPORT_MATERIAL_MARGIN along unsupported
+    bridge edges). A region whose edges in the air all run along the
+    direction (a slab between two supports) is bridged whole.
+    """
+    n = heights.size
+    label = -np.ones(n, np.int64)
+    bridged = np.zeros(n, np.bool_)
+    queue = np.empty(n, np.int64)
+    members = np.empty(n, np.int64)
+    queue2 = np.empty(n, np.int64)
+    to_air = np.empty(n, np.int64)
+    to_cross = np.empty(n, np.int64)
+    nx = np.zeros(n)
+    ny = np.zeros(n)
+    air = np.zeros(n, np.bool_)
+    side = np.sqrt(du * dv)
+    histogram = np.zeros(_BINS)
+    for start in range(n):
+        if not flat[start] or label[start] >= 0:
+            continue
+        # Flood the region; note each member's anchor and air sides.
+        count = 0
+        label[start] = start
+        members[count] = start
+        count += 1
+        head = 0
+        histogram[:] = 0.0
+        anchors = 0
+        sx = sy = sxx = syy = sxy = 0.0
+        while head < count:
+            k = members[head]
+            head += 1
+            ray = ray_of[k]
+            x0 = ray % nu
+            y0 = ray // nu
+            ax = 0.0
+            ay = 0.0
+            for dx, dy in _NEIGHBOURS:
+                x = x0 + dx
+                y = y0 + dy
+                state = _AIR
+                nxt = -1
+                if 0 <= x < nu and 0 <= y < nv:
+                    state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
+                # Normals from all eight neighbours (world units): four would
+                # only give the grid's axes along a staircase edge.
+                if state == _ANCHOR:
+                    ax += dx * du
+                    ay += dy * dv
+                elif state == _AIR:
+                    nx[k] += dx * du
+                    ny[k] += dy * dv
+                    if dx == 0 or dy == 0:
+                        air[k] = True
+                elif (dx == 0 or dy == 0) and flat[nxt] and label[nxt] < 0:
+                    label[nxt] = start
+                    members[count] = nxt
+                    count += 1
+            norm = np.sqrt(ax * ax + ay * ay)
+            if norm > 0.0:
+                # The anchored edge runs across its normal; angles mod 180 degrees.
+                angle = (np.arctan2(ay, ax) + 0.5 * np.pi) % np.pi
+                histogram[int(angle / np.pi * _BINS) % _BINS] += 1.0
+                anchors += 1
+                px = x0 * du
+                py = y0 * dv
+                sx += px
+                sy += py
+                sxx += px * px
+                syy += py * py
+                sxy += px * py
+        if anchors == 0:
+            continue
+        # The bridge direction. Anchors far apart (a slab between supports):
+        # BridgeDetector's longest anchored lines join them, along their main
+        # axis. Otherwise along the most common anchored edge direction (the
+        # lines inside the anchor band run along it).
+        mx = sx / anchors
+        my = sy / anchors
+        cxx = sxx / anchors - mx * mx
+        cyy = syy / anchors - my * my
+        cxy = sxy / anchors - mx * my
+        spread = np.sqrt(0.25 * (cxx - cyy) ** 2 + cxy * cxy)
+        major = 0.5 * (cxx + cyy) + spread
+        minor = 0.5 * (cxx + cyy) - spread
+        if major > 4.0 * max(minor, 0.0) and major > 0.0:
+            angle = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
+        else:
+            angle = (np.argmax(histogram) + 0.5) * np.pi / _BINS
+        ax = np.cos(angle)
+        ay = np.sin(angle)
+        # Distances (in cells) from the edges in the air: the perimeters along
+        # every such edge, and the band along those crossing the direction.
+        size_all = 0
+        size_cross = 0
+        for i in range(count):
+            k = members[i]
+            to_air[k] = -1
+            to_cross[k] = -1
+            if air[k]:
+                to_air[k] = 0
+                queue[size_all] = k
+                size_all += 1
+                norm = np.sqrt(nx[k] * nx[k] + ny[k] * ny[k])
+                if norm == 0.0 or abs(nx[k] * ax + ny[k] * ay) >= 0.5 * norm:
+                    to_cross[k] = 0
+                    queue2[size_cross] = k
+                    size_cross += 1
+        if size_cross <= _ALONG_ONLY * size_all:
+            # The edges in the air run along the bridge (but for the grid's
+            # staircase at the corners): their perimeters are straight
+            # segments anchored at both ends, bridges themselves.
+            for i in range(count):
+                bridged[members[i]] = True
+            continue
+        _flood_steps(offsets, heights, facets, entering, ray_of, label, start, queue, size_all, to_air, nu, nv, layer, perimeter / side)
+        _flood_steps(offsets, heights, facets, entering, ray_of, label, start, queue2, size_cross, to_cross, nu, nv, layer, (perimeter + band) / side)
+        for i in range(count):
+            k = members[i]
+            kept = (to_air[k] >= 0 and (to_air[k] + 0.5) * side < perimeter) or (
+                to_cross[k] >= 0 and (to_cross[k] + 0.5) * side < perimeter + band
+            )
+            bridged[k] = not kept
+    return bridged
+
+
+@njit(cache=True)
+def _outline_sides(offsets, heights, supported, ray, nu, nv, z, reach, du, dv):
+    """Length of the sides of column ``ray``'s cell beyond which no supported
+    overhang lies within ``reach`` of height z: the outline of the support."""
+    x0 = ray % nu
+    y0 = ray // nu
+    length = 0.0
+    for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        x = x0 + dx
+        y = y0 + dy
+        inside = False
+        if 0 <= x < nu and 0 <= y < nv:
+            r = y * nu + x
+            for k in range(offsets[r], offsets[r + 1]):
+                if supported[k] and abs(heights[k] - z) <= reach:
+                    inside = True
+                    break
+        if not inside:
+            length += dv if dx != 0 else du
+    return length
+
+
+#: Mean length of a grid staircase over the length of the straight edge it
+#: follows, over all edge directions (4 / pi).
+_STAIRCASE = 4.0 / np.pi
+
+
+@njit(cache=True)
+def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridges, perimeter, band, outline, slope):
     """(volume, supported area, bridged area) of one shape."""
     offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, h, faces, counts, 0)
     if cell_area <= 0.0:
         return 0.0, 0.0, 0.0
     nu = counts[0]
     nv = counts[1]
+    du = step[0]
+    dv = step[1]
     n = hs.size
     # Bottom hits (a column enters the solid from outside) and what lies below them.
     ray_of = np.empty(n, np.int64)
@@ -215,21 +346,14 @@ def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridge
                 depth -= 1
                 if depth == 0:
                     top = hs[k]
-    bridged = np.zeros(n, np.bool_)
     if bridges:
-        open_ = walks.copy()  # flat candidates not yet found bridged
-        for d in range(directions.shape[0]):
-            if not open_.any():
-                break
-            forward = _walk_ends(offsets, hs, fs, entering, ray_of, open_, nu, nv, layer, directions[d, 0], directions[d, 1])
-            # Only hits anchored ahead need the walk back.
-            both = open_ & (forward == _ANCHOR)
-            backward = _walk_ends(offsets, hs, fs, entering, ray_of, both, nu, nv, layer, -directions[d, 0], -directions[d, 1])
-            for k in range(n):
-                if both[k] and backward[k] == _ANCHOR:
-                    bridged[k] = True
-                    open_[k] = False
-        _spread(offsets, hs, fs, entering, ray_of, walks, bridged, nu, nv, layer)
+        bridged = _bridge_regions(offsets, hs, fs, entering, ray_of, walks, nu, nv, du, dv, layer, perimeter, band)
+    else:
+        bridged = np.zeros(n, np.bool_)
+    supported = candidate & ~bridged
+    # Neighbouring overhang cells of one sloped surface differ in height by
+    # up to a cell's diagonal times the slope.
+    reach = layer + np.sqrt(du * du + dv * dv) * slope
     volume = 0.0
     area = 0.0
     bridged_area = 0.0
@@ -238,19 +362,23 @@ def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridge
             continue
         if bridged[k]:
             bridged_area += cell_area
-        else:
-            w = weight[fs[k]]
-            volume += w * (hs[k] - below[k] + interface) * cell_area
-            area += w * cell_area
+            continue
+        w = weight[fs[k]]
+        column = hs[k] - below[k] + interface
+        grown = cell_area
+        if outline > 0.0:
+            grown += outline * _outline_sides(offsets, hs, supported, ray_of[k], nu, nv, hs[k], reach, du, dv) / _STAIRCASE
+        volume += w * column * grown
+        area += w * cell_area
     return volume, area, bridged_area
 
 
 @njit(parallel=True, cache=True)
-def _support_batch(plane, heights, faces, counts, weights, flat, layer, interface, bridges, directions):
+def _support_batch(plane, heights, faces, counts, weights, flat, layer, interface, bridges, perimeter, band, outline, slope):
     P = plane.shape[0]
     out = np.zeros((P, 3))
     for p in prange(P):
-        v, a, b = _support_one(plane[p], heights[p], faces, counts, weights[p], flat[p], layer, interface, bridges, directions)
+        v, a, b = _support_one(plane[p], heights[p], faces, counts, weights[p], flat[p], layer, interface, bridges, perimeter, band, outline, slope)
         out[p, 0] = v
         out[p, 1] = a
         out[p, 2] = b
@@ -281,6 +409,10 @@ def support_columns(
     interface: float = 0.0,
     bridges: bool = True,
     flat: np.ndarray | None = None,
+    perimeter: float = 0.0,
+    band: float = 0.0,
+    outline: float = 0.0,
+    threshold_deg: float = 45.0,
     resolution: int = DEFAULT_RESOLUTION,
     heights: np.ndarray | None = None,
 ) -> np.ndarray:
@@ -294,6 +426,11 @@ def support_columns(
     layer_height, interface : lengths in the surfaces' unit
     bridges : leave anchored flat regions unsupported
     flat : (P, f) bool, the facets that may be bridges (default: all overhangs)
+    perimeter : width of the perimeters (a length)
+    band : support kept along a bridge's unsupported edges (a length)
+    outline : outward growth of the supported region (a length)
+    threshold_deg : the overhang threshold (bounds the slope between
+        neighbouring overhang cells)
     resolution : columns per side of each shape's projected bounding box
     heights : optional (P, s) heights above the plate (default: from each
         shape's lowest vertex)
@@ -314,7 +451,8 @@ def support_columns(
     flat = np.ascontiguousarray(weights > 0.0 if flat is None else flat, dtype=np.bool_)
     return _support_batch(
         plane, np.ascontiguousarray(heights, dtype=float), np.ascontiguousarray(faces, dtype=np.int64), counts,
-        weights, flat, float(layer_height), float(interface), bool(bridges), _DIRECTIONS,
+        weights, flat, float(layer_height), float(interface), bool(bridges), float(perimeter), float(band), float(outline),
+        float(np.tan(np.radians(threshold_deg + 1.0))),
     )
 
 
@@ -345,6 +483,15 @@ class SupportEnergy:
     size_mm, layer_height_mm, interface_mm : float
         The slicer's scale (largest rest extent), layer height and the
         interface's equivalent column height (see the module docstring).
+    perimeters_mm : float
+        Width of the perimeters (PrusaSlicer's 2 perimeters of 0.45 mm), kept
+        supported along a bridge's edges in the air.
+    bridge_band_mm : float
+        Support kept along a bridge's unsupported edges (PrusaSlicer's
+        SUPPORT_MATERIAL_MARGIN, 1.5 mm).
+    outline_mm : float
+        Outward growth of every supported region (the support grid rounds
+        regions out to its cells; 2 mm read off PrusaSlicer's G-code).
     softness : float
         Degrees of the smooth surrogate; 0 is the hard rule.
     normalize : bool
@@ -366,6 +513,9 @@ class SupportEnergy:
         size_mm: float = 120.0,
         layer_height_mm: float = 0.2,
         interface_mm: float = 6.0,
+        bridge_band_mm: float = 1.5,
+        perimeters_mm: float = 0.9,
+        outline_mm: float = 2.0,
         softness: float = 0.0,
         normalize: bool = True,
     ):
@@ -383,6 +533,9 @@ class SupportEnergy:
         layer_height_mm = _positive("layer_height_mm", layer_height_mm, "give the slicer's layer height, e.g. 0.2")
         if isinstance(interface_mm, bool) or not (isinstance(interface_mm, (int, float, np.integer, np.floating)) and 0.0 <= interface_mm < np.inf):
             raise ConfigError(f"support interface_mm = {interface_mm!r} is not a number >= 0", "use e.g. 4, or 0 for columns only")
+        for name, value in (("bridge_band_mm", bridge_band_mm), ("perimeters_mm", perimeters_mm), ("outline_mm", outline_mm)):
+            if isinstance(value, bool) or not (isinstance(value, (int, float, np.integer, np.floating)) and 0.0 <= value < np.inf):
+                raise ConfigError(f"support {name} = {value!r} is not a number >= 0", "use e.g. 1.5 or 2, or 0 for none")
         rig = context.rig
         self.up = context.printer.up
         self.faces = rig.surface_faces
@@ -401,6 +554,9 @@ class SupportEnergy:
         self.mm_per_unit = size_mm / extent
         self.layer = layer_height_mm / self.mm_per_unit
         self.interface = float(interface_mm) / self.mm_per_unit
+        self.band = float(bridge_band_mm) / self.mm_per_unit
+        self.perimeter = float(perimeters_mm) / self.mm_per_unit
+        self.outline = float(outline_mm) / self.mm_per_unit
         volume = abs(rig.solid.volume)
         self.scale = 1.0 / volume if normalize else 1.0
 
@@ -410,7 +566,8 @@ class SupportEnergy:
         flat = (weights > 0.0) & (-batch.up_dot_normals >= self.flat_cos)
         return support_columns(
             batch.surface_vertices, self.faces, weights, self.up, layer_height=self.layer, interface=self.interface,
-            bridges=self.bridges, flat=flat, resolution=self.resolution, heights=batch.vertex_heights,
+            bridges=self.bridges, flat=flat, perimeter=self.perimeter, band=self.band, outline=self.outline, threshold_deg=self.threshold,
+            resolution=self.resolution, heights=batch.vertex_heights,
         )
 
     def volume_mm3(self, batch: DeformationBatch) -> np.ndarray:

@@ -29,8 +29,9 @@ Rules (SupportMaterial.cpp / BridgeDetector.cpp, tag version_2.5.2; Clipper
 
 Returned: the support volume (mm^3 at the slicer's scale) with the interface
 term of the fast model (``interface_mm`` x contact area), and the contact
-area. Not modelled, as in the fast model: the contact's outward margin, the
-XY gap to the model, the support pattern itself (that is the one global
+area; ``outline_mm`` grows each contact outward (outside the model) as the
+fast model's outline term does. Not modelled, as in the fast model: the XY
+gap to the model and the support pattern itself (that is the one global
 calibration factor).
 """
 
@@ -54,6 +55,10 @@ __all__ = ["ReferenceSupport", "reference_support", "layer_loops"]
 UNITS = 1e4
 #: Support kept along a bridge's unanchored edges (PrusaSlicer's SUPPORT_MATERIAL_MARGIN), mm.
 SUPPORT_MARGIN_MM = 1.5
+#: Opening that removes the pieces narrower than about one extrusion that the
+#: bridges leave (PrusaSlicer prints no support for those: ApplySafetyOffset and
+#: its support grid drop them; a slab between two pillars gets none), mm.
+SAFETY_MM = 0.25
 
 
 @dataclass(frozen=True)
@@ -187,27 +192,35 @@ def _regions(paths):
 
 def _bridge_angle(region, lower, spacing_mm: float):
     """BridgeDetector.detect_angle: the direction whose anchored lines cover
-    the most length, or None when no line is anchored at both ends."""
+    the most length, or None when no line is anchored at both ends.
+
+    As in PrusaSlicer, the test lines span the bounding box of the anchors
+    (turned to the direction), not of the region: a region that rests on the
+    layer below along a straight edge is a bridge along that edge (lines
+    inside the anchor band have both ends in it), a T's cap included."""
     anchors = _boolean(_grow(region, spacing_mm), lower, pyclipper.CT_INTERSECTION)
     if not anchors:
         return None
     clip = _grow(region, 0.5 * spacing_mm)
     points = np.array([pt for path in anchors for pt in path], float)
-    centre = points.mean(axis=0)
-    radius = float(np.linalg.norm(points - centre, axis=1).max()) + spacing_mm * UNITS
     step = spacing_mm * UNITS
-    best, best_cover = None, 0.0
+    best, best_cover, best_length = None, 0.0, np.inf
     for angle in np.radians(np.arange(0.0, 180.0, 5.0)):
-        d = np.array([np.cos(angle), np.sin(angle)])
-        n = np.array([-d[1], d[0]])
-        offsets = np.arange(-radius, radius + step, step)
-        lines = [np.round([centre + o * n - radius * d, centre + o * n + radius * d]).astype(np.int64).tolist() for o in offsets]
-        cover = 0.0
+        c, s = np.cos(angle), np.sin(angle)
+        turned = points @ np.array([[c, -s], [s, c]])  # rotated by -angle
+        (x0, y0), (x1, y1) = turned.min(axis=0), turned.max(axis=0)
+        lines = []
+        for y in np.arange(y0, y1 + 0.5, step):
+            lines.append(np.round([[c * x0 - s * y, c * y + s * x0], [c * x1 - s * y, c * y + s * x1]]).astype(np.int64).tolist())
+        cover, longest = 0.0, 0.0
         for piece in _clip_lines(lines, clip):
             if len(piece) >= 2 and _inside(piece[0], anchors) and _inside(piece[-1], anchors):
-                cover += float(np.linalg.norm(np.subtract(piece[-1], piece[0])))
-        if cover > best_cover:
-            best, best_cover = angle, cover
+                length = float(np.linalg.norm(np.subtract(piece[-1], piece[0])))
+                cover += length
+                longest = max(longest, length)
+        # The most coverage; within one spacing of it, the shortest longest line.
+        if cover > 0 and (cover > best_cover + step or (cover > best_cover - step and longest < best_length)):
+            best, best_cover, best_length = angle, max(cover, best_cover), longest
     return best
 
 
@@ -272,6 +285,7 @@ def reference_support(
     mm_per_unit: float = 1.0,
     layer_height_mm: float = 0.2,
     interface_mm: float = 0.0,
+    outline_mm: float = 0.0,
     bridges: bool = True,
     extrusion_width_mm: float = 0.45,
     nozzle_mm: float = 0.4,
@@ -284,7 +298,9 @@ def reference_support(
     vertices : (n, 3), faces : (f, 3); up : print direction
     threshold : slicer overhang threshold, degrees from the horizontal
     mm_per_unit : the slicer's scale (mm per model unit)
-    layer_height_mm, interface_mm : as in :class:`energies.support.SupportEnergy`
+    layer_height_mm, interface_mm, outline_mm : as in
+        :class:`energies.support.SupportEnergy` (outline: the supported
+        regions grown outward, outside the model)
     bridges : PrusaSlicer's ``dont_support_bridges``
     extrusion_width_mm, nozzle_mm, perimeters : the perimeters and bridge
         line spacing
@@ -328,7 +344,11 @@ def reference_support(
             if bridged:
                 before = _area(overhang)
                 overhang = _boolean(overhang, bridged, pyclipper.CT_DIFFERENCE)
+                # No pieces narrower than an extrusion survive along the bridges' edges.
+                overhang = _grow(_grow(overhang, -SAFETY_MM), SAFETY_MM)
                 bridged_area += before - _area(overhang)
+        if overhang and outline_mm > 0:
+            overhang = _boolean(_grow(overhang, outline_mm), lower, pyclipper.CT_DIFFERENCE)
         contacts[k] = overhang
         contact_area += _area(overhang)
     # Down from each contact, minus each layer's polygons: stops on the model or the plate.
