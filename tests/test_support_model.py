@@ -207,7 +207,7 @@ def test_the_model_agrees_with_prusaslicer_on_a_family_of_tees_after_one_calibra
     assert all(r.ok for r in sliced), [r.message for r in sliced]
     scale = sliced[0].scale
     model = np.array([
-        model_volume(s, bridges=False, interface_mm=6.0, size_mm=scale * float(np.ptp(s.vertices, axis=0).max())) * scale**3
+        model_volume(s, bridges=False, interface_mm=6.0, outline_mm=2.0, size_mm=scale * float(np.ptp(s.vertices, axis=0).max())) * scale**3
         for s in family
     ])
     filament = np.array([r.support_mm for r in sliced])
