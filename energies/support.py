@@ -110,31 +110,39 @@ def _step(offsets, heights, facets, entering, ray, z, layer):
     (_ANCHOR, -1) where that column has material one layer below z, (_SAME,
     k) where it has a bottom hit k within one layer of z (the flat region
     goes on), else (_AIR, -1)."""
-    if not np.isnan(_material_at(offsets, heights, facets, entering, ray, z - layer)):
-        return _ANCHOR, -1
+    # One pass up the column: material at z - layer makes it an anchor; else
+    # a bottom hit within one layer of z continues the region.
     depth = 0
+    below = True
     for k in range(offsets[ray], offsets[ray + 1]):
         hz = heights[k]
+        if below and hz > z - layer:
+            if depth > 0:
+                return _ANCHOR, -1
+            below = False
         if hz > z + layer:
             break
         if entering[facets[k]]:
-            if depth == 0 and hz > z - layer:
+            if depth == 0 and not below:
                 return _SAME, k
             depth += 1
         else:
             depth -= 1
+    if below and depth > 0:
+        return _ANCHOR, -1
     return _AIR, -1
 
 
 @njit(cache=True)
-def _flood_steps(offsets, heights, facets, entering, ray_of, label, region, queue, size, steps, nu, nv, layer, limit):
+def _flood_steps(offsets, heights, facets, entering, ray_of, local, label, region, queue, size, steps, nu, nv, layer, limit):
     """Multi-source flood inside one region from the ``size`` hits in
-    ``queue`` (steps 0), up to ``limit`` steps: grid steps to the nearest."""
+    ``queue`` (steps 0), up to ``limit`` steps: grid steps to the nearest
+    (``label`` and ``steps`` by slot, ``local`` maps hits to slots)."""
     head = 0
     while head < size:
         k = queue[head]
         head += 1
-        if steps[k] + 1.5 >= limit:
+        if steps[local[k]] + 1.5 >= limit:
             continue
         ray = ray_of[k]
         for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
@@ -142,8 +150,8 @@ def _flood_steps(offsets, heights, facets, entering, ray_of, label, region, queu
             y = ray // nu + dy
             if 0 <= x < nu and 0 <= y < nv:
                 state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
-                if state == _SAME and label[nxt] == region and steps[nxt] < 0:
-                    steps[nxt] = steps[k] + 1
+                if state == _SAME and local[nxt] >= 0 and label[local[nxt]] == region and steps[local[nxt]] < 0:
+                    steps[local[nxt]] = steps[local[k]] + 1
                     queue[size] = nxt
                     size += 1
 
@@ -167,24 +175,32 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
     direction (a slab between two supports) is bridged whole.
     """
     n = heights.size
-    label = -np.ones(n, np.int64)
     bridged = np.zeros(n, np.bool_)
-    queue = np.empty(n, np.int64)
-    members = np.empty(n, np.int64)
-    queue2 = np.empty(n, np.int64)
-    to_air = np.empty(n, np.int64)
-    to_cross = np.empty(n, np.int64)
-    nx = np.zeros(n)
-    ny = np.zeros(n)
-    air = np.zeros(n, np.bool_)
+    # Per-region work arrays hold the flat hits only (a few per cent of all):
+    # ``local`` maps a hit to its slot.
+    local = -np.ones(n, np.int32)
+    m = 0
+    for k in range(n):
+        if flat[k]:
+            local[k] = m
+            m += 1
+    label = -np.ones(m, np.int64)
+    queue = np.empty(m, np.int64)
+    members = np.empty(m, np.int64)
+    queue2 = np.empty(m, np.int64)
+    to_air = np.empty(m, np.int64)
+    to_cross = np.empty(m, np.int64)
+    nx = np.zeros(m)
+    ny = np.zeros(m)
+    air = np.zeros(m, np.bool_)
     side = np.sqrt(du * dv)
     histogram = np.zeros(_BINS)
     for start in range(n):
-        if not flat[start] or label[start] >= 0:
+        if not flat[start] or label[local[start]] >= 0:
             continue
         # Flood the region; note each member's anchor and air sides.
         count = 0
-        label[start] = start
+        label[local[start]] = start
         members[count] = start
         count += 1
         head = 0
@@ -197,27 +213,34 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
             ray = ray_of[k]
             x0 = ray % nu
             y0 = ray // nu
+            j = local[k]
             ax = 0.0
             ay = 0.0
-            for dx, dy in _NEIGHBOURS:
+            edge = False
+            for i in range(8):
+                dx, dy = _NEIGHBOURS[i]
+                if i == 4 and not edge:
+                    break  # inside the region: no normals to estimate, the corners are not needed
                 x = x0 + dx
                 y = y0 + dy
                 state = _AIR
                 nxt = -1
                 if 0 <= x < nu and 0 <= y < nv:
                     state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
+                if state != _SAME:
+                    edge = True
                 # Normals from all eight neighbours (world units): four would
                 # only give the grid's axes along a staircase edge.
                 if state == _ANCHOR:
                     ax += dx * du
                     ay += dy * dv
                 elif state == _AIR:
-                    nx[k] += dx * du
-                    ny[k] += dy * dv
+                    nx[j] += dx * du
+                    ny[j] += dy * dv
                     if dx == 0 or dy == 0:
-                        air[k] = True
-                elif (dx == 0 or dy == 0) and flat[nxt] and label[nxt] < 0:
-                    label[nxt] = start
+                        air[j] = True
+                elif (dx == 0 or dy == 0) and flat[nxt] and label[local[nxt]] < 0:
+                    label[local[nxt]] = start
                     members[count] = nxt
                     count += 1
             norm = np.sqrt(ax * ax + ay * ay)
@@ -259,15 +282,16 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
         size_cross = 0
         for i in range(count):
             k = members[i]
-            to_air[k] = -1
-            to_cross[k] = -1
-            if air[k]:
-                to_air[k] = 0
+            j = local[k]
+            to_air[j] = -1
+            to_cross[j] = -1
+            if air[j]:
+                to_air[j] = 0
                 queue[size_all] = k
                 size_all += 1
-                norm = np.sqrt(nx[k] * nx[k] + ny[k] * ny[k])
-                if norm == 0.0 or abs(nx[k] * ax + ny[k] * ay) >= 0.5 * norm:
-                    to_cross[k] = 0
+                norm = np.sqrt(nx[j] * nx[j] + ny[j] * ny[j])
+                if norm == 0.0 or abs(nx[j] * ax + ny[j] * ay) >= 0.5 * norm:
+                    to_cross[j] = 0
                     queue2[size_cross] = k
                     size_cross += 1
         if size_cross <= _ALONG_ONLY * size_all:
@@ -277,21 +301,24 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
             for i in range(count):
                 bridged[members[i]] = True
             continue
-        _flood_steps(offsets, heights, facets, entering, ray_of, label, start, queue, size_all, to_air, nu, nv, layer, perimeter / side)
-        _flood_steps(offsets, heights, facets, entering, ray_of, label, start, queue2, size_cross, to_cross, nu, nv, layer, (perimeter + band) / side)
+        _flood_steps(offsets, heights, facets, entering, ray_of, local, label, start, queue, size_all, to_air, nu, nv, layer, perimeter / side)
+        _flood_steps(offsets, heights, facets, entering, ray_of, local, label, start, queue2, size_cross, to_cross, nu, nv, layer, (perimeter + band) / side)
         for i in range(count):
             k = members[i]
-            kept = (to_air[k] >= 0 and (to_air[k] + 0.5) * side < perimeter) or (
-                to_cross[k] >= 0 and (to_cross[k] + 0.5) * side < perimeter + band
+            j = local[k]
+            kept = (to_air[j] >= 0 and (to_air[j] + 0.5) * side < perimeter) or (
+                to_cross[j] >= 0 and (to_cross[j] + 0.5) * side < perimeter + band
             )
             bridged[k] = not kept
     return bridged
 
 
 @njit(cache=True)
-def _outline_sides(offsets, heights, supported, ray, nu, nv, z, reach, du, dv):
+def _outline_sides(offsets, heights, supported, first, count, ray, nu, nv, z, reach, du, dv):
     """Length of the sides of column ``ray``'s cell beyond which no supported
-    overhang lies within ``reach`` of height z: the outline of the support."""
+    overhang lies within ``reach`` of height z: the outline of the support.
+    ``first`` and ``count`` per ray: its lowest supported hit's height and how
+    many it has (most columns have none or one, and need no scan)."""
     x0 = ray % nu
     y0 = ray // nu
     length = 0.0
@@ -301,10 +328,13 @@ def _outline_sides(offsets, heights, supported, ray, nu, nv, z, reach, du, dv):
         inside = False
         if 0 <= x < nu and 0 <= y < nv:
             r = y * nu + x
-            for k in range(offsets[r], offsets[r + 1]):
-                if supported[k] and abs(heights[k] - z) <= reach:
-                    inside = True
-                    break
+            if count[r] == 1:
+                inside = abs(first[r] - z) <= reach
+            elif count[r] > 1:
+                for k in range(offsets[r], offsets[r + 1]):
+                    if supported[k] and abs(heights[k] - z) <= reach:
+                        inside = True
+                        break
         if not inside:
             length += dv if dx != 0 else du
     return length
@@ -346,11 +376,20 @@ def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridge
                 depth -= 1
                 if depth == 0:
                     top = hs[k]
-    if bridges:
+    if bridges and walks.any():
         bridged = _bridge_regions(offsets, hs, fs, entering, ray_of, walks, nu, nv, du, dv, layer, perimeter, band)
     else:
         bridged = np.zeros(n, np.bool_)
     supported = candidate & ~bridged
+    first = np.zeros(nu * nv)
+    count = np.zeros(nu * nv, np.int64)
+    if outline > 0.0:
+        for k in range(n):
+            if supported[k]:
+                r = ray_of[k]
+                if count[r] == 0:
+                    first[r] = hs[k]
+                count[r] += 1
     # Neighbouring overhang cells of one sloped surface differ in height by
     # up to a cell's diagonal times the slope.
     reach = layer + np.sqrt(du * du + dv * dv) * slope
@@ -367,7 +406,7 @@ def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridge
         column = hs[k] - below[k] + interface
         grown = cell_area
         if outline > 0.0:
-            grown += outline * _outline_sides(offsets, hs, supported, ray_of[k], nu, nv, hs[k], reach, du, dv) / _STAIRCASE
+            grown += outline * _outline_sides(offsets, hs, supported, first, count, ray_of[k], nu, nv, hs[k], reach, du, dv) / _STAIRCASE
         volume += w * column * grown
         area += w * cell_area
     return volume, area, bridged_area
