@@ -72,7 +72,31 @@ def sample_points(problem, per_magnitude: int, seed: int) -> tuple[np.ndarray, l
     return np.array(points), labels
 
 
-def measure_mesh(name: str, per_magnitude: int, seed: int, slices: SliceCache, alpha_max: float, size_mm: float) -> list[dict]:
+class ReferenceCache(SliceCache):
+    """Reference results by surface, scale and threshold (and the reference's
+    source), kept in a JSON file like the slicer's."""
+
+    @staticmethod
+    def key(V, F, up, scale, alpha_max) -> str:
+        import hashlib
+        import inspect
+
+        from supportless.energies import support_reference
+
+        digest = hashlib.sha1(SliceCache.key(V, F, up, scale, alpha_max).encode())
+        digest.update(inspect.getsource(support_reference).encode())
+        return digest.hexdigest()
+
+    def save(self) -> None:
+        if self.path is not None:
+            from supportless.framework.atomic import atomic_write_text
+
+            atomic_write_text(self.path, json.dumps(self.entries))
+
+
+def measure_mesh(
+    name: str, per_magnitude: int, seed: int, slices: SliceCache, references: ReferenceCache, alpha_max: float, size_mm: float
+) -> list[dict]:
     """One row per shape: the slicer's support and every proxy's value."""
     from supportless.energies.overhang import OverhangEnergy
     from supportless.energies.support import SupportEnergy
@@ -109,17 +133,22 @@ def measure_mesh(name: str, per_magnitude: int, seed: int, slices: SliceCache, a
     for i, (x, label) in enumerate(zip(X, labels)):
         V, F = problem.deform(x)
         sliced = slices.slice(V, F, up, scale, alpha_max, f"{name}-{label}")
-        started = time.perf_counter()
-        reference = reference_support(
-            batch.surface_vertices[i], problem.rig.surface_faces, up, threshold=90.0 - alpha_max, mm_per_unit=scale,
-            interface_mm=6.0, outline_mm=2.0,
-        )
-        reference_seconds = time.perf_counter() - started
+        surface = batch.surface_vertices[i]
+        key = references.key(surface, problem.rig.surface_faces, up, scale, alpha_max)
+        if key not in references.entries:
+            started = time.perf_counter()
+            result = reference_support(
+                surface, problem.rig.surface_faces, up, threshold=90.0 - alpha_max, mm_per_unit=scale,
+                interface_mm=6.0, outline_mm=2.0,
+            )
+            references.entries[key] = {"volume_mm3": result.volume_mm3, "seconds": time.perf_counter() - started}
+            references.save()
+        reference = references.entries[key]
         row = {
             "mesh": name, "shape": label, "slicer_mm": sliced.get("support_mm", math.nan),
             "slicer_message": sliced.get("message"), "scale": scale,
             "column-cast": support_volume(V, F, up, alpha_max),
-            "reference": reference.volume_mm3, "reference_seconds": reference_seconds,
+            "reference": reference["volume_mm3"], "reference_seconds": reference["seconds"],
             "support_seconds": model_seconds,
         }
         row.update({k: float(v[i]) for k, v in values.items()})
@@ -235,11 +264,12 @@ def main(argv: list[str] | None = None) -> int:
         meshes = ["mushroom", "bunny"] if args.quick else args.meshes
         per = 2 if args.quick else args.per_magnitude
         slices = SliceCache(args.slice_cache)
+        references = ReferenceCache(args.slice_cache.with_name(args.slice_cache.stem + "_reference.json"))
         rows = []
         started = time.perf_counter()
         for name in meshes:
             print(f"{name}:", flush=True)
-            rows += measure_mesh(name, per, args.seed, slices, args.alpha_max, args.size_mm)
+            rows += measure_mesh(name, per, args.seed, slices, references, args.alpha_max, args.size_mm)
         note = (
             f"Machine: {machine()}. Meshes {', '.join(meshes)}; {1 + 3 * per} shapes each (rest, {per} random poses at each of "
             f"magnitudes {', '.join(f'{m:g}' for m in MAGNITUDES)} of the box bounds), alpha_max {args.alpha_max:g} "

@@ -16,17 +16,29 @@ over its own projected bounding box):
   its cell's area. There is no minimum area. A bottom within the first layer
   stands on the plate.
 * Bridges (``bridges=True``, PrusaSlicer's ``dont_support_bridges``, on by
-  default). A flat downward region with lines anchored at both ends on the
-  layer below gets no support, however long the span. Per overhang cell, a
-  walk along each of four grid directions (both ways) moves through cells
-  whose own bottom lies within one layer of it (the same flat region) and
-  ends either on an anchor (a cell with material one layer below the bottom)
-  or in the air (a cell empty at that layer, or the grid's edge). Once a
-  cell has both ends anchored in some direction, its whole flat region is
-  bridged (PrusaSlicer decides per region, with one bridge direction). Curved and sloped
-  overhangs end in the air on their upper side, so they are never bridges, as
-  in PrusaSlicer. Not modelled: the 1.5 mm of support PrusaSlicer keeps
-  along a bridge's unanchored edges that cross its direction.
+  default). PrusaSlicer's BridgeDetector lays its test lines over the
+  bounding box of the anchors (the bridge region grown by a line spacing,
+  intersected with the layer below), so any bottom region that rests on the
+  layer below along an edge has lines with both ends anchored and is a
+  bridge, however long the span: a T's cap on its stem, a slab between two
+  pillars (checked against PrusaSlicer 2.5.2's G-code; see
+  docs/bench/fidelity.md). On the grid: bottom hits on flat facets (slope
+  below ``bridge_slope``) in one layer form regions over 4-neighbouring
+  columns; a region with an anchor (a neighbour column with material one
+  layer below) is bridged. Kept supported in it: the perimeters along its
+  edges in the air (``perimeters_mm``; a closed or bent overhanging
+  perimeter is no bridge) and ``bridge_band_mm`` (SUPPORT_MATERIAL_MARGIN,
+  1.5 mm) more along the edges that cross the bridge direction (the main
+  axis of anchors far apart, else the commonest anchored edge direction).
+  A region whose edges in the air all run along that direction (a slab
+  between supports) is bridged whole: its perimeters are straight anchored
+  segments. A tilted bottom is no bridge (each layer adds a band; PrusaSlicer
+  supports it), nor is a curved one.
+* Outline. PrusaSlicer's support grid rounds every supported region out to
+  its cells: each supported region grows by ``outline_mm`` (2 mm, read off
+  the G-code) outward; the grid cell's sides that border no other supported
+  overhang (within the slope's reach in height) add that strip, corrected
+  for the staircase (4 / pi).
 * Columns. Support goes down from the overhang to the top of the model below
   it, or to the plate: ``z - z_below`` per cell.
 * Interface. PrusaSlicer puts dense interface layers under every supported
@@ -35,8 +47,8 @@ over its own projected bounding box):
   at the slicer's scale) that costs as much as those layers, and each
   supported cell adds that height to its column.
 
-Value: sum over supported cells of ``(z - z_below + interface) x cell area``,
-a volume. ``normalize=True`` (default) divides by the rest volume, like the
+Value: sum over supported cells of ``(z - z_below + interface) x (cell area
++ outline strip)``, a volume. ``normalize=True`` (default) divides by the rest volume, like the
 overhang energy's prism variant; :meth:`SupportEnergy.volume_mm3` gives the
 slicer-scale volume in mm^3 that one global factor turns into PrusaSlicer's
 support filament (docs/bench/fidelity.md).
@@ -162,7 +174,9 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
     are bridged.
 
     Flat overhang hits are joined into regions (4-neighbouring columns whose
-    bottoms lie within one layer). A region with an anchor (a neighbour with
+    bottoms lie in the region's first hit's layer: PrusaSlicer bridges a
+    bottom that is flat within a layer, not a tilted one, whose layers each
+    add a band resting on the one below). A region with an anchor (a neighbour with
     material one layer below) is a bridge: BridgeDetector's test lines span
     the anchors' bounding box, so a region that rests on the layer below along
     an edge always has lines with both ends anchored, along that edge. The
@@ -239,7 +253,7 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
                     ny[j] += dy * dv
                     if dx == 0 or dy == 0:
                         air[j] = True
-                elif (dx == 0 or dy == 0) and flat[nxt] and label[local[nxt]] < 0:
+                elif (dx == 0 or dy == 0) and flat[nxt] and label[local[nxt]] < 0 and abs(heights[nxt] - heights[start]) <= 0.5 * layer:
                     label[local[nxt]] = start
                     members[count] = nxt
                     count += 1

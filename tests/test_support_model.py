@@ -186,6 +186,21 @@ def test_the_fast_model_agrees_with_the_reference_on_a_turned_tee():
     assert fast == pytest.approx(exact, rel=0.05)
 
 
+def test_a_slightly_tilted_cap_is_supported_like_the_reference():
+    # Tilted by 3 degrees, each layer of the cap adds a band resting on the one
+    # below; PrusaSlicer supports those bands (docs/bench/fidelity.md), and the
+    # model must not chain them into one bridged region.
+    from supportless.framework.skinning import rotation_matrices
+
+    solid = tee(30.0, 20.0)
+    R = rotation_matrices(np.radians([3.0, 0.0, 0.0]), 3)
+    turned = Solid(solid.vertices @ R.T, solid.elements, solid.boundary)
+    size = float(np.ptp(turned.vertices, axis=0).max())
+    bridged = model_volume(turned, size_mm=size, bridges=True)
+    assert bridged == pytest.approx(model_volume(turned, size_mm=size, bridges=False), rel=0.05)
+    assert bridged == pytest.approx(reference_volume(turned, bridges=True), rel=0.05)
+
+
 # ----------------------------------------------------------------------------- PrusaSlicer
 
 
