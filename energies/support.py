@@ -22,10 +22,15 @@ over its own projected bounding box):
   layer below along an edge has lines with both ends anchored and is a
   bridge, however long the span: a T's cap on its stem, a slab between two
   pillars (checked against PrusaSlicer 2.5.2's G-code; see
-  docs/bench/fidelity.md). On the grid: bottom hits on flat facets (slope
-  below ``bridge_slope``) in one layer form regions over 4-neighbouring
-  columns; a region with an anchor (a neighbour column with material one
-  layer below) is bridged. Kept supported in it: the perimeters along its
+  docs/bench/fidelity.md). Its lines along an anchored edge are on the
+  anchor band's boundary, so a region resting on the layer below along one
+  edge only (a cantilever's arm, each band of a tilted bottom) is in practice
+  not bridged (PrusaSlicer supports it). On the grid: bottom hits on flat
+  facets (slope below ``bridge_slope``) in one layer form regions over
+  4-neighbouring columns; a region is bridged when a grid line from one of
+  its cells into an anchor (a neighbour column with material one layer
+  below) comes out of the anchor back into the region, or runs the other way
+  through the region onto another anchor. Kept supported in it: the perimeters along its
   edges in the air (``perimeters_mm``; a closed or bent overhanging
   perimeter is no bridge) and ``bridge_band_mm`` (SUPPORT_MATERIAL_MARGIN,
   1.5 mm) more along the edges that cross the bridge direction (the main
@@ -82,7 +87,10 @@ __all__ = ["SupportEnergy", "support_columns", "DEFAULT_RESOLUTION"]
 #: Columns per side of each shape's projected bounding box.
 DEFAULT_RESOLUTION = 64
 
-# Walk directions on the grid: +u, +v and the two diagonals (each walked both ways).
+# Directions of the bridge test lines on the grid (each walked both ways): the
+# axes, the diagonals and a few rational slopes, since the grid is twisted
+# about d_p (framework.raygrid): a world axis is within 2 degrees of one.
+_DIRECTIONS = np.array([[1, 0], [0, 1], [1, 1], [1, -1], [2, 1], [1, 2], [2, -1], [1, -2], [3, -2], [2, 3]], np.int64)
 
 _AIR = 0
 #: Neighbours of a cell: the four sides first, then the corners.
@@ -146,6 +154,54 @@ def _step(offsets, heights, facets, entering, ray, z, layer):
 
 
 @njit(cache=True)
+def _walk(offsets, heights, facets, entering, local, label, region, nu, nv, x, y, dx, dy, z, layer, through):
+    """Step from cell (x, y) along (dx, dy) while the columns are in state
+    ``through`` (for _SAME: in ``region``); the state of the first other
+    column (_AIR off the grid) and whether that one is a hit of ``region``."""
+    x += dx
+    y += dy
+    while 0 <= x < nu and 0 <= y < nv:
+        state, k = _step(offsets, heights, facets, entering, y * nu + x, z, layer)
+        inside = state == _SAME and local[k] >= 0 and label[local[k]] == region
+        if state != through or (through == _SAME and not inside):
+            return state, inside
+        x += dx
+        y += dy
+    return _AIR, False
+
+
+@njit(cache=True)
+def _spans(offsets, heights, facets, entering, local, label, region, nu, nv, x0, y0, z, layer, directions):
+    """Whether a bottom region at height z, anchored next to cell (x0, y0),
+    has BridgeDetector lines with both ends anchored through that cell: some
+    grid line goes from it through an anchor back into the same region (an
+    anchor inside the region, as a stem under a cap), or through the region
+    onto anchors both ways (a span between two supports). A region resting
+    on the layer below along one edge only (a cantilever's arm, each band of
+    a tilted bottom) has none: PrusaSlicer supports those."""
+    for d in range(directions.shape[0]):
+        for sign in (1, -1):
+            dx = sign * directions[d, 0]
+            dy = sign * directions[d, 1]
+            x = x0 + dx
+            y = y0 + dy
+            if not (0 <= x < nu and 0 <= y < nv):
+                continue
+            first = _step(offsets, heights, facets, entering, y * nu + x, z, layer)[0]
+            if first == _ANCHOR:
+                state, inside = _walk(offsets, heights, facets, entering, local, label, region, nu, nv, x, y, dx, dy, z, layer, _ANCHOR)
+                if inside:
+                    return True
+            elif first == _SAME and sign == 1:
+                ahead = _walk(offsets, heights, facets, entering, local, label, region, nu, nv, x0, y0, dx, dy, z, layer, _SAME)[0]
+                if ahead == _ANCHOR:
+                    behind = _walk(offsets, heights, facets, entering, local, label, region, nu, nv, x0, y0, -dx, -dy, z, layer, _SAME)[0]
+                    if behind == _ANCHOR:
+                        return True
+    return False
+
+
+@njit(cache=True)
 def _flood_steps(offsets, heights, facets, entering, ray_of, local, label, region, queue, size, steps, nu, nv, layer, limit):
     """Multi-source flood inside one region from the ``size`` hits in
     ``queue`` (steps 0), up to ``limit`` steps: grid steps to the nearest
@@ -202,6 +258,7 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
     queue = np.empty(m, np.int64)
     members = np.empty(m, np.int64)
     queue2 = np.empty(m, np.int64)
+    anchored = np.empty(m, np.int64)
     to_air = np.empty(m, np.int64)
     to_cross = np.empty(m, np.int64)
     nx = np.zeros(m)
@@ -220,6 +277,7 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
         head = 0
         histogram[:] = 0.0
         anchors = 0
+        n_anchored = 0
         sx = sy = sxx = syy = sxy = 0.0
         while head < count:
             k = members[head]
@@ -231,6 +289,7 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
             ax = 0.0
             ay = 0.0
             edge = False
+            anchored_next = False
             for i in range(8):
                 dx, dy = _NEIGHBOURS[i]
                 if i == 4 and not edge:
@@ -243,6 +302,8 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
                     state, nxt = _step(offsets, heights, facets, entering, y * nu + x, heights[k], layer)
                 if state != _SAME:
                     edge = True
+                if state == _ANCHOR and i < 4:
+                    anchored_next = True
                 # Normals from all eight neighbours (world units): four would
                 # only give the grid's axes along a staircase edge.
                 if state == _ANCHOR:
@@ -257,6 +318,9 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
                     label[local[nxt]] = start
                     members[count] = nxt
                     count += 1
+            if anchored_next:
+                anchored[n_anchored] = k
+                n_anchored += 1
             norm = np.sqrt(ax * ax + ay * ay)
             if norm > 0.0:
                 # The anchored edge runs across its normal; angles mod 180 degrees.
@@ -270,7 +334,15 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
                 sxx += px * px
                 syy += py * py
                 sxy += px * py
-        if anchors == 0:
+        # Only now is the region whole: test its anchored cells for spanning lines.
+        spans = False
+        for i in range(n_anchored):
+            k = anchored[i]
+            ray = ray_of[k]
+            if _spans(offsets, heights, facets, entering, local, label, start, nu, nv, ray % nu, ray // nu, heights[start], layer, _DIRECTIONS):
+                spans = True
+                break
+        if not spans:
             continue
         # The bridge direction. Anchors far apart (a slab between supports):
         # BridgeDetector's longest anchored lines join them, along their main
