@@ -33,7 +33,8 @@ over its own projected bounding box):
   through the region onto another anchor. Kept supported in it: the perimeters along its
   edges in the air (``perimeters_mm``; a closed or bent overhanging
   perimeter is no bridge) and ``bridge_band_mm`` (SUPPORT_MATERIAL_MARGIN,
-  1.5 mm) more along the edges that cross the bridge direction (the main
+  1.5 mm, rounded out by the support grid: 3 mm) more along the edges that
+  cross the bridge direction (the main
   axis of anchors far apart, else the commonest anchored edge direction).
   A region whose edges in the air all run along that direction (a slab
   between supports) is bridged whole: its perimeters are straight anchored
@@ -612,8 +613,10 @@ class SupportEnergy:
         Width of the perimeters (PrusaSlicer's 2 perimeters of 0.45 mm), kept
         supported along a bridge's edges in the air.
     bridge_band_mm : float
-        Support kept along a bridge's unsupported edges (PrusaSlicer's
-        SUPPORT_MATERIAL_MARGIN, 1.5 mm).
+        Support kept inside the perimeters along a bridge's unsupported edges:
+        PrusaSlicer's SUPPORT_MATERIAL_MARGIN (1.5 mm) rounded out by its
+        support grid; 3 mm, read off the G-code of bridged T caps (support
+        reaches about 4 mm in from those edges).
     outline_mm : float
         Outward growth of every supported region (the support grid rounds
         regions out to its cells; 2 mm read off PrusaSlicer's G-code).
@@ -638,7 +641,7 @@ class SupportEnergy:
         size_mm: float = 120.0,
         layer_height_mm: float = 0.2,
         interface_mm: float = 6.0,
-        bridge_band_mm: float = 1.5,
+        bridge_band_mm: float = 3.0,
         perimeters_mm: float = 0.9,
         outline_mm: float = 2.0,
         softness: float = 0.0,

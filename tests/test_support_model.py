@@ -176,7 +176,12 @@ def test_the_fast_model_agrees_with_the_polygon_reference(bridges, outline):
     # outline (which hides that in a larger volume) they differ by up to 25 %.
     tolerance = 0.12 if outline or not bridges else 0.25
     for solid in shapes:
-        fast = model_volume(solid, bridges=bridges, outline_mm=outline, size_mm=float(np.ptp(solid.vertices, axis=0).max()))
+        # The reference keeps PrusaSlicer's 1.5 mm along unsupported bridge
+        # edges (SUPPORT_MATERIAL_MARGIN); the model's default adds the support
+        # grid's rounding seen in the G-code, so it is compared at 1.5 mm.
+        fast = model_volume(
+            solid, bridges=bridges, outline_mm=outline, bridge_band_mm=1.5, size_mm=float(np.ptp(solid.vertices, axis=0).max())
+        )
         exact = reference_volume(solid, bridges=bridges, outline_mm=outline)
         assert fast == pytest.approx(exact, rel=tolerance, abs=0.01 * 800.0 * 20.0)
 
@@ -204,7 +209,7 @@ def test_a_slightly_tilted_cap_is_supported_like_the_reference():
     turned = Solid(solid.vertices @ R.T, solid.elements, solid.boundary)
     size = float(np.ptp(turned.vertices, axis=0).max())
     shipped = {"outline_mm": 2.0, "interface_mm": 6.0}  # the defaults, which PrusaSlicer's figures fit
-    bridged = model_volume(turned, size_mm=size, bridges=True, **shipped)
+    bridged = model_volume(turned, size_mm=size, bridges=True, **shipped)  # its 3 mm bridge band matters not here
     # PrusaSlicer 2.5.2: 1944 mm of support filament with bridges on, 1913 mm off.
     assert bridged == pytest.approx(model_volume(turned, size_mm=size, bridges=False, **shipped), rel=0.05)
     assert bridged == pytest.approx(reference_volume(turned, bridges=True, **shipped), rel=0.05)
