@@ -8,7 +8,9 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-SHARED_MESHES = ROOT.parent / "shared" / "meshes"
+# ../shared/meshes beside the repository; a worktree elsewhere names it by
+# SUPPORTLESS_SHARED_MESHES.
+SHARED_MESHES = Path(os.environ.get("SUPPORTLESS_SHARED_MESHES") or ROOT.parent / "shared" / "meshes")
 BUNNY = SHARED_MESHES / "stanford-bunny.obj"
 
 

@@ -101,6 +101,11 @@ _BINS = 12
 #: A bridged region whose edges in the air cross its direction at no more
 #: than this fraction of their cells runs along it (the rest is staircase).
 _ALONG_ONLY = 0.2
+#: Anchored cells of a region tested for spanning lines, at most.
+_SPAN_TESTS = 16
+#: Smaller flat regions (cells) are left supported: narrower than PrusaSlicer's
+#: perimeters at the usual grid, they have no bridge infill.
+_MIN_REGION = 4
 _SAME = 1
 _ANCHOR = 2
 
@@ -189,7 +194,9 @@ def _spans(offsets, heights, facets, entering, local, label, region, nu, nv, x0,
             if not (0 <= x < nu and 0 <= y < nv):
                 continue
             first = _step(offsets, heights, facets, entering, y * nu + x, z, layer)[0]
-            if first == _ANCHOR:
+            # Any line through an anchor inside the region comes back into it:
+            # the axes and diagonals find it; the finer slopes are for spans.
+            if first == _ANCHOR and d < 4:
                 state, inside = _walk(offsets, heights, facets, entering, local, label, region, nu, nv, x, y, dx, dy, z, layer, _ANCHOR)
                 if inside:
                     return True
@@ -335,9 +342,15 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
                 sxx += px * px
                 syy += py * py
                 sxy += px * py
-        # Only now is the region whole: test its anchored cells for spanning lines.
+        if count < _MIN_REGION:
+            continue
+        # Only now is the region whole: test its anchored cells for spanning
+        # lines. Where lines span, nearly every anchored cell has one, so up
+        # to _SPAN_TESTS of them, spread along the list, decide (a one-sided
+        # region, the common case on meshes, would otherwise pay them all).
         spans = False
-        for i in range(n_anchored):
+        stride = max(1, n_anchored // _SPAN_TESTS)
+        for i in range(0, n_anchored, stride):
             k = anchored[i]
             ray = ray_of[k]
             if _spans(offsets, heights, facets, entering, local, label, start, nu, nv, ray % nu, ray // nu, heights[start], layer, _DIRECTIONS):
