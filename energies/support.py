@@ -83,10 +83,11 @@ try:  # the ray grid is moving from framework/ to energies/
 except ImportError:  # pragma: no cover - depends on the tree this merges into
     from supportless.framework.raygrid import GRID_TWIST, _cast_one, print_frame
 
-__all__ = ["SupportEnergy", "support_columns", "DEFAULT_RESOLUTION"]
+__all__ = ["SupportEnergy", "support_columns", "overhang_weights", "DEFAULT_RESOLUTION", "DEFAULT_RESOLUTION_2D"]
 
-#: Columns per side of each shape's projected bounding box.
+#: Columns per side of each shape's projected bounding box (3D), and in the row (2D).
 DEFAULT_RESOLUTION = 64
+DEFAULT_RESOLUTION_2D = 256
 
 # Directions of the bridge test lines on the grid (each walked both ways): the
 # axes, the diagonals and a few rational slopes, since the grid is twisted
@@ -189,6 +190,8 @@ def _spans(offsets, heights, facets, entering, local, label, region, nu, nv, x0,
         for sign in (1, -1):
             dx = sign * directions[d, 0]
             dy = sign * directions[d, 1]
+            if nv == 1 and dy != 0:
+                continue  # 2D: a row of columns
             x = x0 + dx
             y = y0 + dy
             if not (0 <= x < nu and 0 <= y < nv):
@@ -222,6 +225,8 @@ def _flood_steps(offsets, heights, facets, entering, ray_of, local, label, regio
             continue
         ray = ray_of[k]
         for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+            if nv == 1 and dy != 0:
+                continue  # 2D: a row of columns
             x = ray % nu + dx
             y = ray // nu + dy
             if 0 <= x < nu and 0 <= y < nv:
@@ -300,6 +305,8 @@ def _bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du
             anchored_next = False
             for i in range(8):
                 dx, dy = _NEIGHBOURS[i]
+                if nv == 1 and dy != 0:
+                    continue  # 2D: a row of columns
                 if i == 4 and not edge:
                     break  # inside the region: no normals to estimate, the corners are not needed
                 x = x0 + dx
@@ -423,6 +430,8 @@ def _outline_sides(offsets, heights, supported, first, count, ray, nu, nv, z, re
     y0 = ray // nu
     length = 0.0
     for dx, dy in ((1, 0), (-1, 0), (0, 1), (0, -1)):
+        if nv == 1 and dy != 0:
+            continue  # 2D: a row of columns, whose sides are its two ends
         x = x0 + dx
         y = y0 + dy
         inside = False
@@ -452,9 +461,11 @@ def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridge
     if cell_area <= 0.0:
         return 0.0, 0.0, 0.0
     nu = counts[0]
-    nv = counts[1]
+    nv = counts[1] if counts.size > 1 else 1
     du = step[0]
-    dv = step[1]
+    # 2D: a cell is an interval; its "sides" are its two ends, of measure 1.
+    dv = step[1] if counts.size > 1 else 1.0
+    staircase = _STAIRCASE if counts.size > 1 else 1.0
     n = hs.size
     # Bottom hits (a column enters the solid from outside) and what lies below them.
     ray_of = np.empty(n, np.int64)
@@ -506,7 +517,7 @@ def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridge
         column = hs[k] - below[k] + interface
         grown = cell_area
         if outline > 0.0:
-            grown += outline * _outline_sides(offsets, hs, supported, first, count, ray_of[k], nu, nv, hs[k], reach, du, dv) / _STAIRCASE
+            grown += outline * _outline_sides(offsets, hs, supported, first, count, ray_of[k], nu, nv, hs[k], reach, du, dv) / staircase
         volume += w * column * grown
         area += w * cell_area
     return volume, area, bridged_area
@@ -559,7 +570,8 @@ def support_columns(
 
     Parameters
     ----------
-    vertices : (P, s, 3) surfaces; faces : (f, 3) outward triangles
+    vertices : (P, s, d) surfaces; faces : (f, d) outward triangles (3D) or
+        counter-clockwise boundary edges (2D: a row of columns, areas)
     weights : (P, f) overhang weight per facet (:func:`overhang_weights`)
     up : (3,) print direction
     layer_height, interface : lengths in the surfaces' unit
@@ -581,11 +593,11 @@ def support_columns(
     """
     vertices = np.asarray(vertices, dtype=float)
     frame = print_frame(np.asarray(up, dtype=float), GRID_TWIST)
-    plane = np.ascontiguousarray(vertices @ frame[:2].T)
+    plane = np.ascontiguousarray(vertices @ frame[:-1].T)
     if heights is None:
-        heights = vertices @ frame[2]
+        heights = vertices @ frame[-1]
         heights = heights - heights.min(axis=-1, keepdims=True)
-    counts = np.array([resolution, resolution], np.int64)
+    counts = np.full(vertices.shape[-1] - 1, resolution, np.int64)
     weights = np.ascontiguousarray(weights, dtype=float)
     flat = np.ascontiguousarray(weights > 0.0 if flat is None else flat, dtype=np.bool_)
     return _support_batch(
@@ -607,7 +619,8 @@ class SupportEnergy:
 
     Parameters
     ----------
-    context : EnergyContext (3D only)
+    context : EnergyContext; in 2D the same rules on a row of columns
+        (the value is an area; PrusaSlicer itself slices 3D solids only)
     threshold : float, optional
         Slicer overhang threshold in degrees from the horizontal; default
         ``90 - alpha_max`` of the printer (what experiments.slicer passes).
@@ -617,8 +630,8 @@ class SupportEnergy:
         Overhang facets steeper than this (degrees from the horizontal) are
         never bridges (sloped and curved overhangs are perimeter bands in
         PrusaSlicer); it also keeps the bridge walks off most of a mesh.
-    resolution : int
-        Columns per side of each shape's grid (default 64).
+    resolution : int, optional
+        Columns per side of each shape's grid (default 64; 256 in the 2D row).
     size_mm, layer_height_mm, interface_mm : float
         The slicer's scale (largest rest extent), layer height and the
         interface's equivalent column height (see the module docstring).
@@ -650,7 +663,7 @@ class SupportEnergy:
         threshold: float | None = None,
         bridges: bool = True,
         bridge_slope: float = 10.0,
-        resolution: int = DEFAULT_RESOLUTION,
+        resolution: int | None = None,
         size_mm: float = 120.0,
         layer_height_mm: float = 0.2,
         interface_mm: float = 6.0,
@@ -660,12 +673,12 @@ class SupportEnergy:
         softness: float = 0.0,
         normalize: bool = True,
     ):
-        if context.dim != 3:
-            raise ConfigError("the support energy slices 3D shapes only", "use the overhang energy for 2D shapes")
         if threshold is None:
             threshold = 90.0 - context.printer.alpha_max
         if isinstance(threshold, bool) or not (isinstance(threshold, (int, float, np.integer, np.floating)) and 0.0 < threshold < 90.0):
             raise ConfigError(f"support threshold = {threshold!r} is not an angle in (0, 90) degrees", "use e.g. 45 (from the horizontal)")
+        if resolution is None:
+            resolution = DEFAULT_RESOLUTION if context.dim == 3 else DEFAULT_RESOLUTION_2D
         if isinstance(resolution, bool) or not isinstance(resolution, (int, np.integer)) or not 1 <= resolution <= 1024:
             raise ConfigError(f"support resolution = {resolution!r} is not a whole number in [1, 1024]", "use e.g. 64")
         if isinstance(softness, bool) or not (isinstance(softness, (int, float, np.integer, np.floating)) and 0.0 <= softness < 45.0):
@@ -678,6 +691,7 @@ class SupportEnergy:
             if isinstance(value, bool) or not (isinstance(value, (int, float, np.integer, np.floating)) and 0.0 <= value < np.inf):
                 raise ConfigError(f"support {name} = {value!r} is not a number >= 0", "use e.g. 1.5 or 2, or 0 for none")
         rig = context.rig
+        self.dim = context.dim
         self.up = context.printer.up
         self.faces = rig.surface_faces
         self.threshold = float(threshold)
@@ -712,8 +726,8 @@ class SupportEnergy:
         )
 
     def volume_mm3(self, batch: DeformationBatch) -> np.ndarray:
-        """(P,) the model's support volume at the slicer's scale, mm^3."""
-        return self.columns(batch)[:, 0] * self.mm_per_unit**3
+        """(P,) the model's support volume at the slicer's scale, mm^3 (mm^2 in 2D)."""
+        return self.columns(batch)[:, 0] * self.mm_per_unit**self.dim
 
     def __call__(self, batch: DeformationBatch) -> np.ndarray:
         return self.columns(batch)[:, 0] * self.scale

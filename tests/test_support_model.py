@@ -125,6 +125,15 @@ def test_a_batch_gives_one_value_per_shape_independently():
     np.testing.assert_allclose(together, alone, rtol=1e-12)
 
 
+def test_in_2d_the_same_rules_give_areas():
+    tee_2d = box_union([((-5, 0), (5, 20)), ((-15, 20), (15, 24))])
+    assert model_volume(tee_2d, bridges=False) == pytest.approx(20.0 * 20.0, rel=0.02)
+    slab_2d = box_union([((0, 0), (5, 10)), ((25, 0), (30, 10)), ((0, 10), (30, 13))])
+    assert model_volume(slab_2d, bridges=True) == 0.0
+    assert model_volume(slab_2d, bridges=False) == pytest.approx(20.0 * 10.0, rel=0.02)
+    assert model_volume(box_union([((0, 0), (10, 10))])) == 0.0
+
+
 @pytest.mark.parametrize(
     "params",
     [{"threshold": 95.0}, {"resolution": 0}, {"softness": -1.0}, {"size_mm": 0.0}, {"interface_mm": -1.0}, {"bridge_slope": True}],
