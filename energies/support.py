@@ -34,12 +34,12 @@ over its own projected bounding box):
   edges in the air (``perimeters_mm``; a closed or bent overhanging
   perimeter is no bridge) and ``bridge_band_mm`` (SUPPORT_MATERIAL_MARGIN,
   1.5 mm, rounded out by the support grid: 3 mm) more along the edges that
-  cross the bridge direction (the main
-  axis of anchors far apart, else the commonest anchored edge direction).
-  A region whose edges in the air all run along that direction (a slab
-  between supports) is bridged whole: its perimeters are straight anchored
-  segments. A tilted bottom is no bridge (each layer adds a band; PrusaSlicer
-  supports it), nor is a curved one. (energies.support_bridges.)
+  cross the bridge direction (the main axis of anchors far apart, else the
+  commonest anchored edge direction). A region whose edges in the air all
+  run along that direction (a slab between supports) is bridged whole: its
+  perimeters are straight anchored segments. A tilted bottom is no bridge
+  (each layer adds a band; PrusaSlicer supports it), nor is a curved one.
+  The regions are found by energies.support_bridges.
 * Outline. PrusaSlicer's support grid rounds every supported region out to
   its cells: each supported region grows by ``outline_mm`` (2 mm, read off
   the G-code) outward; the grid cell's sides that border no other supported
@@ -127,7 +127,7 @@ _STAIRCASE = 4.0 / np.pi
 
 
 @njit(cache=True)
-def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridges, perimeter, band, outline, slope):
+def _support_one(plane, h, faces, counts, weight, contact, flat, layer, interface, bridges, perimeter, band, outline, slope):
     """(volume, supported area, bridged area) of one shape."""
     offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, h, faces, counts, 0)
     if cell_area <= 0.0:
@@ -186,21 +186,22 @@ def _support_one(plane, h, faces, counts, weight, flat, layer, interface, bridge
             bridged_area += cell_area
             continue
         w = weight[fs[k]]
-        column = hs[k] - below[k] + interface
-        grown = cell_area
+        strip = 0.0
         if outline > 0.0:
-            grown += outline * _outline_sides(offsets, hs, supported, first, count, ray_of[k], nu, nv, hs[k], reach, du, dv) / staircase
-        volume += w * column * grown
+            strip = outline * _outline_sides(offsets, hs, supported, first, count, ray_of[k], nu, nv, hs[k], reach, du, dv) / staircase
+        # Columns under the cell and its outline strip; interface under them,
+        # and under each layer's grown contact band (``contact`` per facet).
+        volume += w * ((hs[k] - below[k]) * (cell_area + strip) + interface * (cell_area * contact[fs[k]] + strip))
         area += w * cell_area
     return volume, area, bridged_area
 
 
 @njit(parallel=True, cache=True)
-def _support_batch(plane, heights, faces, counts, weights, flat, layer, interface, bridges, perimeter, band, outline, slope):
+def _support_batch(plane, heights, faces, counts, weights, contact, flat, layer, interface, bridges, perimeter, band, outline, slope):
     P = plane.shape[0]
     out = np.zeros((P, 3))
     for p in prange(P):
-        v, a, b = _support_one(plane[p], heights[p], faces, counts, weights[p], flat[p], layer, interface, bridges, perimeter, band, outline, slope)
+        v, a, b = _support_one(plane[p], heights[p], faces, counts, weights[p], contact[p], flat[p], layer, interface, bridges, perimeter, band, outline, slope)
         out[p, 0] = v
         out[p, 1] = a
         out[p, 2] = b
@@ -231,6 +232,7 @@ def support_columns(
     interface: float = 0.0,
     bridges: bool = True,
     flat: np.ndarray | None = None,
+    contact: np.ndarray | None = None,
     perimeter: float = 0.0,
     band: float = 0.0,
     outline: float = 0.0,
@@ -249,6 +251,8 @@ def support_columns(
     layer_height, interface : lengths in the surfaces' unit
     bridges : leave anchored flat regions unsupported
     flat : (P, f) bool, the facets that may be bridges (default: all overhangs)
+    contact : (P, f) interface area per projected area of each facet's
+        overhang (default 1: the projection)
     perimeter : width of the perimeters (a length)
     band : support kept along a bridge's unsupported edges (a length)
     outline : outward growth of the supported region (a length)
@@ -271,10 +275,11 @@ def support_columns(
         heights = heights - heights.min(axis=-1, keepdims=True)
     counts = np.full(vertices.shape[-1] - 1, resolution, np.int64)
     weights = np.ascontiguousarray(weights, dtype=float)
+    contact = np.ones_like(weights) if contact is None else np.ascontiguousarray(contact, dtype=float)
     flat = np.ascontiguousarray(weights > 0.0 if flat is None else flat, dtype=np.bool_)
     return _support_batch(
         plane, np.ascontiguousarray(heights, dtype=float), np.ascontiguousarray(faces, dtype=np.int64), counts,
-        weights, flat, float(layer_height), float(interface), bool(bridges), float(perimeter), float(band), float(outline),
+        weights, contact, flat, float(layer_height), float(interface), bool(bridges), float(perimeter), float(band), float(outline),
         float(np.tan(np.radians(threshold_deg + 1.0))),
     )
 
@@ -318,6 +323,11 @@ class SupportEnergy:
     outline_mm : float
         Outward growth of every supported region (the support grid rounds
         regions out to its cells; 2 mm read off PrusaSlicer's G-code).
+    contact_growth_mm : float
+        Growth of each layer's contact band before its interface layers (the
+        reference's per-layer outline; 0: the interface lies under the
+        projected overhang only). On a slope a layer's band is only
+        ``layer / tan(slope)`` wide, so this multiplies the interface there.
     softness : float
         Degrees of the smooth surrogate; 0 is the hard rule.
     normalize : bool
@@ -342,6 +352,7 @@ class SupportEnergy:
         bridge_band_mm: float = 3.0,
         perimeters_mm: float = 0.9,
         outline_mm: float = 2.0,
+        contact_growth_mm: float = 0.0,
         softness: float = 0.0,
         normalize: bool = True,
     ):
@@ -359,7 +370,10 @@ class SupportEnergy:
         layer_height_mm = _positive("layer_height_mm", layer_height_mm, "give the slicer's layer height, e.g. 0.2")
         if isinstance(interface_mm, bool) or not (isinstance(interface_mm, (int, float, np.integer, np.floating)) and 0.0 <= interface_mm < np.inf):
             raise ConfigError(f"support interface_mm = {interface_mm!r} is not a number >= 0", "use e.g. 4, or 0 for columns only")
-        for name, value in (("bridge_band_mm", bridge_band_mm), ("perimeters_mm", perimeters_mm), ("outline_mm", outline_mm)):
+        for name, value in (
+            ("bridge_band_mm", bridge_band_mm), ("perimeters_mm", perimeters_mm), ("outline_mm", outline_mm),
+            ("contact_growth_mm", contact_growth_mm),
+        ):
             if isinstance(value, bool) or not (isinstance(value, (int, float, np.integer, np.floating)) and 0.0 <= value < np.inf):
                 raise ConfigError(f"support {name} = {value!r} is not a number >= 0", "use e.g. 1.5 or 2, or 0 for none")
         rig = context.rig
@@ -384,16 +398,24 @@ class SupportEnergy:
         self.band = float(bridge_band_mm) / self.mm_per_unit
         self.perimeter = float(perimeters_mm) / self.mm_per_unit
         self.outline = float(outline_mm) / self.mm_per_unit
+        self.contact_growth = float(contact_growth_mm) / self.mm_per_unit
         volume = abs(rig.solid.volume)
         self.scale = 1.0 / volume if normalize else 1.0
 
     def columns(self, batch: DeformationBatch) -> np.ndarray:
         """(P, 3): volume with interface, supported area, bridged area, in model units."""
         weights = overhang_weights(batch.up_dot_normals, self.threshold, self.softness)
-        flat = (weights > 0.0) & (-batch.up_dot_normals >= self.flat_cos)
+        down = -batch.up_dot_normals
+        flat = (weights > 0.0) & (down >= self.flat_cos)
+        contact = None
+        if self.contact_growth > 0.0:
+            # Each layer's contact band is layer / tan(slope) wide; grown by
+            # contact_growth it covers 1 + growth tan(slope) / layer times that.
+            c = np.clip(down, 1e-6, 1.0)
+            contact = 1.0 + self.contact_growth * np.sqrt(1.0 - c * c) / c / self.layer
         return support_columns(
             batch.surface_vertices, self.faces, weights, self.up, layer_height=self.layer, interface=self.interface,
-            bridges=self.bridges, flat=flat, perimeter=self.perimeter, band=self.band, outline=self.outline, threshold_deg=self.threshold,
+            bridges=self.bridges, flat=flat, contact=contact, perimeter=self.perimeter, band=self.band, outline=self.outline, threshold_deg=self.threshold,
             resolution=self.resolution, heights=batch.vertex_heights,
         )
 

@@ -311,6 +311,11 @@ def reference_support(
     """
     if not 0.0 < threshold < 90.0:
         raise ConfigError(f"support threshold = {threshold!r} is not in (0, 90) degrees", "use e.g. 45")
+    if np.ndim(vertices) != 2 or np.shape(vertices)[1] != 3 or np.ndim(faces) != 2 or np.shape(faces)[1] != 3:
+        raise ConfigError(
+            f"the support reference slices triangle surfaces in 3D, got vertices {np.shape(vertices)} and faces {np.shape(faces)}",
+            "pass (n, 3) vertices and (f, 3) triangles (2D shapes have the fast model only)",
+        )
     frame = print_frame(np.asarray(up, dtype=float))
     V = (np.asarray(vertices, float) @ frame.T) * mm_per_unit
     V[:, 2] -= V[:, 2].min()

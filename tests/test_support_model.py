@@ -144,6 +144,14 @@ def test_bad_parameters_are_config_errors(params):
         SupportEnergy(context, **params)
 
 
+def test_the_reference_refuses_2d_shapes_with_a_clear_error():
+    from supportless.energies.support_reference import reference_support
+
+    square = box_union([((0, 0), (1, 1))])
+    with pytest.raises(ConfigError, match="3D"):
+        reference_support(square.vertices, square.boundary, (0.0, 1.0))
+
+
 # ----------------------------------------------------------------------------- the polygon reference
 
 
