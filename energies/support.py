@@ -40,6 +40,10 @@ over its own projected bounding box):
   perimeters are straight anchored segments. A tilted bottom is no bridge
   (each layer adds a band; PrusaSlicer supports it), nor is a curved one.
   The regions are found by energies.support_bridges.
+* Contact bands. On a slope each layer's contact is a band only
+  ``layer / tan(slope)`` wide; grown by ``contact_growth_mm`` like the rest
+  it carries interface over ``1 + growth tan(slope) / layer`` times its
+  projected area, which the interface term of each cell takes.
 * Outline. PrusaSlicer's support grid rounds every supported region out to
   its cells: each supported region grows by ``outline_mm`` (2 mm, read off
   the G-code) outward; the grid cell's sides that border no other supported
@@ -324,10 +328,14 @@ class SupportEnergy:
         Outward growth of every supported region (the support grid rounds
         regions out to its cells; 2 mm read off PrusaSlicer's G-code).
     contact_growth_mm : float
-        Growth of each layer's contact band before its interface layers (the
-        reference's per-layer outline; 0: the interface lies under the
-        projected overhang only). On a slope a layer's band is only
-        ``layer / tan(slope)`` wide, so this multiplies the interface there.
+        Growth of each layer's contact band before its interface layers: on a
+        slope a layer's band is only ``layer / tan(slope)`` wide, and the
+        support grid rounds it out like every support region, so this
+        multiplies the interface there (0: the interface lies under the
+        projected overhang only). 2 mm, the outline; chosen on the fidelity
+        set (docs/bench/support_model.md: rank correlation on the bunny 0.44
+        -> 0.63, figure 0.46 -> 0.80; the polygon reference grows every
+        layer's contact the same way).
     softness : float
         Degrees of the smooth surrogate; 0 is the hard rule.
     normalize : bool
@@ -352,7 +360,7 @@ class SupportEnergy:
         bridge_band_mm: float = 3.0,
         perimeters_mm: float = 0.9,
         outline_mm: float = 2.0,
-        contact_growth_mm: float = 0.0,
+        contact_growth_mm: float = 2.0,
         softness: float = 0.0,
         normalize: bool = True,
     ):
