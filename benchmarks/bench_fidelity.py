@@ -101,11 +101,11 @@ def measure_mesh(
     from supportless.energies.overhang import OverhangEnergy
     from supportless.energies.support import SupportEnergy
     from supportless.energies.support_reference import reference_support
-    from supportless.experiments.metrics import support_volume
-    from supportless.experiments.slicer import common_scale
+    from supportless.experiments.measure.support import support_volume
+    from supportless.experiments.measure.slicer import common_scale
     from supportless.framework.energy import EnergyContext, Printer
     from supportless.framework.pipeline import HandleSpec, build_problem, prepare
-    from supportless.framework.raygrid import print_frame
+    from supportless.energies.raygrid import print_frame
 
     case = CASES[name]
     handles = HandleSpec("auto", 11) if case.spec.endswith(".obj") else HandleSpec()
@@ -256,7 +256,7 @@ def main(argv: list[str] | None = None) -> int:
         data = json.loads(args.from_json.read_text())
         rows, note = data["rows"], data["note"]
     else:
-        from supportless.experiments.slicer import slicer_available
+        from supportless.experiments.measure.slicer import slicer_available
 
         if not slicer_available():
             print("bench_fidelity: PrusaSlicer is not installed (apt-get install prusa-slicer)", file=sys.stderr)

@@ -2,7 +2,7 @@
 
 What PrusaSlicer 2.5 supports (``SupportMaterial.cpp``, ``BridgeDetector.cpp``,
 tag version_2.5.2), and how each rule is read on a grid of columns along the
-print direction d_p (the rays of :mod:`framework.raygrid`, one grid per shape
+print direction d_p (the rays of :mod:`energies.raygrid`, one grid per shape
 over its own projected bounding box):
 
 * Overhang. Layer n sticks out where it lies beyond layer n-1 grown by
@@ -84,10 +84,7 @@ from supportless.framework.registry import ENERGIES
 
 from .support_bridges import bridge_regions
 
-try:  # the ray grid is moving from framework/ to energies/
-    from supportless.energies.raygrid import GRID_TWIST, _cast_one, print_frame
-except ImportError:  # pragma: no cover - depends on the tree this merges into
-    from supportless.framework.raygrid import GRID_TWIST, _cast_one, print_frame
+from .raygrid import GRID_TWIST, _cast_one, print_frame
 
 __all__ = ["SupportEnergy", "support_columns", "overhang_weights", "DEFAULT_RESOLUTION", "DEFAULT_RESOLUTION_2D"]
 

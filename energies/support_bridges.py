@@ -16,7 +16,7 @@ __all__ = ["bridge_regions", "step", "AIR", "SAME", "ANCHOR"]
 
 # Directions of the bridge test lines on the grid (each walked both ways): the
 # axes, the diagonals and a few rational slopes, since the grid is twisted
-# about d_p (framework.raygrid): a world axis is within 2 degrees of one.
+# about d_p (energies.raygrid): a world axis is within 2 degrees of one.
 _DIRECTIONS = np.array([[1, 0], [0, 1], [1, 1], [1, -1], [2, 1], [1, 2], [2, -1], [1, -2], [3, -2], [2, 3]], np.int64)
 
 #: What a neighbouring column is to a bottom at height z: empty there, the

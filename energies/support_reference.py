@@ -44,10 +44,7 @@ import pyclipper
 
 from supportless.framework.errors import ConfigError
 
-try:  # the ray grid is moving from framework/ to energies/
-    from supportless.energies.raygrid import print_frame
-except ImportError:  # pragma: no cover - depends on the tree this merges into
-    from supportless.framework.raygrid import print_frame
+from .raygrid import print_frame
 
 __all__ = ["ReferenceSupport", "reference_support", "layer_loops"]
 

@@ -239,7 +239,7 @@ def test_a_slightly_tilted_cap_is_supported_like_the_reference():
 
 @pytest.mark.slow
 def test_the_model_agrees_with_prusaslicer_on_a_family_of_tees_after_one_calibration():
-    from supportless.experiments.slicer import SlicerSettings, slice_meshes, slicer_available
+    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes, slicer_available
 
     if not slicer_available():
         pytest.skip("PrusaSlicer is not installed (apt-get install prusa-slicer)")
