@@ -168,6 +168,8 @@ class Settings:
     seed: int = 0
     alpha_max: float = PrinterConf.alpha_max
     energy_alpha_max: float | None = 35.0
+    limits: bool = True
+    select_top_k: int = 0
 
     def label(self) -> str:
         handles = "default" if self.handles is None else str(self.handles)
@@ -207,7 +209,9 @@ def _spec(printer, settings: Settings):
     """The experiments.solve.ProblemSpec of one column of runs."""
     from supportless.experiments.solve import ProblemSpec
 
-    return ProblemSpec(printer, _terms(settings), settings.max_angle_deg, settings.max_translation)
+    from supportless.framework.limits import Limits
+
+    return ProblemSpec(printer, _terms(settings), settings.max_angle_deg, settings.max_translation, Limits() if settings.limits else None)
 
 
 def _orientation_term(settings: Settings):
@@ -227,8 +231,21 @@ def _solve(prepared, printer, settings: Settings, mode: str, **plan_options):
     return solve(
         prepared, _spec(printer, settings), mode, Budget(Termination(max_evaluations=settings.evaluations), shared=False),
         OPTIMIZERS.create("pso", swarm_size=settings.swarm_size), seed=settings.seed,
-        orientation_term=_orientation_term(settings), **plan_options,
+        orientation_term=_orientation_term(settings), judge=_judge(printer, settings), **plan_options,
     )
+
+
+def _judge(printer, settings: Settings):
+    """The app's final judge: the optimum stepped back into the limits, or (``select_top_k``) the slicer's pick."""
+    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes, slicer_available
+    from supportless.experiments.schema import SelectConf
+    from supportless.experiments.solve import Judge
+
+    if settings.select_top_k <= 0 or len(printer.direction) != 3 or not slicer_available():
+        return Judge()
+    scale = SlicerSettings(size_mm=SelectConf.size_mm)
+    return Judge(settings.select_top_k, SelectConf.archive,
+                 lambda meshes: [r.support_mm for r in slice_meshes(meshes, printer.up, settings.alpha_max, settings=scale)])
 
 
 def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
@@ -241,6 +258,10 @@ def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[di
     # The volume metrics (volume change, inverted elements) do not change under
     # the orientation's rigid turn, so the problem's own volume mesh serves.
     metrics = outcome_flat(problem, x, alpha_max, rest_V=rest_V)
+    from supportless.framework.limits import ElementGauge
+
+    solid = problem.rig.solid
+    metrics["stretch"] = float(ElementGauge(solid.vertices, solid.elements)(problem.deform_volume(x)[None])[0][0])
     overlap = metrics["self_intersection_volume"]
     metrics["self_intersection_rel"] = overlap / abs(metrics["rest_volume"]) if metrics["rest_volume"] else math.nan
     _, terms = problem.evaluate_terms(np.asarray(x)[None])
@@ -311,7 +332,10 @@ def run_mesh(
         extra = {}
         if mode == Mode.orient.value:
             extra["angles_deg"] = np.degrees(solution.oriented.orientation.angles).tolist()
-        return row(mode, settings, solution.problem, np.asarray(solution.result.x), solution.seconds, solution.evaluations,
+        if solution.selection is not None:
+            extra["picked"] = solution.selection.chosen.source
+            extra["step_back"] = solution.selection.chosen.t
+        return row(mode, settings, solution.problem, np.asarray(solution.x), solution.seconds, solution.evaluations,
                    reference, **extra)
 
     zero = np.zeros(rest_problem.num_parameters)
@@ -356,6 +380,9 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=Settings.seed)
     p.add_argument("--size-mm", type=float, default=100.0, help="the rest shape's largest extent on the slicer's bed")
     p.add_argument("--no-slicer", action="store_true")
+    p.add_argument("--no-limits", action="store_true", help="optimise without the default distortion limits (the table before them)")
+    p.add_argument("--select", type=int, default=0, metavar="K",
+                   help="the app's final judge: slice the best K candidates and the rest shape, keep the least support (0: the optimum)")
     p.add_argument("--slice-cache", type=Path, default=None, help="JSON file of slicer results to reuse between runs")
     p.add_argument("--quick", action="store_true", help="two built-in shapes (3D and 2D), 600 evaluations")
     p.add_argument("--json", type=Path, default=None, help="write every row here")
@@ -387,7 +414,8 @@ def main(argv: list[str] | None = None) -> int:
     else:
         settings_list = [
             Settings(w_arap=a, w_overhang=o, w_intersection=i, variant=v, max_angle_deg=ang, max_translation=t,
-                     handles=h or None, evaluations=e, swarm_size=s, seed=args.seed, energy_alpha_max=ea or None)
+                     handles=h or None, evaluations=e, swarm_size=s, seed=args.seed, energy_alpha_max=ea or None,
+                     limits=not args.no_limits, select_top_k=args.select)
             for a, o, i, v, ang, t, h, e, s, ea in itertools.product(
                 args.w_arap, args.w_overhang, args.w_intersection, args.variant, args.max_angle,
                 args.max_translation, args.handles, args.evaluations, args.swarm, args.energy_alpha,

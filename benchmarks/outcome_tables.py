@@ -47,7 +47,10 @@ def column_reduction(row: Row) -> float:
     return _reduction(row.metrics["support_volume"], row.metrics["rest_support_volume"])
 
 
+# The default limits (framework.limits.Limits), read by the independent outcome metrics.
 HAUSDORFF_LIMIT = 0.05
+VOLUME_LIMIT = 0.01
+STRETCH_LIMIT = 0.10
 INTERSECTION_LIMIT = 0.0
 """Allowed self-intersection volume relative to the rest volume: none at all
 (the registered energy's ray grid must find no doubly covered length)."""
@@ -64,8 +67,16 @@ def needs_support(row: Row) -> bool:
 
 
 def valid(row: Row) -> bool:
-    """Hausdorff <= 5 % of the diagonal and no self-intersection (the goal's side conditions)."""
-    return row.metrics["hausdorff_rel"] <= HAUSDORFF_LIMIT and row.metrics["self_intersection_rel"] <= INTERSECTION_LIMIT
+    """Within the default limits by the outcome metrics: Hausdorff <= 5 % of the diagonal,
+    |volume change| <= 1 %, edge strain <= 10 % (where measured), no self-intersection."""
+    m = row.metrics
+    stretch = m.get("stretch", 0.0)
+    return (
+        m["hausdorff_rel"] <= HAUSDORFF_LIMIT
+        and abs(m.get("volume_change_rel", 0.0)) <= VOLUME_LIMIT
+        and (not math.isfinite(stretch) or stretch <= STRETCH_LIMIT + 1e-9)
+        and m["self_intersection_rel"] <= INTERSECTION_LIMIT
+    )
 
 
 def progress_line(r: Row) -> str:
@@ -99,7 +110,7 @@ def _num(v: float) -> str:
 def results_table(rows: Sequence[Row]) -> str:
     header = [
         "mesh", "mode", "column support", "change", "slicer support mm (cm3)", "change",
-        "Hausdorff / diag", "self-intersection (vol. fraction)", "inverted", "valid", "seconds",
+        "Hausdorff / diag", "volume change", "stretch", "self-intersection (vol. fraction)", "inverted", "within the limits", "seconds",
     ]
     lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for r in rows:
@@ -116,8 +127,8 @@ def results_table(rows: Sequence[Row]) -> str:
         lines.append(
             "| " + " | ".join([
                 r.mesh, r.mode, _num(m["support_volume"]), column_change, slicer,
-                slicer_change, f"{100 * m['hausdorff_rel']:.2f} %",
-                _num(m["self_intersection_rel"]), _num(m["inverted_elements"]),
+                slicer_change, f"{100 * m['hausdorff_rel']:.2f} %", f"{100 * m.get('volume_change_rel', math.nan):+.2f} %",
+                f"{100 * m.get('stretch', math.nan):.1f} %", _num(m["self_intersection_rel"]), _num(m["inverted_elements"]),
                 "yes" if valid(r) else "**no**", f"{r.seconds:.1f}",
             ]) + " |"
         )
