@@ -47,6 +47,13 @@ OUTCOME = {
     "published": [[*_BUNNY_DEFORM, "--handles", "11", "--swarm", "200", "--evaluations", "24000", "--seed", str(seed)] for seed in (0, 1, 2)],
     # Constrained optimisers on the bunny within the default distortion limits (pymoo optional).
     "constrained": [["benchmarks.bench_constrained"]],
+    # What the limits add to one P = 200 evaluation on the bunny proxy.
+    "limits-cost": [["benchmarks.bench_constrained", "--cost"]],
+    # limits.hausdorff from 0.01 to 0.2 on the bunny, measured by the point-to-surface Hausdorff distance.
+    "limits-sweep": [["benchmarks.bench_limits_sweep"]],
+    # Every support proxy against PrusaSlicer (docs/bench/fidelity.md) and the support model's speed.
+    "fidelity": [["benchmarks.bench_fidelity"]],
+    "support": [["benchmarks.bench_support"]],
 }
 EVERYTHING = {**SUITE, **OUTCOME}
 
