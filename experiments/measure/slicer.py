@@ -40,6 +40,7 @@ import numpy as np
 
 from supportless.framework.errors import ConfigError, MeshError, SupportlessError
 from supportless.framework.frames import to_z_up
+from supportless.framework.mesh_formats import write_stl
 
 __all__ = [
     "SUPPORT_TYPES",
@@ -262,18 +263,12 @@ def common_scale(meshes: Sequence[np.ndarray], up: np.ndarray, size_mm: float) -
     return size_mm / extent
 
 
-def _write_stl(path: Path, vertices: np.ndarray, faces: np.ndarray) -> None:
-    import trimesh
-
-    trimesh.Trimesh(vertices, faces, process=False).export(path, file_type="stl")
-
-
 def _slice_one(
     executable: str, vertices: np.ndarray, faces: np.ndarray, alpha_max: float, settings: SlicerSettings, workdir: Path, name: str
 ) -> SliceResult:
     stl = workdir / f"{name}.stl"
     gcode = workdir / f"{name}.gcode"
-    _write_stl(stl, vertices, faces)
+    write_stl(stl, vertices, faces)
     centre = 0.5 * settings.bed_mm
     command = [
         executable,
