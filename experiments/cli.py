@@ -41,7 +41,7 @@ def report_command(args: Sequence[str]) -> int:
 
 
 def slice_command(args: Sequence[str]) -> int:
-    from supportless.experiments.measure.slicer import slice_command as slicer_main
+    from supportless.experiments.measure.slice_command import slice_command as slicer_main
 
     return slicer_main(list(args))
 

@@ -17,11 +17,11 @@ from scipy.spatial.transform import Rotation
 
 from solids import cell_union_surface
 
+from supportless.experiments.measure.slice_command import slice_command
 from supportless.experiments.measure.slicer import (
     INSTALL_HINT,
     SlicerSettings,
     parse_gcode_filament,
-    slice_command,
     slice_meshes,
     slicer_available,
     slicer_metrics,
