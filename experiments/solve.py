@@ -146,8 +146,11 @@ def orient(
         raise search.exception
     turned = rotate_rig(rig, found)
     output = OutputSurface(found.apply(prepared.output.vertices), prepared.output.faces, prepared.output.weights)
-    notice = f"oriented: {term.name} {found.energy_before:.4g} -> {found.energy_after:.4g}"
-    moved = Prepared(prepared.name, turned, output, prepared.notices + (notice,))
+    notices = (f"oriented: {term.name} {found.energy_before:.4g} -> {found.energy_after:.4g}",)
+    if search.status in (Status.MAX_EVALUATIONS, Status.MAX_SECONDS):
+        # The limits were shared with the run and too small for the whole search.
+        notices = (f"the orientation search was cut short: {search.message}",) + notices
+    moved = Prepared(prepared.name, turned, output, prepared.notices + notices)
     return Oriented(moved, found, search, time.perf_counter() - started)
 
 

@@ -128,6 +128,12 @@ def test_orient_is_the_turned_shape_at_rest(mushroom2d):
     np.testing.assert_allclose(V + shift, expected, atol=1e-9 * np.ptp(rest, axis=0).max())
     with pytest.raises(ConfigError, match="no energy term"):
         plan(prepared, spec, "orient", Budget(Termination(max_evaluations=10)), seed=0)
+    # A budget smaller than the search is its limit too, and the shape says so.
+    cut = plan(prepared, spec, "orient", Budget(Termination(max_evaluations=10)), seed=0,
+               orientation_term=AREA, orientation_options=SMALL_SEARCH)
+    assert cut.oriented.evaluations == 10
+    assert any("cut short" in n for n in cut.oriented.prepared.notices)
+    assert cut.oriented.prepared.notices[-1].startswith("oriented: overhang")
 
 
 def test_framework_errors_get_the_config_key_at_the_app():
