@@ -1,5 +1,6 @@
 """The ``supportless`` command.
 
+    supportless run PART [OVERRIDES]       one run on a mesh file (mesh=file mesh.path=PART)
     supportless run [OVERRIDES]            one run (the Hydra app)
     supportless run -m [SWEEPS]            a sweep (multirun), e.g. -m +experiment=optimizers
     supportless report DIR [DIR ...]       report.md, report.html, report.csv of runs and sweeps
@@ -18,6 +19,7 @@ from typing import Sequence
 USAGE = """usage: supportless COMMAND [ARGS]
 
 commands:
+  run PART [OVERRIDES]     run once on a mesh file, e.g. supportless run part.stl printer=y_up
   run [OVERRIDES]          run once with Hydra overrides, e.g. supportless run mesh=arch budget=500
   run -m [SWEEPS]          run a sweep, e.g. supportless run -m +experiment=optimizers
   report DIR [DIR ...]     write report.md / report.html / report.csv for runs and sweeps

@@ -87,6 +87,11 @@ def config_fix(error: BaseException) -> str:
     import difflib
     import re
 
+    from supportless.experiments.shortcut import quoting_fix
+
+    quoted = quoting_fix(error)  # a path Hydra's lexer cannot read: the quoted form that works
+    if quoted:
+        return quoted
     text = "\n".join(str(e) for e in _chain(error))
     missing_group = re.search(r"Could not find '([^'/]+)/([^']+)'", text)
     if missing_group:

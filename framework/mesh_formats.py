@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from . import textio
 from .atomic import atomic_write_bytes, atomic_write_text
 from .errors import MeshError
 
@@ -88,9 +89,9 @@ def is_binary_stl(data: bytes) -> bool:
 
 
 def decode_text(data: bytes, label: str, kind: str) -> str:
-    if b"\x00" in data[:65536]:
+    if b"\x00" in data[:65536] and not textio.is_utf16(data):
         raise MeshError(f"{label} holds binary data, not a text {kind} mesh", f"export the mesh again as {kind}")
-    return data.decode("utf-8", errors="replace")
+    return textio.decode(data)  # a byte-order mark dropped, CRLF line ends normalised
 
 
 # Texture/normal references in OBJ faces ("f 1/2/3 4//6"): keep the vertex index only.
