@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from test_experiments import run_app
+from test_experiments import app_env, run_app  # noqa: F401  (app_env is a fixture)
 
 pytestmark = pytest.mark.slow
 
