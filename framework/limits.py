@@ -400,7 +400,15 @@ def measure_result(problem, x: np.ndarray) -> dict[str, float]:
         diagonal = float(np.linalg.norm(np.ptp(rest_V[used], axis=0)))
         out["hausdorff"] = float(aligned_deviation(rest_V[used], deformed_V[used][None])[0]) / diagonal
     if "volume" in names:
-        out["volume"] = abs(float(_surface_volume(deformed_V, faces) / _surface_volume(rest_V, faces)) - 1.0)
+        rest_volume = _surface_volume(rest_V, faces)
+        if rest_volume != 0.0:
+            out["volume"] = abs(_surface_volume(deformed_V, faces) / rest_volume - 1.0)
+        else:
+            # An open written surface (a sheet that fTetWild closed) encloses nothing:
+            # measure the volume mesh, which is closed by construction, instead.
+            elements = problem.rig.solid.elements
+            rest_solid = float(simplex_volumes(problem.rig.solid.vertices, elements).sum())
+            out["volume"] = abs(float(simplex_volumes(problem.deform_volume(x), elements).sum()) / rest_solid - 1.0)
     if limit_set.gauge is not None:
         strain, flattest = limit_set.gauge(problem.deform_volume(x)[None])
         if "stretch" in names:
