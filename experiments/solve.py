@@ -33,6 +33,7 @@ from supportless.framework.orientation import OrientationResult, rotate_rig
 from supportless.framework.pipeline import Prepared, TermSpec, build_problem
 from supportless.framework.problem import OutputSurface, Problem
 from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
+from supportless.optimizers.optimizer import interrupt_inside
 from supportless.optimizers.orientation import OrientationOptions, search_orientation
 
 from .schema import Mode
@@ -242,7 +243,19 @@ class Plan:
         searched = (self.oriented.evaluations, self.oriented.seconds) if self.oriented is not None else (0, 0.0)
         # An interrupted run is stepped back into the limits but not sliced: it stops now.
         top_k = 0 if result.status in (Status.INTERRUPTED, Status.ERROR) else judge.top_k
-        selection = select(problem, candidate_points(result, problem), top_k=top_k, slice_fn=judge.slice_fn)
+        candidates = candidate_points(result, problem)
+        try:
+            selection = select(problem, candidates, top_k=top_k, slice_fn=judge.slice_fn)
+        except (KeyboardInterrupt, SystemError) as error:
+            if isinstance(error, SystemError) and not interrupt_inside(error):
+                raise
+            # Ctrl-C or SIGTERM while the judge slices: keep what was found, stepped back
+            # into the limits (quick), and report the run as interrupted.
+            selection = select(problem, candidate_points(result, problem), top_k=0, slice_fn=None)
+            result = dataclasses.replace(
+                result, status=Status.INTERRUPTED, success=False,
+                message=f"interrupted while the final judge sliced the candidates; {result.message}",
+            )
         return Solution(self.mode, problem, result, self.oriented, result.nfev + searched[0], result.seconds + searched[1], selection)
 
 

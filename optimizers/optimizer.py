@@ -50,7 +50,7 @@ from .result import IterationInfo, OptimizeResult
 from .run import Run, StopRun
 from .termination import DEFAULT_TERMINATION, Status, Termination
 
-__all__ = ["Optimizer", "AskTellOptimizer", "minimize", "resume"]
+__all__ = ["Optimizer", "AskTellOptimizer", "minimize", "resume", "interrupt_inside"]
 
 
 class Optimizer(abc.ABC):
@@ -165,6 +165,15 @@ class Optimizer(abc.ABC):
             status, message = Status.MAX_EVALUATIONS, str(stop)
         except KeyboardInterrupt:
             status, message = Status.INTERRUPTED, f"interrupted after {run.counter.nfev} evaluations; the best point so far is kept"
+        except SystemError as exc:
+            # A signal handler that raises while a compiled (numba) kernel runs surfaces as
+            # "SystemError: ... returned a result with an exception set", the KeyboardInterrupt chained.
+            if not interrupt_inside(exc):
+                if run.counter.best_x is None:
+                    raise
+                status, message, exception = Status.ERROR, f"SystemError: {' '.join(str(exc).split())} (the best point so far is kept)", exc
+            else:
+                status, message = Status.INTERRUPTED, f"interrupted after {run.counter.nfev} evaluations; the best point so far is kept"
         except Exception as exc:
             if run.counter.best_x is None:
                 raise  # nothing evaluated, nothing to save: the caller sees the real error
@@ -216,6 +225,17 @@ class Optimizer(abc.ABC):
         if not bounds.same_as(Bounds(checkpoint.lower, checkpoint.upper)):
             raise ConfigError("the checkpoint was written for other bounds", "resume with the bounds of the original run")
         return checkpoint
+
+
+def interrupt_inside(error: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is chained into ``error``."""
+    seen = set()
+    while error is not None and id(error) not in seen:
+        if isinstance(error, KeyboardInterrupt):
+            return True
+        seen.add(id(error))
+        error = error.__cause__ or error.__context__
+    return False
 
 
 class AskTellOptimizer(Optimizer):

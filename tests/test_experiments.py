@@ -25,7 +25,8 @@ import trimesh
 from supportless.optimizers import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY = ["budget=40", "mesh=cantilever", "volume.edge_length=0.1", "output.metrics_resolution=64"]
+# select.slicer_top_k=0: the final judge is tested in tests/test_limits_app.py and tests/test_select.py.
+TINY = ["budget=40", "mesh=cantilever", "volume.edge_length=0.1", "output.metrics_resolution=64", "select.slicer_top_k=0"]
 RUN_FILES = [
     "result.json", "history.jsonl", "rest.stl", "deformed.stl", "deformed.obj", "handles.json",
     "convergence.png", "before.png", "after.png",

@@ -30,7 +30,8 @@ from supportless.framework.textio import ascii_ply, decode
 
 from conftest import shared_mesh
 
-QUICK = ["budget=20", "output.renders=false", "output.metrics=false", "output.progress=log"]
+# select.slicer_top_k=0: these tests are about input, not the final judge (tests/test_limits_app.py).
+QUICK = ["budget=20", "output.renders=false", "output.metrics=false", "output.progress=log", "select.slicer_top_k=0"]
 
 
 def supportless_command() -> list[str]:

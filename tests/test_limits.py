@@ -355,3 +355,24 @@ def test_a_run_fills_its_archive_and_a_resume_continues_it(tmp_path):
                      archive=Archive(lower, upper, size=8))
     assert again.archive.values == full.archive.values
     assert resumed.fun == full.fun
+
+
+def test_an_interrupt_inside_a_compiled_kernel_is_an_interrupted_run():
+    # A signal handler raising while numba runs reaches Python as a SystemError with the
+    # KeyboardInterrupt chained (seen with SIGTERM in the limits' kernel): the run keeps its best.
+    from supportless.optimizers import Status
+
+    calls = {"n": 0}
+
+    class Interrupted(_Ball):
+        def evaluate_constrained(self, X):
+            calls["n"] += 1
+            if calls["n"] == 3:
+                try:
+                    raise KeyboardInterrupt("signal 15")
+                except KeyboardInterrupt as stop:
+                    raise SystemError("<numba kernel> returned a result with an exception set") from stop
+            return super().evaluate_constrained(X)
+
+    result = minimize(Interrupted(3), -2 * np.ones(3), 2 * np.ones(3), "pso", termination=Termination(max_evaluations=3_000), seed=0)
+    assert result.status == Status.INTERRUPTED and result.nfev == 60 and result.feasible

@@ -41,7 +41,8 @@ import trimesh
 
 ROOT = Path(__file__).resolve().parents[1]
 # Small and fast everywhere: a tiny budget, no pictures, coarse metrics.
-QUICK = ["budget=20", "output.renders=false", "output.metrics_resolution=32", "output.progress=log"]
+# select.slicer_top_k=0: these tests are about input, not the final judge (tests/test_limits_app.py).
+QUICK = ["budget=20", "output.renders=false", "output.metrics_resolution=32", "output.progress=log", "select.slicer_top_k=0"]
 WORKERS = 3
 
 

@@ -81,3 +81,23 @@ def test_a_known_better_pose_is_the_slicer_pick(mushroom_run, prusa_slicer):
     selection = select(problem, candidates, top_k=3, slice_fn=slice_fn)
     assert selection.chosen.source == "flipped"
     assert selection.chosen.slicer_support_mm < selection.candidates[-1].slicer_support_mm
+
+
+def test_an_interrupt_while_the_judge_slices_keeps_the_stepped_back_optimum():
+    from supportless.experiments.solve import Budget, Judge, ProblemSpec, plan
+    from supportless.framework.energy import Printer
+    from supportless.framework.pipeline import DEFAULT_TERMS
+    from supportless.framework.registry import OPTIMIZERS
+    from supportless.optimizers import Status
+
+    prepared = prepare("builtin:mushroom")
+    spec = ProblemSpec(Printer.default(3), DEFAULT_TERMS, 15.0, 0.05, Limits())
+
+    def ctrl_c(meshes):
+        raise KeyboardInterrupt("signal 15")
+
+    solving = plan(prepared, spec, "deform", Budget(Termination(max_evaluations=300)), seed=0)
+    solution = solving.run(OPTIMIZERS.create("pso"), judge=Judge(4, 8, ctrl_c))
+    assert solution.result.status == Status.INTERRUPTED and "final judge" in solution.result.message
+    assert solution.selection.judged_by == "objective" and solution.selection.chosen.source == "optimum"
+    assert within(solution.problem.limits, measure_result(solution.problem, solution.x))
