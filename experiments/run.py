@@ -308,7 +308,7 @@ def _summary_line(settings, before: float, after: float, metrics, result, slicer
         f"{result.nfev} evaluations in {result.seconds:.1f} s ({result.status})"
     )
     if slicer and slicer.get(AFTER, {}).get("slicer_support_reduction") is not None:
-        change = -100 * slicer[AFTER]["slicer_support_reduction"]
+        change = -100 * slicer[AFTER]["slicer_support_reduction"] + 0.0  # + 0.0: never "-0.0%"
         if np.isfinite(change):
             text += f"; slicer support {change:+.1f}%"
     if selection is not None and selection.chosen.source == "rest":
