@@ -32,7 +32,7 @@ from supportless.framework.limits import Limits, measure_result, within
 from supportless.framework.pipeline import HandleSpec, build_problem, prepare
 from supportless.optimizers import Termination, minimize
 
-from .common import machine, require_bunny, table
+from .common import best_of, machine, require_bunny, table
 
 METHODS = {
     "ours: PSO, feasibility rules": ("pso", {}),
@@ -71,16 +71,8 @@ def cost(problem, particles: int = 200, repeat: int = 20) -> str:
     X = 0.3 * rng.uniform(problem.lower, problem.upper, (particles, problem.num_parameters))
     problem.evaluate_constrained(X)  # JIT warm-up
 
-    def best(fn):
-        times = []
-        for _ in range(repeat):
-            start = time.perf_counter()
-            fn()
-            times.append(time.perf_counter() - start)
-        return min(times)
-
-    full = best(lambda: problem.evaluate(X))
-    both = best(lambda: problem.evaluate_constrained(X))
+    full = best_of(lambda: problem.evaluate(X), repeat)
+    both = best_of(lambda: problem.evaluate_constrained(X), repeat)
 
     def limits_alone():
         batch = problem.batch(X)
