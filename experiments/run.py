@@ -90,9 +90,10 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         rest_V = given.rest()[0]
         total0, terms0 = given.evaluate_terms(given.rest_point()[None])
         # `budget` counts every evaluation of the run, the orientation search's included.
+        judge = _judge(settings, printer, dim)
         solving = plan(
             prepared, spec, settings.mode, Budget(settings.termination, shared=True),
-            seed=settings.seed, orientation_term=settings.orientation_term, problem=given,
+            seed=settings.seed, orientation_term=settings.orientation_term, problem=given, judge=judge,
         )
         problem, oriented = solving.problem, solving.oriented
         if oriented is not None:
@@ -152,7 +153,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             ]
             if settings.optimizer.supports_resume:
                 callbacks.insert(1, CheckpointWriter(out_dir / outputs.CHECKPOINT_PKL, every=cfg.output.checkpoint_every))
-        solution = solving.run(settings.optimizer, callbacks=callbacks, resume=settings.resume, judge=_judge(settings, problem))
+        solution = solving.run(settings.optimizer, callbacks=callbacks, resume=settings.resume, judge=judge)
         result = solution.result
 
         with deferred_interrupts() as pending:
@@ -255,14 +256,14 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
     return {"status": str(result.status), "objective": float(total[0]), "dir": str(out_dir)}
 
 
-def _judge(settings, problem):
-    """The final judge of the run's candidates: PrusaSlicer at the app's settings, when asked for."""
+def _judge(settings, printer, dim: int):
+    """The final judge of the run's orientation and candidates: PrusaSlicer at the app's settings, when asked for."""
     from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
     from supportless.experiments.solve import Judge
 
-    if settings.slicer_top_k <= 0 or problem.dim != 3:
+    if settings.slicer_top_k <= 0 or dim != 3:
         return Judge(0, settings.archive_size, None)
-    up, alpha_max = problem.printer.up, settings.alpha_max
+    up, alpha_max = printer.up, settings.alpha_max
 
     def slice_fn(meshes):
         log.info("slicing %d candidates with PrusaSlicer (select.slicer_top_k=%d)", len(meshes), settings.slicer_top_k)

@@ -270,6 +270,7 @@ def plan(
     orientation_options: OrientationOptions | Mapping[str, Any] | None = None,
     problem: Problem | None = None,
     oriented: Oriented | None = None,
+    judge: "Judge | None" = None,
 ) -> Plan:
     """Run the orientation search the mode needs and split the budget.
 
@@ -284,6 +285,8 @@ def plan(
     orientation_options : :class:`OrientationOptions` of the search
     problem : ``spec.build(prepared)``, when the caller has built it already
     oriented : an orientation searched earlier for this shape, term and seed (reused, not searched again)
+    judge : with a slicer (``top_k > 0``), the orientation found is kept only when the
+        slicer agrees it needs less support than the shape as given (:func:`judge_orientation`)
     """
     mode = Mode(mode)
     if not mode.orients:
@@ -297,6 +300,7 @@ def plan(
             termination=_search_limits(termination) if budget.shared else None,
             options=orientation_options,
         )
+        oriented = judge_orientation(prepared, oriented, judge)
     turned = spec.build(oriented.prepared)
     if not mode.deforms:
         return Plan(mode, turned, oriented, None, seed)
@@ -330,7 +334,32 @@ def solve(
         solution = solve(prepared, spec, "orient_deform", Budget(Termination(max_evaluations=3000)),
                          OPTIMIZERS.create("pso"), seed=0, orientation_term=TermSpec("overhang", 1.0, {"variant": "area"}))
     """
-    return plan(prepared, spec, mode, budget, seed=seed, **plan_options).run(optimizer, callbacks=callbacks, resume=resume, judge=judge)
+    return plan(prepared, spec, mode, budget, seed=seed, judge=judge, **plan_options).run(optimizer, callbacks=callbacks, resume=resume, judge=judge)
+
+
+def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | None") -> Oriented:
+    """The orientation found, or the shape as given when the slicer says it needs less support.
+
+    The orientation search minimises a proxy too; with a slicer the turn is kept
+    only when PrusaSlicer agrees, so orienting never makes a part worse.
+    """
+    if judge is None or judge.top_k <= 0 or judge.slice_fn is None or prepared.rig.dim != 3:
+        return oriented
+    faces = prepared.output.faces
+    given_mm, turned_mm = judge.slice_fn([(prepared.output.vertices, faces), (oriented.prepared.output.vertices, faces)])
+    if not (np.isfinite(given_mm) and np.isfinite(turned_mm)) or turned_mm <= given_mm:
+        return oriented
+    found = oriented.orientation
+    identity = dataclasses.replace(
+        found, rotation=np.eye(len(found.center)), angles=np.zeros_like(found.angles),
+        energy_after=found.energy_before, parameters=np.zeros_like(found.parameters),
+    )
+    notice = (
+        f"orientation judged by the slicer: the shape as given needs {given_mm:.0f} mm of support filament, "
+        f"the orientation found {turned_mm:.0f} mm; the shape is kept as given"
+    )
+    kept = Prepared(prepared.name, prepared.rig, prepared.output, oriented.prepared.notices + (notice,))
+    return Oriented(kept, identity, oriented.search, oriented.seconds)
 
 
 def _search_limits(termination: Termination) -> Termination | None:

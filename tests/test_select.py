@@ -101,3 +101,36 @@ def test_an_interrupt_while_the_judge_slices_keeps_the_stepped_back_optimum():
     assert solution.result.status == Status.INTERRUPTED and "final judge" in solution.result.message
     assert solution.selection.judged_by == "objective" and solution.selection.chosen.source == "optimum"
     assert within(solution.problem.limits, measure_result(solution.problem, solution.x))
+
+
+def _oriented_mushroom():
+    from supportless.experiments.solve import orient, orientation_term
+    from supportless.framework.energy import Printer
+    from supportless.framework.pipeline import DEFAULT_TERMS
+
+    prepared = prepare("builtin:mushroom")
+    return prepared, orient(prepared, Printer.default(3), orientation_term(DEFAULT_TERMS), seed=0)
+
+
+def test_the_orientation_is_kept_only_when_the_slicer_agrees():
+    from supportless.experiments.solve import Judge, judge_orientation
+
+    prepared, oriented = _oriented_mushroom()
+    assert not np.allclose(oriented.orientation.rotation, np.eye(3))  # the search turned it
+    # A slicer that prefers the shape as given: the turn is undone, and the notice says why.
+    kept = judge_orientation(prepared, oriented, Judge(4, 16, lambda meshes: [1.0, 2.0]))
+    assert np.array_equal(kept.orientation.rotation, np.eye(3))
+    assert np.array_equal(kept.prepared.output.vertices, prepared.output.vertices)
+    assert "kept as given" in kept.prepared.notices[-1]
+    # One that prefers the turn (or no slicer at all): the orientation found stays.
+    assert judge_orientation(prepared, oriented, Judge(4, 16, lambda meshes: [2.0, 1.0])) is oriented
+    assert judge_orientation(prepared, oriented, Judge()) is oriented
+
+
+def test_the_real_slicer_keeps_the_mushroom_upside_down(prusa_slicer):
+    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
+    from supportless.experiments.solve import Judge, judge_orientation
+
+    prepared, oriented = _oriented_mushroom()
+    fn = lambda meshes: [r.support_mm for r in slice_meshes(meshes, (0.0, 0.0, 1.0), 45.0, settings=SlicerSettings(size_mm=50))]
+    assert judge_orientation(prepared, oriented, Judge(4, 16, fn)) is oriented
