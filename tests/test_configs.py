@@ -411,3 +411,11 @@ def test_a_limit_switched_off_is_not_a_constraint():
 
     settings = validate(compose_app(["limits.hausdorff=null", "limits.inverted=false"]))
     assert settings.limits.active == ("volume", "stretch", "overlap")
+
+
+def test_the_front_preset_sweeps_the_hausdorff_limit_with_the_stretch_limit_off():
+    cfg = compose_app(["+experiment=front"], hydra=True)
+    limits = [float(v) for v in sweep_values("limits.hausdorff", cfg.hydra.sweeper.params["limits.hausdorff"])]
+    assert limits[0] == 0.01 and limits[-1] == 0.25 and limits == sorted(limits)
+    assert cfg.limits.stretch is None
+    assert validate(compose_app(["+experiment=front", "limits.hausdorff=0.25"])).limits.active == ("hausdorff", "volume", "inverted", "overlap")

@@ -235,3 +235,21 @@ def test_modes_side_by_side(tmp_path):
 def test_no_modes_table_for_plain_deformation_sweeps(sweep, tmp_path):
     report.write_report([sweep], tmp_path / "plain")
     assert "side by side" not in (tmp_path / "plain" / "report.md").read_text()
+
+
+def test_the_pareto_view_reads_the_slicer_where_every_run_measured_it(tmp_path):
+    from pathlib import Path
+
+    from supportless.experiments.report.load import RunRow
+    from supportless.experiments.report.plots import _reduction_source
+
+    def row(slicer):
+        result = {"metrics": {"after": {"support_reduction": 0.5, "hausdorff_rel": 0.02}}}
+        if slicer is not None:
+            result["slicer"] = {"after": {"slicer_support_reduction": slicer}}
+        return RunRow(Path(tmp_path), "max_evaluations", None, {}, result)
+
+    source, label = _reduction_source([row(0.1), row(-0.05)])
+    assert source == ("slicer", "after", "slicer_support_reduction") and "PrusaSlicer" in label
+    source, label = _reduction_source([row(0.1), row(None)])
+    assert source == ("metrics", "after", "support_reduction") and "column-cast" in label

@@ -86,10 +86,21 @@ def pareto_front(distortion: np.ndarray, reduction: np.ndarray) -> np.ndarray:
     return np.array(front, dtype=int)
 
 
+def _reduction_source(rows: Sequence[RunRow]) -> tuple[tuple[str, ...], str]:
+    """Where the support reduction is read: the slicer's when every finished run has it, else the column-cast proxy's."""
+    slicer = ("slicer", "after", "slicer_support_reduction")
+    ok = [r for r in rows if r.ok]
+    if ok and all(math.isfinite(r.number(*slicer)) for r in ok):
+        return slicer, "support reduction, PrusaSlicer (%)"
+    return ("metrics", "after", "support_reduction"), "support reduction, column-cast (%)"
+
+
 def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group]) -> bytes | None:
-    """Support reduction against distortion, one colour per group, the front as a line."""
+    """Support reduction (the slicer's where every run measured it) against distortion,
+    one colour per group, the front as a line."""
+    source, ylabel = _reduction_source(rows)
     points = [
-        (g.label, r.number("metrics", "after", "hausdorff_rel"), r.number("metrics", "after", "support_reduction"))
+        (g.label, r.number("metrics", "after", "hausdorff_rel"), r.number(*source))
         for g in groups
         for r in g.ok_rows
     ]
@@ -110,7 +121,7 @@ def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group]) -> bytes | None
     axes.plot(100 * distortion[front], 100 * reduction[front], color="black", linewidth=1, alpha=0.6, label="Pareto front")
     axes.axhline(0, color="grey", linewidth=0.8)
     axes.set_xlabel("distortion: Hausdorff after rigid alignment (% of diagonal)")
-    axes.set_ylabel("support reduction (%)")
+    axes.set_ylabel(ylabel)
     axes.set_title("Support reduction against distortion")
     axes.grid(alpha=0.3)
     axes.legend(fontsize=7, loc="best")
