@@ -101,7 +101,7 @@ class Limits:
 
 
 def aligned_deviation(rest: np.ndarray, deformed: np.ndarray) -> np.ndarray:
-    """Largest corresponding-point distance after the best rigid alignment.
+    """Largest corresponding-point distance after the best rigid alignment (Kabsch, no reflection).
 
     Parameters
     ----------
@@ -112,19 +112,8 @@ def aligned_deviation(rest: np.ndarray, deformed: np.ndarray) -> np.ndarray:
     (P,) array, in the mesh's unit
     """
     rest = np.asarray(rest, dtype=float)
-    deformed = np.asarray(deformed, dtype=float)
-    A = rest - rest.mean(axis=0)
-    B = deformed - deformed.mean(axis=1, keepdims=True)
-    H = np.einsum("si,psj->pij", A, B)
-    U, _, Vt = np.linalg.svd(H)
-    # Kabsch without reflection: flip the last axis where the best orthogonal map is improper.
-    sign = np.sign(np.linalg.det(np.einsum("pji,pkj->pik", Vt, U)))
-    sign[sign == 0] = 1.0
-    Vt = Vt.copy()
-    Vt[:, -1, :] *= sign[:, None]
-    R = np.einsum("pji,pkj->pik", Vt, U)  # R = V D U^T: rotates rest onto deformed
-    residual = B - np.einsum("pij,sj->psi", R, A)
-    return np.sqrt(np.einsum("psi,psi->ps", residual, residual).max(axis=1))
+    V = np.ascontiguousarray(deformed, dtype=np.float64)
+    return _aligned_deviations(V, np.ascontiguousarray(rest - rest.mean(axis=0)))
 
 
 def enclosed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -363,15 +352,6 @@ class LimitSet:
     def __call__(self, batch) -> np.ndarray:
         values = self.normalise(self.measure(batch))
         return values.reshape(len(batch), len(self.names))
-
-
-def total_violation(constraints: np.ndarray) -> np.ndarray:
-    """(P,) sum of the positive parts of (P, c) constraint values (0 when feasible)."""
-    c = np.asarray(constraints, dtype=float)
-    if c.ndim == 1:
-        c = c[:, None]
-    c = np.where(np.isnan(c), np.inf, c)
-    return np.maximum(c, 0.0).sum(axis=1)
 
 
 # --------------------------------------------------------------------------- the written result

@@ -137,11 +137,14 @@ def test_aligned_deviation_against_a_second_kabsch():
     deformed = rest @ R.T + 0.05 * rng.normal(size=rest.shape) + 3.0
     from scipy.spatial.transform import Rotation
 
-    # scipy aligns centred point sets by the same least-squares criterion.
-    a, b = rest - rest.mean(0), deformed - deformed.mean(0)
-    rotation, _ = Rotation.align_vectors(b, a)
-    expected = np.linalg.norm(b - rotation.apply(a), axis=1).max()
-    assert aligned_deviation(rest, deformed[None])[0] == pytest.approx(expected, rel=1e-9)
+    mirrored = rest * np.array([-1.0, 1.0, 1.0])  # the best orthogonal map is a reflection: Kabsch must not take it
+    for target in (deformed, mirrored):
+        # scipy aligns centred point sets by the same least-squares criterion, with a proper rotation.
+        a, b = rest - rest.mean(0), target - target.mean(0)
+        rotation, _ = Rotation.align_vectors(b, a)
+        expected = np.linalg.norm(b - rotation.apply(a), axis=1).max()
+        assert aligned_deviation(rest, target[None])[0] == pytest.approx(expected, rel=1e-9)
+    assert aligned_deviation(rest, mirrored[None])[0] > 0.1
 
 
 def test_volumes_match_the_elements():
