@@ -18,7 +18,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from supportless.framework.limits import step_back
+from supportless.framework.limits import measure_result, step_back
 
 __all__ = ["Candidate", "Selection", "SliceFunction", "candidate_points", "select"]
 
@@ -89,9 +89,10 @@ def select(problem, candidates: list[Candidate], *, top_k: int, slice_fn: SliceF
     top_k : how many candidates the slicer judges besides the rest pose (0: none)
     slice_fn : measures support filament of meshes at one scale; None when no slicer
     """
+    limited = problem.limits is not None and bool(problem.limits.names)
     judged = candidates[: max(top_k, 1)]
     for c in judged:
-        if problem.limits is not None and problem.limits.names:
+        if limited:
             stepped = step_back(problem, c.x)
             if stepped.stepped:
                 c.x, c.t = stepped.x, stepped.t
@@ -99,8 +100,8 @@ def select(problem, candidates: list[Candidate], *, top_k: int, slice_fn: SliceF
             c.limits = stepped.measured
     rest_x = problem.rest_point()
     rest = Candidate("rest", rest_x, float(problem.evaluate(rest_x[None])[0]), 1.0)
-    if problem.limits is not None and problem.limits.names:
-        rest.limits = step_back(problem, rest_x).measured
+    if limited:  # the rest pose keeps every limit by construction: it is only measured
+        rest.limits = measure_result(problem, rest_x)
     considered = judged + [rest]
     if top_k <= 0 or slice_fn is None:
         return Selection(judged[0], considered, "objective")
