@@ -237,15 +237,13 @@ def _solve(prepared, printer, settings: Settings, mode: str, **plan_options):
 
 def _judge(printer, settings: Settings):
     """The app's final judge: the optimum stepped back into the limits, or (``select_top_k``) the slicer's pick."""
-    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes, slicer_available
+    from supportless.experiments.measure.slicer import slicer_available, support_judge
     from supportless.experiments.schema import SelectConf
     from supportless.experiments.solve import Judge
 
     if settings.select_top_k <= 0 or len(printer.direction) != 3 or not slicer_available():
         return Judge()
-    scale = SlicerSettings(size_mm=SelectConf.size_mm)
-    return Judge(settings.select_top_k, SelectConf.archive,
-                 lambda meshes: [r.support_mm for r in slice_meshes(meshes, printer.up, settings.alpha_max, settings=scale)])
+    return Judge(settings.select_top_k, SelectConf.archive, support_judge(printer.up, settings.alpha_max, printer.size_mm))
 
 
 def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[dict[str, float], np.ndarray, np.ndarray]:

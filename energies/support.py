@@ -64,8 +64,11 @@ slicer-scale volume in mm^3 that one global factor turns into PrusaSlicer's
 support filament (docs/bench/fidelity.md).
 
 Scale. The slicer sees the shape with its largest rest extent at ``size_mm``
-(experiments.slicer uses 120 mm); the layer height and the interface height
-are converted to model units with that scale.
+(default: the printer's ``size_mm``, the scale the final judge slices at);
+the layer height and the interface height are converted to model units with
+that scale, and the slicing planes (the middle of each layer) fall where the
+judge's do, which decides whether a nearly flat bottom is one bridge or two
+regions.
 
 Smooth surrogate (``softness`` > 0, degrees): a facet's weight goes from 1 to
 0 over ``softness`` degrees around the threshold (a cubic smoothstep of the
@@ -311,7 +314,7 @@ class SupportEnergy:
     resolution : int, optional
         Columns per side of each shape's grid (default 64; 256 in the 2D row).
     size_mm, layer_height_mm, interface_mm : float
-        The slicer's scale (largest rest extent), layer height and the
+        The slicer's scale (largest rest extent; None: ``printer.size_mm``), layer height and the
         interface's equivalent column height (see the module docstring).
     perimeters_mm : float
         Width of the perimeters (PrusaSlicer's 2 perimeters of 0.45 mm), kept
@@ -351,7 +354,7 @@ class SupportEnergy:
         bridges: bool = True,
         bridge_slope: float = 10.0,
         resolution: int | None = None,
-        size_mm: float = 120.0,
+        size_mm: float | None = None,
         layer_height_mm: float = 0.2,
         interface_mm: float = 6.0,
         bridge_band_mm: float = 3.0,
@@ -371,7 +374,9 @@ class SupportEnergy:
             raise ConfigError(f"support resolution = {resolution!r} is not a whole number in [1, 1024]", "use e.g. 64")
         if isinstance(softness, bool) or not (isinstance(softness, (int, float, np.integer, np.floating)) and 0.0 <= softness < 45.0):
             raise ConfigError(f"support softness = {softness!r} is not in [0, 45) degrees", "use 0 (the slicer's rule) or e.g. 4")
-        size_mm = _positive("size_mm", size_mm, "give the slicer's largest extent, e.g. 120")
+        if size_mm is None:
+            size_mm = context.printer.size_mm
+        size_mm = _positive("size_mm", size_mm, "give the slicer's largest extent, e.g. 50, or null for printer.size_mm")
         layer_height_mm = _positive("layer_height_mm", layer_height_mm, "give the slicer's layer height, e.g. 0.2")
         if isinstance(interface_mm, bool) or not (isinstance(interface_mm, (int, float, np.integer, np.floating)) and 0.0 <= interface_mm < np.inf):
             raise ConfigError(f"support interface_mm = {interface_mm!r} is not a number >= 0", "use e.g. 4, or 0 for columns only")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-__all__ = ["bridge_regions", "step", "AIR", "SAME", "ANCHOR"]
+__all__ = ["bridge_regions", "step", "layer_of", "AIR", "SAME", "ANCHOR"]
 
 # Directions of the bridge test lines on the grid (each walked both ways): the
 # axes, the diagonals and a few rational slopes, since the grid is twisted
@@ -33,28 +33,47 @@ _BINS = 12
 _ALONG_ONLY = 0.2
 #: Anchored cells of a region tested for spanning lines, at most.
 _SPAN_TESTS = 16
+#: Bottoms this close to a slicing plane (in layers) are on it.
+_ON_PLANE = 1e-6
 #: Smaller flat regions (cells) are left supported: narrower than PrusaSlicer's
 #: perimeters at the usual grid, they have no bridge infill.
 _MIN_REGION = 4
 
 
 @njit(cache=True)
+def layer_of(z, layer):
+    """The slicer's layer in which a bottom at height z (above the plate)
+    first appears. PrusaSlicer slices layer k at its middle, (k + 1/2) x
+    layer (first layer as thick as the rest), so a bottom between two slicing
+    planes shows first in the layer of the plane above it. Two bottom hits
+    are one flat region only if they share that layer: a cap that dips a
+    tenth of a layer through a plane splits into two regions (and the lower
+    one, off the stem, is supported: measured on PrusaSlicer 2.5.2). A
+    bottom on a plane (within a millionth of a layer: the rounding of the
+    ray hits) belongs to that plane's layer, so a flat bottom never splits
+    by rounding alone."""
+    return np.ceil(z / layer - 0.5 - _ON_PLANE)
+
+
+@njit(cache=True)
 def step(offsets, heights, facets, entering, ray, z, layer):
     """One step of a walk along a flat bottom at height z into column ``ray``:
-    (ANCHOR, -1) where that column has material one layer below z, (SAME,
-    k) where it has a bottom hit k within one layer of z (the flat region
-    goes on), else (AIR, -1)."""
-    # One pass up the column: material at z - layer makes it an anchor; else
-    # a bottom hit within one layer of z continues the region.
+    (ANCHOR, -1) where that column has material on the slicing plane of the
+    layer below z's layer (:func:`layer_of`), (SAME, k) where it has a
+    bottom hit k in z's layer (the flat region goes on), else (AIR, -1)."""
+    # One pass up the column: material on the plane below makes it an anchor;
+    # else a bottom hit between that plane and the next continues the region.
+    below_plane = (layer_of(z, layer) - 0.5) * layer
+    above_plane = below_plane + (1.0 + _ON_PLANE) * layer
     depth = 0
     below = True
     for k in range(offsets[ray], offsets[ray + 1]):
         hz = heights[k]
-        if below and hz > z - layer:
+        if below and hz > below_plane:
             if depth > 0:
                 return ANCHOR, -1
             below = False
-        if hz > z + layer:
+        if hz > above_plane:
             break
         if entering[facets[k]]:
             if depth == 0 and not below:
@@ -150,7 +169,7 @@ def bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du,
     are bridged.
 
     Flat overhang hits are joined into regions (4-neighbouring columns whose
-    bottoms lie in the region's first hit's layer: PrusaSlicer bridges a
+    bottoms lie in one slicer layer, :func:`layer_of`: PrusaSlicer bridges a
     bottom that is flat within a layer, not a tilted one, whose layers each
     add a band resting on the one below). A region with an anchor (a neighbour with
     material one layer below) is a bridge: BridgeDetector's test lines span
@@ -236,7 +255,7 @@ def bridge_regions(offsets, heights, facets, entering, ray_of, flat, nu, nv, du,
                     ny[j] += dy * dv
                     if dx == 0 or dy == 0:
                         air[j] = True
-                elif (dx == 0 or dy == 0) and flat[nxt] and label[local[nxt]] < 0 and abs(heights[nxt] - heights[start]) <= 0.5 * layer:
+                elif (dx == 0 or dy == 0) and flat[nxt] and label[local[nxt]] < 0 and layer_of(heights[nxt], layer) == layer_of(heights[start], layer):
                     label[local[nxt]] = start
                     members[count] = nxt
                     count += 1

@@ -211,7 +211,7 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
         if slicer and slicer.get("message"):
             log.warning("slicer: %s", slicer["message"])
     elif selection is not None and selection.judged_by == "slicer" and not settings.mode.orients:
-        slicer = selection_slicer_outcome(selection, settings.judge_size_mm)
+        slicer = selection_slicer_outcome(selection, settings.size_mm)
     if cfg.output.renders:
         up = problem.printer.up
         title = f"{settings.mesh_name}"
@@ -258,16 +258,18 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
 
 def _judge(settings, printer, dim: int):
     """The final judge of the run's orientation and candidates: PrusaSlicer at the app's settings, when asked for."""
-    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
+    from supportless.experiments.measure.slicer import support_judge
     from supportless.experiments.solve import Judge
 
     if settings.slicer_top_k <= 0 or dim != 3:
         return Judge(0, settings.archive_size, None)
     up, alpha_max = printer.up, settings.alpha_max
 
+    measure_support = support_judge(up, alpha_max, settings.size_mm)
+
     def slice_fn(meshes):
         log.info("slicing %d candidates with PrusaSlicer (select.slicer_top_k=%d)", len(meshes), settings.slicer_top_k)
-        return [r.support_mm for r in slice_meshes(meshes, up, alpha_max, settings=SlicerSettings(size_mm=settings.judge_size_mm))]
+        return measure_support(meshes)
 
     return Judge(settings.slicer_top_k, settings.archive_size, slice_fn)
 

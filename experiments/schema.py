@@ -20,7 +20,7 @@ from typing import Any, Dict, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from supportless.framework.energy import DEFAULT_ALPHA_MAX
+from supportless.framework.energy import DEFAULT_ALPHA_MAX, DEFAULT_PRINT_SIZE_MM
 from supportless.framework.limits import Limits
 from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 from supportless.framework.volume import VolumeOptions
@@ -95,10 +95,13 @@ class OptimizerConf:
 
 @dataclass
 class PrinterConf:
-    """Build direction (null: +z in 3D, +y in 2D) and the overhang angle in degrees."""
+    """Build direction (null: +z in 3D, +y in 2D), the overhang angle in degrees,
+    and the print size: the rest shape's largest extent in mm, the scale of
+    the support model's layers and of the slicer judge."""
 
     direction: Optional[List[float]] = None
     alpha_max: float = DEFAULT_ALPHA_MAX
+    size_mm: float = DEFAULT_PRINT_SIZE_MM
 
 
 @dataclass
@@ -129,13 +132,10 @@ class SelectConf:
     """The final judge: ``slicer_top_k`` candidates (and the rest pose) sliced by
     PrusaSlicer after the run, the least support returned; null: 4 when
     prusa-slicer is on PATH, else 0 (the optimum). ``archive``: how many
-    distinct candidates the run keeps; ``size_mm``: the scale the judge slices
-    at (the rest shape's largest extent; 50 mm like the outcome judge in
-    ../shared/tools, and a small print slices fast)."""
+    distinct candidates the run keeps. The judge slices at ``printer.size_mm``."""
 
     slicer_top_k: Optional[int] = None
     archive: int = 16
-    size_mm: float = 50.0
 
 
 @dataclass

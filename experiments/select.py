@@ -22,7 +22,9 @@ from supportless.framework.limits import measure_result, step_back
 
 __all__ = ["Candidate", "Selection", "SliceFunction", "candidate_points", "select"]
 
-#: slice_fn(list of (vertices, faces)) -> list of support filament in mm (NaN when not measured)
+#: slice_fn(list of (vertices, faces)) -> list of support filament in mm (NaN when not measured).
+#: The first mesh is the reference (the rest shape, or the shape as given): the
+#: print size is its largest extent and every other mesh is printed at its scale.
 SliceFunction = Callable[[Sequence[tuple[np.ndarray, np.ndarray]]], Sequence[float]]
 
 
@@ -105,7 +107,9 @@ def select(problem, candidates: list[Candidate], *, top_k: int, slice_fn: SliceF
     considered = judged + [rest]
     if top_k <= 0 or slice_fn is None:
         return Selection(judged[0], considered, "objective")
-    supports = list(slice_fn([problem.deform(c.x) for c in considered]))
+    # The rest shape first: it sets the print scale (SliceFunction).
+    supports = list(slice_fn([problem.deform(c.x) for c in [rest] + judged]))
+    supports = supports[1:] + supports[:1]
     for c, mm in zip(considered, supports):
         c.slicer_support_mm = float(mm)
     measured = [i for i, c in enumerate(considered) if math.isfinite(c.slicer_support_mm)]

@@ -48,14 +48,18 @@ class Settings:
     limits: Any = None  # framework.limits.Limits
     slicer_top_k: int = 0  # the final judge's candidates (0: the optimum is returned)
     archive_size: int = 16
-    judge_size_mm: float = 50.0
+    size_mm: float = 50.0  # printer.size_mm: the support model's and the judge's print scale
 
     def problem_spec(self, dim: int):
         """The experiments.solve.ProblemSpec of these settings for a shape of dimension ``dim``."""
         from supportless.experiments.solve import ProblemSpec
         from supportless.framework.energy import Printer
 
-        printer = Printer(self.direction, self.alpha_max) if self.direction is not None else Printer.default(dim, self.alpha_max)
+        printer = (
+            Printer(self.direction, self.alpha_max, self.size_mm)
+            if self.direction is not None
+            else Printer.default(dim, self.alpha_max, self.size_mm)
+        )
         return ProblemSpec(printer, tuple(self.terms), self.max_angle_deg, self.max_translation, self.limits)
 
 
@@ -279,6 +283,9 @@ def validate(cfg: DictConfig) -> Settings:
         cfg.printer.alpha_max, "printer.alpha_max", low=0, high=90, open_low=True, open_high=True,
         fix="set printer.alpha_max between 0 and 90 degrees (45 is common)",
     )
+    size_mm = _number(
+        cfg.printer.size_mm, "printer.size_mm", low=0, open_low=True, fix="give the part's printed size in mm (its largest extent), e.g. 50"
+    )
     direction = None
     if cfg.printer.direction is not None:
         direction = Printer(tuple(float(v) for v in cfg.printer.direction), alpha_max).direction
@@ -312,7 +319,6 @@ def validate(cfg: DictConfig) -> Settings:
         top_k = 4 if slicer_available() else 0
     top_k = _integer(top_k, "select.slicer_top_k", 0, "slice 0 (off) or more candidates, or null for the default")
     archive_size = _integer(cfg.select.archive, "select.archive", 1, "keep at least one candidate")
-    judge_size_mm = _number(cfg.select.size_mm, "select.size_mm", low=0, open_low=True, fix="give the judge's print size in mm, e.g. 50")
 
     # Volume mesh, cache, outputs, resume
     volume = VolumeOptions(**container["volume"])
@@ -358,7 +364,7 @@ def validate(cfg: DictConfig) -> Settings:
         limits=limits,
         slicer_top_k=top_k,
         archive_size=archive_size,
-        judge_size_mm=judge_size_mm,
+        size_mm=size_mm,
     )
 
 

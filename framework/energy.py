@@ -28,6 +28,10 @@ if TYPE_CHECKING:  # pragma: no cover
 
 
 DEFAULT_ALPHA_MAX = 45.0
+#: The part's largest rest extent as printed, mm: the scale of the support
+#: model's layers and of the slicer that judges the result (50 mm, like the
+#: outcome judge in ../shared/tools; a small print also slices fast).
+DEFAULT_PRINT_SIZE_MM = 50.0
 """Degrees: the largest self-supported angle when none is configured (a slicer's common 45-degree overhang)."""
 
 
@@ -56,14 +60,17 @@ def check_alpha_max(value, name: str = "alpha_max", fix: str | None = None) -> f
 
 @dataclass(frozen=True)
 class Printer:
-    """Print setup: the build direction d_p (unit) and the overhang angle.
+    """Print setup: the build direction d_p (unit), the overhang angle and the print size.
 
     alpha_max is the largest self-supported angle between a facet's tangent
     plane and d_p, in degrees; tau = sin(alpha_max) (METHOD section 6).
+    size_mm is the rest shape's largest extent as printed: where the slicer's
+    layers fall, so the support model and the slicer judge both use it.
     """
 
     direction: tuple[float, ...]
     alpha_max: float = DEFAULT_ALPHA_MAX
+    size_mm: float = DEFAULT_PRINT_SIZE_MM
 
     def __post_init__(self):
         d = np.asarray(self.direction, dtype=float)
@@ -76,12 +83,20 @@ class Printer:
                 "set printer.direction to e.g. [0, 0, 1] (3D) or [0, 1] (2D)",
             )
         check_alpha_max(self.alpha_max, fix=f"set printer.alpha_max between 0 and 90 ({DEFAULT_ALPHA_MAX:g} is common)")
+        size = self.size_mm
+        if isinstance(size, bool) or not isinstance(size, (int, float, np.integer, np.floating)) or not (np.isfinite(size) and size > 0):
+            from .errors import ConfigError
+
+            raise ConfigError(
+                f"printer.size_mm = {size!r} is not a positive length", f"give the part's printed size in mm, e.g. {DEFAULT_PRINT_SIZE_MM:g}"
+            )
+        object.__setattr__(self, "size_mm", float(size))
         object.__setattr__(self, "direction", tuple(float(v) for v in d / norm))
 
     @classmethod
-    def default(cls, dim: int, alpha_max: float = DEFAULT_ALPHA_MAX) -> "Printer":
+    def default(cls, dim: int, alpha_max: float = DEFAULT_ALPHA_MAX, size_mm: float = DEFAULT_PRINT_SIZE_MM) -> "Printer":
         """+z in 3D, +y in 2D."""
-        return cls((0.0, 0.0, 1.0) if dim == 3 else (0.0, 1.0), alpha_max)
+        return cls((0.0, 0.0, 1.0) if dim == 3 else (0.0, 1.0), alpha_max, size_mm)
 
     @property
     def up(self) -> np.ndarray:

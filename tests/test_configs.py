@@ -183,6 +183,8 @@ BAD_CONFIGS = [
     (["printer.alpha_max=95"], "printer.alpha_max = 95 is outside (0, 90)"),
     (["printer.alpha_max=0"], "printer.alpha_max = 0 is outside (0, 90)"),
     (["printer.direction=[0,0,0]"], "print direction"),
+    (["printer.size_mm=0"], "printer.size_mm = 0"),
+    (["+select.size_mm=50"], "unknown config key(s) select.size_mm"),
     (["optimizer.name=foo"], "unknown optimizer 'foo'; known optimizers: "),
     (["optimizer=nope"], "optimizer/nope"),
     (["optimizer.options.swarm_siz=3"], "swarm_siz"),
@@ -332,11 +334,14 @@ def test_printer_and_bounds_defaults_have_one_home():
 
     from supportless.experiments.schema import BoundsConf, PrinterConf
     from supportless.framework import pipeline
-    from supportless.framework.energy import DEFAULT_ALPHA_MAX, Printer
+    from supportless.framework.energy import DEFAULT_ALPHA_MAX, DEFAULT_PRINT_SIZE_MM, Printer
     from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 
     cfg = compose_app([])
     assert cfg.printer.alpha_max == PrinterConf.alpha_max == Printer((0.0, 0.0, 1.0)).alpha_max == DEFAULT_ALPHA_MAX
+    # One print size for the support model's layers and the slicer judge.
+    assert cfg.printer.size_mm == PrinterConf.size_mm == Printer((0.0, 0.0, 1.0)).size_mm == DEFAULT_PRINT_SIZE_MM
+    assert "size_mm" not in cfg.select and compose_app(["printer=y_up"]).printer.size_mm == DEFAULT_PRINT_SIZE_MM
     assert Printer.default(3).alpha_max == DEFAULT_ALPHA_MAX
     bounds = (DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION)
     assert (cfg.bounds.max_angle_deg, cfg.bounds.max_translation) == bounds

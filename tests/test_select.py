@@ -47,7 +47,7 @@ def test_without_a_slicer_the_stepped_back_optimum_is_returned(mushroom_run):
 def test_the_least_support_wins_and_nan_is_never_chosen(mushroom_run):
     problem, result = mushroom_run
     candidates = candidate_points(result, problem)
-    fake = [5.0, 3.0, math.nan, 4.0]  # three candidates and the rest pose
+    fake = [4.0, 5.0, 3.0, math.nan]  # the rest pose (sliced first: it sets the scale) and three candidates
 
     selection = select(problem, candidates, top_k=3, slice_fn=lambda meshes: fake[: len(meshes)])
     assert [c.source for c in selection.candidates][-1] == "rest" and len(selection.candidates) == 4

@@ -261,3 +261,75 @@ def test_the_model_agrees_with_prusaslicer_on_a_family_of_tees_after_one_calibra
     filament = np.array([r.support_mm for r in sliced])
     factor = np.median(filament / model)  # the one global calibration: mm of filament per mm^3
     np.testing.assert_array_less(np.abs(factor * model - filament) / filament, 0.10)
+
+
+def _placed_tee(stem_height: float, tilt_deg: float) -> Solid:
+    """A 30 mm T whose cap tilts by tilt_deg about x, standing on the plate."""
+    from supportless.framework.skinning import rotation_matrices
+
+    solid = tee(30.0, stem_height)
+    V = solid.vertices @ rotation_matrices(np.radians([tilt_deg, 0.0, 0.0]), 3).T
+    V[:, 2] -= V[:, 2].min()
+    return Solid(V, solid.elements, solid.boundary)
+
+
+def test_a_flat_cap_that_dips_through_a_slicing_plane_loses_part_of_its_bridge():
+    # PrusaSlicer slices each 0.2 mm layer at its middle. A cap at 20.05 mm
+    # tilted by 0.2 degrees spans 19.998-20.102 mm: the strip below the plane
+    # at 20.1 shows one layer earlier, apart from the rest of the cap, and is
+    # supported (PrusaSlicer 2.5.2: 1681 mm of filament against 1548 for the
+    # flat cap; the polygon reference +18 %). The same tilt within one layer
+    # (a cap at 20.0 mm: 19.948-20.052) changes nothing.
+    shipped = {"outline_mm": 2.0, "interface_mm": 6.0}
+
+    def both(solid):
+        size = float(np.ptp(solid.vertices, axis=0).max())  # 1 mm per unit: the planes at (k + 1/2) 0.2
+        return model_volume(solid, size_mm=size, **shipped), reference_volume(solid, **shipped)
+
+    flat_model, flat_reference = both(_placed_tee(20.05, 0.0))
+    within_model, within_reference = both(_placed_tee(20.0, 0.2))
+    dipped_model, dipped_reference = both(_placed_tee(20.05, 0.2))
+    assert within_model == pytest.approx(flat_model, rel=0.01)
+    assert within_reference == pytest.approx(flat_reference, rel=0.01)
+    assert dipped_reference > 1.1 * flat_reference
+    assert dipped_model > 1.1 * flat_model
+    # The model's 3 mm bridge band against the reference's 1.5 mm: the same shift on both.
+    assert dipped_model / flat_model == pytest.approx(dipped_reference / flat_reference, rel=0.1)
+
+
+def test_a_cap_on_a_slicing_plane_is_one_region_however_the_hits_round():
+    # 20.1 mm is a slicing plane; the ray hits on the cap round to either side
+    # of it. The cap stays one bridged region, as flat caps elsewhere.
+    shipped = {"outline_mm": 2.0, "interface_mm": 6.0}
+    on_plane = model_volume(_placed_tee(20.1, 0.0), size_mm=30.0, **shipped)
+    off_plane = model_volume(_placed_tee(20.05, 0.0), size_mm=30.0, **shipped)
+    assert on_plane == pytest.approx(off_plane, rel=0.02)
+
+
+def test_the_default_scale_is_the_printers_print_size():
+    from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM, EnergyContext, Printer
+
+    solid = tee(30.0, 20.0)
+    context, batch = rest_batch(solid)
+    assert SupportEnergy(context).mm_per_unit == pytest.approx(DEFAULT_PRINT_SIZE_MM / 30.0)
+    big = EnergyContext(context.rig, Printer((0.0, 0.0, 1.0), 45.0, size_mm=120.0))
+    assert SupportEnergy(big).mm_per_unit == pytest.approx(120.0 / 30.0)
+    assert SupportEnergy(big, size_mm=60.0).mm_per_unit == pytest.approx(2.0)
+
+
+@pytest.mark.slow
+def test_prusaslicer_supports_the_strip_of_a_cap_that_dips_through_a_slicing_plane(prusa_slicer):
+    from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
+
+    flat, within, dipped = _placed_tee(20.05, 0.0), _placed_tee(20.0, 0.2), _placed_tee(20.05, 0.2)
+    shapes = [flat, within, dipped]
+    # The flat T sets the scale: 1 mm per unit, so the slicing planes are where the model puts them.
+    size = float(np.ptp(flat.vertices, axis=0).max())
+    sliced = slice_meshes([(s.vertices, s.boundary) for s in shapes], (0, 0, 1), 45.0, settings=SlicerSettings(size_mm=size), reference=0)
+    assert all(r.ok for r in sliced), [r.message for r in sliced]
+    assert sliced[0].scale == pytest.approx(1.0)
+    filament = [r.support_mm for r in sliced]
+    shipped = {"outline_mm": 2.0, "interface_mm": 6.0}
+    model = [model_volume(s, size_mm=size, **shipped) for s in shapes]
+    assert filament[1] == pytest.approx(filament[0], rel=0.02) and model[1] == pytest.approx(model[0], rel=0.02)
+    assert filament[2] > 1.05 * filament[0] and model[2] > 1.05 * model[0]

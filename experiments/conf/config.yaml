@@ -32,8 +32,7 @@ limits:
 # run and the rest pose, sliced by PrusaSlicer; the least support is returned.
 select:
   slicer_top_k: null     # candidates sliced besides the rest pose; null: 4 when prusa-slicer is on PATH, else 0
-  archive: 16            # distinct candidates the run keeps
-  size_mm: 50.0          # the scale the judge slices at: the rest shape's largest extent
+  archive: 16            # distinct candidates the run keeps (the judge slices at printer.size_mm)
 
 bounds:
   max_angle_deg: 15.0    # handle rotations within +-15 degrees

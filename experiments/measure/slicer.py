@@ -53,6 +53,7 @@ __all__ = [
     "common_scale",
     "slice_meshes",
     "slicer_metrics",
+    "support_judge",
 ]
 
 SUPPORT_TYPES = ("Support material", "Support material interface")
@@ -317,6 +318,7 @@ def slice_meshes(
     names: Sequence[str] | None = None,
     settings: SlicerSettings | None = None,
     keep_dir: str | os.PathLike | None = None,
+    reference: int | None = None,
 ) -> list[SliceResult]:
     """Slice several meshes at one common scale and measure their support.
 
@@ -329,6 +331,9 @@ def slice_meshes(
     names : one label per mesh (default mesh0, mesh1, ...)
     settings : :class:`SlicerSettings`
     keep_dir : if given, the STL and G-code files are written there and kept
+    reference : index of the mesh whose largest extent is printed at
+        ``settings.size_mm`` (the rest shape: every other mesh at its scale,
+        as the outcome judge does); None: the largest extent of all
 
     Returns
     -------
@@ -349,7 +354,10 @@ def slice_meshes(
     frames = [to_z_up(np.asarray(V, float), up) for (V, _), ok in zip(meshes, sliceable) if ok]
     if not frames:
         return [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
-    scale = common_scale(frames, (0.0, 0.0, 1.0), settings.size_mm)
+    if reference is not None and not (0 <= reference < len(meshes) and sliceable[reference]):
+        raise ValueError(f"reference {reference} is not a sliceable mesh of the {len(meshes)} given")
+    scaled_by = frames if reference is None else [frames[sum(sliceable[:reference])]]
+    scale = common_scale(scaled_by, (0.0, 0.0, 1.0), settings.size_mm)
     from concurrent.futures import ThreadPoolExecutor
 
     with tempfile.TemporaryDirectory(prefix="supportless-slice-") as tmp:
@@ -433,3 +441,16 @@ def slicer_metrics(
     messages = [r.message for r in results if r.message]
     out["slicer_message"] = messages[0] if messages else None
     return out
+
+
+def support_judge(up: Sequence[float], alpha_max: float, size_mm: float):
+    """The final judge's slice function (experiments.select.SliceFunction):
+    support filament in mm of each mesh, the first (the rest shape) printed at
+    ``size_mm`` and the others at its scale; NaN where a slice failed."""
+
+    settings = SlicerSettings(size_mm=size_mm)
+
+    def support_mm(meshes):
+        return [r.support_mm for r in slice_meshes(meshes, up, alpha_max, settings=settings, reference=0)]
+
+    return support_mm

@@ -18,7 +18,7 @@ terms:
       threshold: null     # degrees from the horizontal; null: 90 - printer.alpha_max
       bridges: true       # PrusaSlicer's dont_support_bridges
       resolution: null    # columns per side (default 64 x 64 in 3D, 256 in 2D)
-      size_mm: 120.0      # the slicer's scale: the rest shape's largest extent
+      size_mm: null       # the slicer's scale (the rest shape's largest extent, mm); null: printer.size_mm
       layer_height_mm: 0.2
       softness: 0.0       # degrees of the smooth surrogate; 0: the slicer's hard rule
       normalize: true
