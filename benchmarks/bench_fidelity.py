@@ -1,38 +1,39 @@
 """Fidelity of every support proxy against PrusaSlicer's support filament.
 
-For each mesh (the built-in 3D shapes and the shared meshes), a set of shapes
-is measured: the rest pose and random poses at three magnitudes (a fraction
-of the way from the rest point to a uniform point of the default box bounds,
-15 degrees and 5 % of the diagonal per handle). Every shape is sliced by
-PrusaSlicer at one fixed scale per mesh (the rest shape's largest extent in
-the print frame becomes ``--size-mm``; :class:`benchmarks.bench_outcome.SliceCache`,
-so a shape is sliced once across runs), and scored by each proxy:
+For each mesh (the built-in 3D shapes and the shared meshes) a set of shapes
+within the default distortion limits (:mod:`benchmarks.fidelity_shapes`): the
+rest pose, random poses at three magnitudes stepped back into the limits, and
+the points short PSO runs propose (their optimum and archive) with the default
+energy and with the ``support`` preset. Every shape is sliced by PrusaSlicer
+at ONE scale per mesh, the printer's print size: the rest shape's largest
+extent in the print frame becomes ``--size-mm`` (default
+``framework.energy.DEFAULT_PRINT_SIZE_MM``, the scale the app's final judge
+slices at) and every other shape of the mesh is printed at the rest shape's
+scale (as ``slice_meshes(..., reference=0)`` does); results are cached by
+:class:`benchmarks.slice_cache.SliceCache`. Each shape is scored by each proxy:
 
 * ``overhang/<variant>`` -- the overhang energy's variants count, area,
   prism, smooth at threshold alpha_max (margin 0), and ``overhang/prism-m10``,
-  the default energy's term (prism with a 10 degree margin);
-* ``column-cast`` -- experiments.metrics.support_volume on the output surface
-  (the support figure of today's reports);
-* ``support`` -- the layer model (energies.support, its defaults), and
+  the default energy's term (framework.pipeline.DEFAULT_TERMS' parameters);
+* ``column-cast`` -- experiments.measure.support.support_volume on the written surface;
+* ``support`` -- the layer model (energies.support, its defaults) built at the
+  slicer's scale (its mm per unit equals the slicer's, checked), and
   ``support/no-bridges`` (bridges supported);
 * ``reference`` -- the polygon-exact reference of the same rules
-  (energies.support_reference) on the proxy surface.
+  (energies.support_reference) on the proxy surface (``--no-reference`` skips it).
 
-Per mesh and proxy: Spearman rho and Kendall tau against the slicer (scipy),
-and the top-1 regret: the slicer support of the proxy's best shape over the
-slicer's best, minus 1. For the support model and the reference, also the
-median |error| against the slicer after ONE global calibration (the median
-ratio of slicer filament mm to model mm^3 over every shape of every mesh).
+Per mesh and proxy, on all shapes and on the optimizer points alone: Spearman
+rho and Kendall tau against the slicer (scipy), and the top-1 regret (the
+slicer support of the proxy's best shape over the slicer's best, minus 1).
+For the volume proxies also the median |error| against the slicer after ONE
+global calibration (the median ratio of slicer filament mm to model mm^3 over
+every shape of every mesh). The tables are written by :mod:`benchmarks.fidelity_tables`.
 
 Usage::
 
-    python -m benchmarks.bench_fidelity --quick          # 2 meshes, 7 shapes each
-    python -m benchmarks.bench_fidelity --meshes mushroom bunny --per-magnitude 6
+    python -m benchmarks.bench_fidelity --quick          # mushroom and cow, few shapes, short runs
+    python -m benchmarks.bench_fidelity --meshes mushroom bunny --per-magnitude 4
     python -m benchmarks.bench_fidelity --markdown docs/bench/fidelity.md --json docs/bench/fidelity.json
-
-Not yet: points from optimiser runs and shapes held to the limits issue's
-distortion limits (that issue is open); the sets here are within the box
-bounds only.
 """
 
 from __future__ import annotations
@@ -40,36 +41,23 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-from benchmarks.bench_outcome import CASES, SliceCache
+from benchmarks.bench_outcome import CASES
 from benchmarks.common import ROOT, machine
+from benchmarks.fidelity_shapes import ENERGIES, distinct, optimizer_shapes, random_shapes
+from benchmarks.fidelity_tables import markdown
+from benchmarks.slice_cache import SliceCache
 
-DEFAULT_MESHES = ("mushroom", "cantilever", "arch", "figure", "bunny", "cow", "fandisk")
-MAGNITUDES = (0.25, 0.5, 1.0)
-PROXIES = (
-    "overhang/count", "overhang/area", "overhang/prism", "overhang/smooth", "overhang/prism-m10",
-    "column-cast", "support", "support/no-bridges", "reference",
-)
-#: Proxies that estimate a volume in mm^3 (calibrated to filament mm).
-CALIBRATED = ("support", "support/no-bridges", "reference")
-
-
-def sample_points(problem, per_magnitude: int, seed: int) -> tuple[np.ndarray, list[str]]:
-    """The rest point and ``per_magnitude`` random points at each magnitude."""
-    rng = np.random.default_rng(seed)
-    rest = problem.rest_point()
-    points, labels = [rest], ["rest"]
-    for magnitude in MAGNITUDES:
-        for i in range(per_magnitude):
-            target = problem.lower + rng.random(rest.size) * (problem.upper - problem.lower)
-            points.append(rest + magnitude * (target - rest))
-            labels.append(f"m{magnitude:g}#{i}")
-    return np.array(points), labels
+#: Every 3D mesh of bench_outcome.CASES: the built-in shapes, then the shared meshes.
+DEFAULT_MESHES = tuple(name for name, case in CASES.items() if len(case.direction) == 3)
+#: Shapes sliced per slicer call (PrusaSlicer runs one process per core within a call).
+SLICE_CHUNK = 8
 
 
 class ReferenceCache(SliceCache):
@@ -94,195 +82,196 @@ class ReferenceCache(SliceCache):
             atomic_write_text(self.path, json.dumps(self.entries))
 
 
-def measure_mesh(
-    name: str, per_magnitude: int, seed: int, slices: SliceCache, references: ReferenceCache, alpha_max: float, size_mm: float
-) -> list[dict]:
-    """One row per shape: the slicer's support and every proxy's value."""
+def slice_all(slices: SliceCache, meshes, up, scale: float, alpha_max: float, names, log=print) -> list[dict]:
+    """Slicer results of every mesh at ``scale`` mm per unit, from the cache or sliced in chunks.
+
+    Each chunk is one slice_meshes call whose first mesh is the reference, its
+    largest extent printed at ``scale`` times that extent, so every mesh of the
+    chunk is at ``scale`` (checked); failures are returned, not cached."""
+    from supportless.experiments.measure.slicer import SlicerSettings, common_scale, slice_meshes
+
+    keys = [slices.key(V, F, up, scale, alpha_max) for V, F in meshes]
+    todo = [i for i, k in enumerate(keys) if k not in slices.entries]
+    found: dict[int, dict] = {}
+    for start in range(0, len(todo), SLICE_CHUNK):
+        chunk = todo[start : start + SLICE_CHUNK]
+        extent = 1.0 / common_scale([meshes[chunk[0]][0]], up, 1.0)
+        settings = SlicerSettings(size_mm=scale * extent, bed_mm=max(200.0, 2.0 * scale * extent))
+        started = time.perf_counter()
+        results = slice_meshes([meshes[i] for i in chunk], up, alpha_max, names=[names[i] for i in chunk], settings=settings, reference=0)
+        seconds = (time.perf_counter() - started) / len(chunk)
+        for i, result in zip(chunk, results):
+            entry = {**result.as_dict(), "slice_seconds": seconds}
+            if result.ok:
+                if not math.isclose(result.scale, scale, rel_tol=1e-6):
+                    raise RuntimeError(f"slicer scale {result.scale} differs from the requested {scale}")
+                slices.entries[keys[i]] = entry
+            found[i] = entry
+        if slices.path is not None:
+            from supportless.framework.atomic import atomic_write_text
+
+            atomic_write_text(slices.path, json.dumps(slices.entries))
+        log(f"    sliced {start + len(chunk)}/{len(todo)} ({seconds:.1f} s a shape)")
+    return [slices.entries.get(k) or found[i] for i, k in enumerate(keys)]
+
+
+def measure_mesh(name: str, args, slices: SliceCache, references: ReferenceCache | None, log=print) -> list[dict]:
+    """One row per shape: its source, the slicer's support and every proxy's value."""
     from supportless.energies.overhang import OverhangEnergy
+    from supportless.energies.raygrid import print_frame
     from supportless.energies.support import SupportEnergy
     from supportless.energies.support_reference import reference_support
-    from supportless.experiments.measure.support import support_volume
     from supportless.experiments.measure.slicer import common_scale
+    from supportless.experiments.measure.support import support_volume
     from supportless.framework.energy import EnergyContext, Printer
-    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
-    from supportless.energies.raygrid import print_frame
+    from supportless.framework.limits import Limits
+    from supportless.framework.pipeline import DEFAULT_TERMS, HandleSpec, build_problem, prepare
 
     case = CASES[name]
-    handles = HandleSpec("auto", 11) if case.spec.endswith(".obj") else HandleSpec()
-    prepared = prepare(case.spec, handles=handles)
-    printer = Printer(tuple(float(v) for v in case.direction), alpha_max)
-    problem = build_problem(prepared, printer=printer)
-    context = EnergyContext(problem.rig, problem.printer)
+    started = time.perf_counter()
+    prepared = prepare(case.spec, handles=HandleSpec())
+    log(f"    prepared in {time.perf_counter() - started:.0f} s")
+    printer = Printer(tuple(float(v) for v in case.direction), args.alpha_max, args.size_mm)
+    problem = build_problem(prepared, printer=printer, limits=Limits())
+    shapes = random_shapes(problem, args.per_magnitude, args.seed)
+    for energy in ENERGIES:
+        shapes += optimizer_shapes(
+            prepared, printer, energy, seeds=range(args.seed, args.seed + args.runs), evaluations=args.evaluations,
+            swarm_size=args.swarm, candidates=args.candidates, log=log,
+        )
+    shapes = distinct(shapes)
+    if len(shapes) > args.max_shapes:
+        shapes = shapes[:1] + [shapes[i] for i in np.random.default_rng(args.seed).choice(np.arange(1, len(shapes)), args.max_shapes - 1, replace=False)]
+    X = np.array([s.x for s in shapes])
     up = np.asarray(problem.printer.up)
-    X, labels = sample_points(problem, per_magnitude, seed)
-    rest_V, faces = problem.rest()
-    scale = size_mm * common_scale([rest_V], up, 1.0)  # mm per unit: the rest extent becomes size_mm
-    rest_extent = float(np.ptp(problem.rig.rest_surface @ print_frame(up).T, axis=0).max())
+    rest_V, _ = problem.rest()
+    scale = common_scale([rest_V], up, args.size_mm)  # mm per unit: the rest extent becomes size_mm
+    context = EnergyContext(problem.rig, problem.printer)
     batch = problem.batch(X)
     values: dict[str, np.ndarray] = {}
     for variant in ("count", "area", "prism", "smooth"):
         values[f"overhang/{variant}"] = OverhangEnergy(context, variant=variant)(batch)
-    values["overhang/prism-m10"] = OverhangEnergy(context, variant="prism", margin=10.0)(batch)
-    model_scale = dict(size_mm=scale * rest_extent, normalize=False)
-    model = SupportEnergy(context, **model_scale)
+    default_overhang = next(t for t in DEFAULT_TERMS if t.name == "overhang")
+    values["overhang/prism-m10"] = OverhangEnergy(context, **dict(default_overhang.params))(batch)
+    # The model's scale is the slicer's: its size_mm is the proxy's rest extent at that scale
+    # (the proxy and the written surface differ slightly in extent).
+    proxy_extent = float(np.ptp(problem.rig.rest_surface @ print_frame(up).T, axis=0).max())
+    model = SupportEnergy(context, size_mm=scale * proxy_extent, normalize=False)
+    if not math.isclose(model.mm_per_unit, scale, rel_tol=1e-9):
+        raise RuntimeError(f"support model at {model.mm_per_unit} mm per unit, the slicer at {scale}")
     started = time.perf_counter()
     values["support"] = model.volume_mm3(batch)
     model_seconds = (time.perf_counter() - started) / len(X)
-    values["support/no-bridges"] = SupportEnergy(context, bridges=False, **model_scale).volume_mm3(batch)
+    values["support/no-bridges"] = SupportEnergy(context, bridges=False, size_mm=scale * proxy_extent, normalize=False).volume_mm3(batch)
+    deformed = [problem.deform(x) for x in X]
+    labels = [f"{name}-{s.label}" for s in shapes]
+    sliced = slice_all(slices, deformed, up, scale, args.alpha_max, labels, log=log)
     rows = []
-    for i, (x, label) in enumerate(zip(X, labels)):
-        V, F = problem.deform(x)
-        sliced = slices.slice(V, F, up, scale, alpha_max, f"{name}-{label}")
-        surface = batch.surface_vertices[i]
-        key = references.key(surface, problem.rig.surface_faces, up, scale, alpha_max)
-        if key not in references.entries:
-            started = time.perf_counter()
-            result = reference_support(
-                surface, problem.rig.surface_faces, up, threshold=90.0 - alpha_max, mm_per_unit=scale,
-                interface_mm=6.0, outline_mm=2.0,
-            )
-            references.entries[key] = {"volume_mm3": result.volume_mm3, "seconds": time.perf_counter() - started}
-            references.save()
-        reference = references.entries[key]
+    for i, shape in enumerate(shapes):
+        V, F = deformed[i]
         row = {
-            "mesh": name, "shape": label, "slicer_mm": sliced.get("support_mm", math.nan),
-            "slicer_message": sliced.get("message"), "scale": scale,
-            "column-cast": support_volume(V, F, up, alpha_max),
-            "reference": reference["volume_mm3"], "reference_seconds": reference["seconds"],
-            "support_seconds": model_seconds,
+            "mesh": name, "shape": shape.label, "source": shape.source, "t": shape.t,
+            "limits": {k: float(v) for k, v in shape.limits.items()},
+            "slicer_mm": sliced[i].get("support_mm", math.nan), "slicer_message": sliced[i].get("message"), "scale": scale,
+            "column-cast": support_volume(V, F, up, args.alpha_max), "support_seconds": model_seconds,
         }
+        if references is not None:
+            surface = batch.surface_vertices[i]
+            key = references.key(surface, problem.rig.surface_faces, up, scale, args.alpha_max)
+            if key not in references.entries:
+                clock = time.perf_counter()
+                result = reference_support(
+                    surface, problem.rig.surface_faces, up, threshold=90.0 - args.alpha_max, mm_per_unit=scale,
+                    interface_mm=model.interface * scale, outline_mm=model.outline * scale,
+                )
+                references.entries[key] = {"volume_mm3": result.volume_mm3, "seconds": time.perf_counter() - clock}
+                references.save()
+            row["reference"] = references.entries[key]["volume_mm3"]
+            row["reference_seconds"] = references.entries[key]["seconds"]
         row.update({k: float(v[i]) for k, v in values.items()})
         rows.append(row)
-        print(f"  {name} {label}: slicer {row['slicer_mm']:.0f} mm, model {row['support']:.0f} mm3, reference {row['reference']:.0f} mm3", flush=True)
+    counts = {source: sum(s.source == source for s in shapes) for source in dict.fromkeys(s.source for s in shapes)}
+    log(f"    {len(rows)} shapes ({', '.join(f'{k} {v}' for k, v in counts.items())}); slicer "
+        f"{min(r['slicer_mm'] for r in rows):.0f}-{max(r['slicer_mm'] for r in rows):.0f} mm")
     return rows
 
 
-def calibration(rows: list[dict], proxy: str) -> float:
-    """The one global factor: median over every shape of slicer mm / model mm^3."""
-    ratios = [r["slicer_mm"] / r[proxy] for r in rows if r[proxy] > 0 and np.isfinite(r["slicer_mm"])]
-    return float(np.median(ratios)) if ratios else math.nan
+def _parser() -> argparse.ArgumentParser:
+    from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
 
-
-def mesh_statistics(rows: list[dict], factors: dict[str, float]) -> dict[str, dict[str, float]]:
-    """Per proxy: rho, tau, top-1 regret and (calibrated proxies) median |error|."""
-    from scipy.stats import kendalltau, spearmanr
-
-    slicer = np.array([r["slicer_mm"] for r in rows])
-    ok = np.isfinite(slicer)
-    out = {}
-    for proxy in PROXIES:
-        value = np.array([r[proxy] for r in rows])[ok]
-        s = slicer[ok]
-        stats: dict[str, float] = {"n": int(ok.sum())}
-        if len(s) >= 3 and np.ptp(value) > 0 and np.ptp(s) > 0:
-            stats["rho"] = float(spearmanr(value, s).statistic)
-            stats["tau"] = float(kendalltau(value, s).statistic)
-        else:
-            stats["rho"] = stats["tau"] = math.nan
-        pick = s[int(np.argmin(value))] if len(s) else math.nan
-        best = float(s.min()) if len(s) else math.nan
-        stats["regret"] = (pick - best) / best if best > 0 else (0.0 if pick == best else math.inf)
-        if proxy in CALIBRATED and np.isfinite(factors.get(proxy, math.nan)):
-            error = np.abs(factors[proxy] * value - s) / np.where(s > 0, s, np.nan)
-            stats["median_error"] = float(np.nanmedian(error)) if np.isfinite(error).any() else math.nan
-        out[proxy] = stats
-    return out
-
-
-def _fmt(v: float, pct: bool = False) -> str:
-    if v is None or (isinstance(v, float) and math.isnan(v)):
-        return "-"
-    if isinstance(v, float) and math.isinf(v):
-        return "inf"
-    return f"{100 * v:.0f} %" if pct else f"{v:.2f}"
-
-
-def markdown(rows: list[dict], note: str) -> str:
-    meshes = list(dict.fromkeys(r["mesh"] for r in rows))
-    factors = {p: calibration(rows, p) for p in CALIBRATED}
-    lines = [
-        "# Fidelity of the support proxies against PrusaSlicer",
-        "",
-        "Written by `python -m benchmarks.bench_fidelity` (see its docstring for the method).",
-        "",
-        note,
-        "",
-        f"Global calibration (slicer filament mm per model mm^3): "
-        + ", ".join(f"{p} {factors[p]:.4f}" for p in CALIBRATED),
-        "",
-        "Spearman rho / Kendall tau / top-1 regret (slicer support of the proxy's best shape over the slicer's best, minus 1); "
-        "for the calibrated proxies also the median |error| against the slicer.",
-        "",
-    ]
-    header = ["proxy"] + [f"{m} (n={sum(r['mesh'] == m for r in rows)})" for m in meshes]
-    lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    per_mesh = {m: mesh_statistics([r for r in rows if r["mesh"] == m], factors) for m in meshes}
-    for proxy in PROXIES:
-        cells = [proxy]
-        for m in meshes:
-            st = per_mesh[m][proxy]
-            cell = f"{_fmt(st['rho'])} / {_fmt(st['tau'])} / {_fmt(st['regret'], pct=True)}"
-            if "median_error" in st:
-                cell += f" / err {_fmt(st['median_error'], pct=True)}"
-            cells.append(cell)
-        lines.append("| " + " | ".join(cells) + " |")
-    seconds = [r["support_seconds"] for r in rows]
-    ref_seconds = [r["reference_seconds"] for r in rows]
-    lines += [
-        "",
-        f"Support model: {1e3 * np.median(seconds):.2f} ms a shape in these batches (median over meshes); "
-        f"reference: {np.median(ref_seconds):.2f} s a shape.",
-        "",
-    ]
-    return "\n".join(lines)
-
-
-def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_fidelity", description=__doc__.split("\n\n")[0])
     parser.add_argument("--meshes", nargs="+", default=list(DEFAULT_MESHES), choices=sorted(CASES))
     parser.add_argument("--per-magnitude", type=int, default=6, help="random poses per magnitude (3 magnitudes, plus the rest)")
+    parser.add_argument("--runs", type=int, default=2, help="PSO runs (seeds) per energy preset")
+    parser.add_argument("--evaluations", type=int, default=2000, help="PSO budget of each run")
+    parser.add_argument("--candidates", type=int, default=None, help="the optimum and the best archive points of each run, at most this many (default all: 1 + 16)")
+    parser.add_argument("--swarm", type=int, default=30, help="PSO particles")
+    parser.add_argument("--max-shapes", type=int, default=1000, help="at most this many shapes per mesh (the rest and a random choice)")
+    parser.add_argument("--fewer", nargs="*", default=[], metavar="MESH=N", help="at most N shapes on these meshes (e.g. ogre=40)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--alpha-max", type=float, default=45.0)
-    parser.add_argument("--size-mm", type=float, default=120.0, help="the rest shape's largest extent at the slicer")
-    parser.add_argument("--quick", action="store_true", help="mushroom and bunny, 2 poses per magnitude")
+    parser.add_argument("--size-mm", type=float, default=DEFAULT_PRINT_SIZE_MM, help="the rest shape's largest extent at the slicer (the printer's print size)")
+    parser.add_argument("--no-reference", action="store_true", help="skip the polygon reference (about 1 s a shape)")
+    parser.add_argument("--quick", action="store_true", help="mushroom and cow, 1 pose per magnitude, one 300-evaluation run per energy")
     parser.add_argument("--slice-cache", type=Path, default=ROOT / ".bench_fidelity_slices.json")
     parser.add_argument("--markdown", type=Path)
     parser.add_argument("--json", type=Path)
     parser.add_argument("--from-json", type=Path, help="only rebuild the table from an earlier --json")
-    args = parser.parse_args(argv)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parser().parse_args(argv)
     from supportless.framework.atomic import atomic_write_text
 
     if args.from_json:
         data = json.loads(args.from_json.read_text())
-        rows, note = data["rows"], data["note"]
+        rows, note, failures = data["rows"], data["note"], data.get("failures", {})
     else:
         from supportless.experiments.measure.slicer import slicer_available
 
         if not slicer_available():
             print("bench_fidelity: PrusaSlicer is not installed (apt-get install prusa-slicer)", file=sys.stderr)
             return 2
-        meshes = ["mushroom", "bunny"] if args.quick else args.meshes
-        per = 2 if args.quick else args.per_magnitude
+        if args.quick:
+            args.meshes, args.per_magnitude, args.runs, args.evaluations = ["mushroom", "cow"], 1, 1, 300
+        fewer = {k: int(v) for k, v in (item.split("=", 1) for item in args.fewer)}
         slices = SliceCache(args.slice_cache)
-        references = ReferenceCache(args.slice_cache.with_name(args.slice_cache.stem + "_reference.json"))
-        rows = []
+        references = None if args.no_reference else ReferenceCache(args.slice_cache.with_name(args.slice_cache.stem + "_reference.json"))
+        rows, failures = [], {}
         started = time.perf_counter()
-        for name in meshes:
+        for name in args.meshes:
             print(f"{name}:", flush=True)
-            rows += measure_mesh(name, per, args.seed, slices, references, args.alpha_max, args.size_mm)
+            clock = time.perf_counter()
+            mesh_args = argparse.Namespace(**{**vars(args), "max_shapes": min(args.max_shapes, fewer.get(name, args.max_shapes))})
+            try:
+                rows += measure_mesh(name, mesh_args, slices, references)
+            except Exception as error:  # one mesh that cannot be prepared or sliced is reported, not fatal
+                failures[name] = f"{type(error).__name__}: {str(error).splitlines()[0] if str(error) else ''}"
+                print(f"  {name} FAILED: {failures[name]}", flush=True)
+            print(f"  {name}: {time.perf_counter() - clock:.0f} s", flush=True)
+            if args.json:  # keep what is done if a later mesh fails
+                atomic_write_text(args.json, json.dumps({"note": "(partial)", "rows": rows, "failures": failures}, indent=1, default=float))
         note = (
-            f"Machine: {machine()}. Meshes {', '.join(meshes)}; {1 + 3 * per} shapes each (rest, {per} random poses at each of "
-            f"magnitudes {', '.join(f'{m:g}' for m in MAGNITUDES)} of the box bounds), alpha_max {args.alpha_max:g} "
-            f"(slicer threshold {90 - args.alpha_max:g}), rest extent {args.size_mm:g} mm; {time.perf_counter() - started:.0f} s in all."
+            f"Machine: {machine()}. Meshes {', '.join(args.meshes)}. Per mesh: the rest, {args.per_magnitude} random poses at each of "
+            f"magnitudes 0.25, 0.5, 1 of the box bounds (stepped back into the default limits), and the optimum and archive "
+            f"(16 distinct feasible points{'' if args.candidates is None else f'; the best {args.candidates} with the optimum'}) of {args.runs} PSO run(s) ({args.swarm} particles, {args.evaluations} evaluations) "
+            f"with each of the energies default and support, stepped back into the limits on the written result"
+            + (f"; at most {', '.join(f'{k} {v}' for k, v in fewer.items())} shapes (a random choice, the rest kept)" if fewer else "")
+            + f". alpha_max {args.alpha_max:g} (slicer threshold {90 - args.alpha_max:g}), the rest shape's largest extent "
+            f"{args.size_mm:g} mm (every shape at its scale); {time.perf_counter() - started:.0f} s in all."
         )
-    table = markdown(rows, note)
+    table = markdown(rows, note, failures)
     print(table)
     if args.markdown:
         atomic_write_text(args.markdown, table)
     if args.json and not args.from_json:
-        atomic_write_text(args.json, json.dumps({"note": note, "rows": rows}, indent=1, default=float))
+        atomic_write_text(args.json, json.dumps({"note": note, "rows": rows, "failures": failures}, indent=1, default=float))
     return 0
 
 
 if __name__ == "__main__":
-    raise SystemExit(main())
+    code = main()
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)  # numba's TBB teardown can spin (see bench_outcome)

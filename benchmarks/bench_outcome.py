@@ -119,6 +119,22 @@ CASES: dict[str, MeshCase] = {
             "+y up as published: sitting on its flat base (as stored, +z would lay it on its back)",
         ),
         MeshCase("woody", _shared("woody.obj"), (0, 1), "+y up: the figure stands on its feet"),
+        MeshCase(
+            "beetle", _shared("beetle.obj"), (0, 1, 0),
+            "+y up as published (README): on its wheels; an open body of 33 pieces (inward normals are turned out by prepare)",
+        ),
+        MeshCase(
+            "ogre", _shared("ogre.obj"), (0, 1, 0),
+            "+y up as published (README): standing on its feet (y = 0); 124k facets, decimated for the volume mesh",
+        ),
+        MeshCase(
+            "suzanne", _shared("suzanne.obj"), (0, 1, 0),
+            "+y up (Blender's OBJ export turns its +z to +y): the head upright, chin lowest, face towards +z; open eye shells",
+        ),
+        MeshCase(
+            "teapot", _shared("teapot.obj"), (0, 1, 0),
+            "+y up: standing on its flat base (y = 0, 8 % of the area in the lowest 1 %); three bodies, open lid seams",
+        ),
     ]
 }
 BUILTINS_3D = ("mushroom", "cantilever", "arch", "figure")
