@@ -99,8 +99,8 @@ def test_statistics_against_hand_computed_values():
     assert stats["rho"] == pytest.approx(0.8)
     assert stats["tau"] == pytest.approx(4 / 6)
     assert stats["regret"] == 0.0  # the proxy's best (10) is the slicer's best
-    # |10 x - s| / s = 0, 0, 10/40, 10/30: the median is the mean of the middle two
-    assert stats["median_error"] == pytest.approx(0.5 * (0.25 + 1 / 3))
+    # |10 x - s| / s = 0, 0, 10/40, 10/30: the median is the mean of the middle two (0 and 1/4)
+    assert stats["median_error"] == pytest.approx(0.5 * (0.0 + 0.25))
     reversed_stats = proxy_statistics(np.array([4.0, 3.0, 2.0, 1.0, 0.0]), slicer)
     assert reversed_stats["rho"] == pytest.approx(-0.8)
     assert reversed_stats["regret"] == pytest.approx(30.0 / 10.0 - 1.0)  # it picks the 30 mm shape
