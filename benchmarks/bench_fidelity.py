@@ -196,6 +196,40 @@ def measure_mesh(name: str, args, slices: SliceCache, references: ReferenceCache
     return rows
 
 
+#: Turns of the rest shape about the print direction (degrees) for the slicer's own noise.
+NOISE_TURNS = (1.0, 2.0, 3.0, 5.0, 8.0)
+
+
+def turned_about(V: np.ndarray, up: np.ndarray, degrees: float) -> np.ndarray:
+    """V turned by ``degrees`` about the axis ``up`` through its centroid (Rodrigues)."""
+    k = np.asarray(up, float) / np.linalg.norm(up)
+    a = np.radians(degrees)
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    R = np.eye(3) + np.sin(a) * K + (1.0 - np.cos(a)) * K @ K
+    c = V.mean(axis=0)
+    return (V - c) @ R.T + c
+
+
+def measure_noise(name: str, args, slices: SliceCache, log=print) -> list[float]:
+    """The slicer's support of the rest shape and of copies turned about the print
+    direction (:data:`NOISE_TURNS`), all at the rest shape's scale: one geometry, so their
+    spread is the slicer's own noise (its support grid against the part), which no proxy of
+    the geometry can rank."""
+    from supportless.experiments.measure.slicer import common_scale
+    from supportless.framework.energy import Printer
+    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+
+    case = CASES[name]
+    prepared = prepare(case.spec, handles=HandleSpec())
+    problem = build_problem(prepared, printer=Printer(tuple(float(v) for v in case.direction), args.alpha_max, args.size_mm))
+    up = np.asarray(problem.printer.up)
+    rest_V, faces = problem.rest()
+    scale = common_scale([rest_V], up, args.size_mm)
+    meshes = [(rest_V, faces)] + [(turned_about(rest_V, up, d), faces) for d in NOISE_TURNS]
+    names = [f"{name}-rest"] + [f"{name}-turned{d:g}" for d in NOISE_TURNS]
+    return [entry.get("support_mm", math.nan) for entry in slice_all(slices, meshes, up, scale, args.alpha_max, names, log=log)]
+
+
 def _parser() -> argparse.ArgumentParser:
     from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
 
@@ -216,7 +250,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--slice-cache", type=Path, default=ROOT / ".bench_fidelity_slices.json")
     parser.add_argument("--markdown", type=Path)
     parser.add_argument("--json", type=Path)
-    parser.add_argument("--from-json", type=Path, help="only rebuild the table from an earlier --json")
+    parser.add_argument("--noise", action="store_true", help="only the slicer's noise: the rest shape turned about the print direction")
+    parser.add_argument("--from-json", type=Path, nargs="+", help="only rebuild the table from earlier --json files (rows and noise merged)")
     return parser
 
 
@@ -225,9 +260,35 @@ def main(argv: list[str] | None = None) -> int:
     from supportless.framework.atomic import atomic_write_text
 
     if args.from_json:
-        data = json.loads(args.from_json.read_text())
-        rows, note, failures = data["rows"], data["note"], data.get("failures", {})
+        rows, notes, failures, noise = [], [], {}, {}
+        for path in args.from_json:
+            data = json.loads(path.read_text())
+            rows += data["rows"]
+            notes.append(data["note"])
+            failures.update(data.get("failures", {}))
+            noise.update(data.get("noise", {}))
+        note = " ".join(notes)
+    elif args.noise:
+        slices = SliceCache(args.slice_cache)
+        started = time.perf_counter()
+        noise = {}
+        for name in args.meshes:
+            print(f"{name} (noise):", flush=True)
+            try:
+                noise[name] = measure_noise(name, args, slices)
+            except Exception as error:
+                print(f"  {name} FAILED: {type(error).__name__}: {error}", flush=True)
+        note = (
+            f"Slicer noise: the rest shape and copies turned by {', '.join(f'{d:g}' for d in NOISE_TURNS)} degrees about the "
+            f"print direction, at the rest's scale ({args.size_mm:g} mm); {time.perf_counter() - started:.0f} s."
+        )
+        rows, failures = [], {}
+        if args.json:
+            atomic_write_text(args.json, json.dumps({"note": note, "rows": [], "noise": noise}, indent=1, default=float))
+        print(json.dumps(noise, indent=1))
+        return 0
     else:
+        noise = {}
         from supportless.experiments.measure.slicer import slicer_available
 
         if not slicer_available():
@@ -261,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
             + f". alpha_max {args.alpha_max:g} (slicer threshold {90 - args.alpha_max:g}), the rest shape's largest extent "
             f"{args.size_mm:g} mm (every shape at its scale); {time.perf_counter() - started:.0f} s in all."
         )
-    table = markdown(rows, note, failures)
+    table = markdown(rows, note, failures, noise)
     print(table)
     if args.markdown:
         atomic_write_text(args.markdown, table)

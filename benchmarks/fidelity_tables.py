@@ -111,6 +111,21 @@ def goal_lines(per_mesh: dict[str, dict], proxy: str) -> str:
     return f"- `{proxy}`: " + "; ".join(parts) + f": the goal {'holds' if held else 'does NOT hold'}."
 
 
+def slicer_spread(rows: list[dict]) -> float:
+    """(largest - smallest) slicer support over the rest shape's."""
+    values = np.array([r["slicer_mm"] for r in rows], float)
+    values = values[np.isfinite(values)]
+    rest = next((r["slicer_mm"] for r in rows if r.get("source") == "rest"), math.nan)
+    return float(np.ptp(values) / rest) if len(values) and rest > 0 else math.nan
+
+
+def noise_spread(values: list[float]) -> float:
+    """(largest - smallest) over the first (the unturned rest) of one geometry's slicer figures."""
+    v = np.array(values, float)
+    v = v[np.isfinite(v)]
+    return float(np.ptp(v) / values[0]) if len(v) >= 2 and np.isfinite(values[0]) and values[0] > 0 else math.nan
+
+
 def source_table(rows: list[dict]) -> list[str]:
     """Per mesh and source: how many shapes and the median slicer support over the rest's."""
     meshes = list(dict.fromkeys(r["mesh"] for r in rows))
@@ -127,8 +142,10 @@ def source_table(rows: list[dict]) -> list[str]:
     return lines
 
 
-def markdown(rows: list[dict], note: str, failures: dict[str, str] | None = None) -> str:
-    """The page docs/bench/fidelity.md."""
+def markdown(rows: list[dict], note: str, failures: dict[str, str] | None = None, noise: dict[str, list[float]] | None = None) -> str:
+    """The page docs/bench/fidelity.md; ``noise``: per mesh, the slicer's support of one geometry
+    turned about the print direction (its spread is the slicer's own noise)."""
+    noise = noise or {}
     meshes = list(dict.fromkeys(r["mesh"] for r in rows))
     factors = {p: calibration(rows, p) for p in CALIBRATED}
     every = {m: mesh_statistics([r for r in rows if r["mesh"] == m], factors) for m in meshes}
@@ -158,14 +175,20 @@ def markdown(rows: list[dict], note: str, failures: dict[str, str] | None = None
         "",
         "## Headline: Spearman rho on all shapes | on the optimizer points alone; top-1 regret on all shapes",
         "",
-        "`overhang/prism-m10` is the default energy's support term. n: all shapes / optimizer points.",
+        "`overhang/prism-m10` is the default energy's support term. n: all shapes / optimizer points. "
+        "Slicer spread: (largest - smallest slicer support) over the rest's, on all shapes: where it is a few "
+        "per cent, the ranking is decided by differences close to the slicer's own noise. "
+        + ("Slicer noise: (largest - smallest) over the first, among the rest shape and copies of it turned "
+           "1-8 degrees about the print direction (one geometry; `--noise`)." if noise else ""),
         "",
     ]
     shown = [p for p in HEADLINE if any(p in every[m] for m in meshes)]
-    header = ["mesh", "n"] + [f"{p} rho" for p in shown] + [f"{p} regret" for p in shown]
+    header = ["mesh", "n", "slicer spread"] + (["slicer noise"] if noise else []) + [f"{p} rho" for p in shown] + [f"{p} regret" for p in shown]
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for m in meshes:
-        cells = [m, f"{counts[m]} / {opt_counts[m]}"]
+        cells = [m, f"{counts[m]} / {opt_counts[m]}", _fmt(slicer_spread([r for r in rows if r["mesh"] == m]), pct=True)]
+        if noise:
+            cells.append(_fmt(noise_spread(noise.get(m, [])), pct=True))
         for p in shown:
             a, o = every[m].get(p, {}), optimised[m].get(p, {})
             cells.append(f"{_fmt(a.get('rho'))} / {_fmt(o.get('rho'))}")
