@@ -33,7 +33,15 @@ Usage::
 
     python -m benchmarks.bench_fidelity --quick          # mushroom and cow, few shapes, short runs
     python -m benchmarks.bench_fidelity --meshes mushroom bunny --per-magnitude 4
-    python -m benchmarks.bench_fidelity --markdown docs/bench/fidelity.md --json docs/bench/fidelity.json
+    python -m benchmarks.bench_fidelity --per-magnitude 5 --candidates 12 --evaluations 1500 --fewer ogre=40 --json /tmp/rows.json
+    python -m benchmarks.bench_fidelity --noise --json /tmp/noise.json      # the slicer's own noise
+    python -m benchmarks.bench_fidelity --from-json /tmp/rows.json /tmp/noise.json \
+        --markdown docs/bench/fidelity.md --json docs/bench/fidelity.json
+
+The slicer's own noise (``--noise``): the rest shape turned by a few degrees
+about the print direction is one geometry, yet PrusaSlicer's support (its
+axis-aligned support grid against the part) changes; that spread bounds how
+well any proxy of the geometry can rank shapes whose support differs by as much.
 """
 
 from __future__ import annotations
@@ -326,8 +334,8 @@ def main(argv: list[str] | None = None) -> int:
     print(table)
     if args.markdown:
         atomic_write_text(args.markdown, table)
-    if args.json and not args.from_json:
-        atomic_write_text(args.json, json.dumps({"note": note, "rows": rows, "failures": failures}, indent=1, default=float))
+    if args.json:  # with --from-json: the files merged
+        atomic_write_text(args.json, json.dumps({"note": note, "rows": rows, "failures": failures, "noise": noise}, indent=1, default=float))
     return 0
 
 

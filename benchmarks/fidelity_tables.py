@@ -142,6 +142,26 @@ def source_table(rows: list[dict]) -> list[str]:
     return lines
 
 
+def picks_table(rows: list[dict], factors: dict[str, float], proxies=("overhang/prism-m10", "support", "reference")) -> list[str]:
+    """Per mesh and proxy: the shape the proxy ranks best, its slicer support over the rest's,
+    and (calibrated proxies) what the proxy predicted for it and for the rest, over the slicer's."""
+    meshes = list(dict.fromkeys(r["mesh"] for r in rows))
+    shown = [p for p in proxies if rows and all(p in r for r in rows)]
+    lines = ["| mesh | proxy | its best shape | slicer there / rest | proxy / slicer there | proxy / slicer at rest |", "|---|---|---|---|---|---|"]
+    for m in meshes:
+        mine = [r for r in rows if r["mesh"] == m and np.isfinite(r["slicer_mm"])]
+        rest = next((r for r in mine if r.get("source") == "rest"), None)
+        if not mine or rest is None or not rest["slicer_mm"] > 0:
+            continue
+        for p in shown:
+            pick = min(mine, key=lambda r: r[p])
+            factor = factors.get(p, math.nan)
+            there = _fmt(factor * pick[p] / pick["slicer_mm"]) if np.isfinite(factor) and pick["slicer_mm"] > 0 else "-"
+            at_rest = _fmt(factor * rest[p] / rest["slicer_mm"]) if np.isfinite(factor) else "-"
+            lines.append(f"| {m} | {p} | {pick['shape']} | {pick['slicer_mm'] / rest['slicer_mm']:.2f} | {there} | {at_rest} |")
+    return lines
+
+
 def markdown(rows: list[dict], note: str, failures: dict[str, str] | None = None, noise: dict[str, list[float]] | None = None) -> str:
     """The page docs/bench/fidelity.md; ``noise``: per mesh, the slicer's support of one geometry
     turned about the print direction (its spread is the slicer's own noise)."""
@@ -209,6 +229,10 @@ def markdown(rows: list[dict], note: str, failures: dict[str, str] | None = None
     lines += _full_table(every, counts)
     lines += ["", "## The optimizer points alone (pso-default and pso-support)", ""]
     lines += _full_table(optimised, opt_counts)
+    lines += ["", "## Each proxy's best shape (what an optimizer of it, or a judge ranking by it, would pick)", "",
+              "Calibrated proxies: the proxy times the global factor over the slicer, at that shape and at the rest "
+              "(1.00: exact); a pick far below 1 is a blind spot the optimizer found.", ""]
+    lines += picks_table(rows, factors)
     lines += ["", "## The shapes by source: count and median slicer support over the rest's", ""]
     lines += source_table(rows)
     seconds = [r["support_seconds"] for r in rows]
