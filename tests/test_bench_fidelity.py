@@ -153,3 +153,21 @@ def test_every_mesh_case_resolves_to_a_file():
         path = Path(case.spec)
         assert path.is_file(), f"{case.name}: {path} is not a file"
         assert np.isclose(np.linalg.norm(case.direction), 1.0), case.name
+
+
+def test_turned_about_is_a_rigid_turn_about_the_print_direction():
+    """The noise copies are the same geometry: heights along the print direction and every
+    distance are kept, and a quarter turn about +z maps x to y (closed form)."""
+    from scipy.spatial.distance import pdist
+
+    from benchmarks.bench_fidelity import turned_about
+
+    rng = np.random.default_rng(2)
+    V = rng.random((20, 3))
+    up = np.array([0.0, 1.0, 0.0])
+    W = turned_about(V, up, 7.0)
+    assert np.allclose(W @ up, V @ up)
+    assert np.allclose(pdist(W), pdist(V))
+    assert not np.allclose(W, V)
+    quarter = turned_about(np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([0.0, 0.0, 1.0]), 90.0)
+    assert np.allclose(quarter, [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
