@@ -131,7 +131,9 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
             terms={"before": {k: float(v[0]) for k, v in terms0.items()}},
             notices=[config_terms(n) for n in (oriented.prepared if oriented is not None else prepared).notices],
             mode=settings.mode.value,
-            orientation=None if oriented is None else {**oriented.orientation.as_dict(), "seconds": oriented.seconds},
+            orientation=None if oriented is None else {
+                **oriented.orientation.as_dict(), "seconds": oriented.seconds, "judged": list(oriented.judged),
+            },
         )
 
         history: list[dict] = []

@@ -20,6 +20,7 @@ budget); the split is made here, once.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from typing import Any, Callable, Iterable, Mapping
@@ -34,7 +35,7 @@ from supportless.framework.pipeline import Prepared, TermSpec, build_problem
 from supportless.framework.problem import OutputSurface, Problem
 from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.optimizer import interrupt_inside
-from supportless.optimizers.orientation import OrientationOptions, search_orientation
+from supportless.optimizers.orientation import OrientationOptions, distinct_orientations, orientation_at, search_orientation
 
 from .schema import Mode
 from .select import Selection, SliceFunction, candidate_points, select
@@ -105,12 +106,14 @@ class Oriented:
     orientation : the rotation found, its energies before and after
     search : the search's OptimizeResult (evaluations, seconds, status)
     seconds : wall time of the search and of turning the shape
+    judged : the orientations the slicer judged (:func:`judge_orientation`), if any
     """
 
     prepared: Prepared
     orientation: OrientationResult
     search: OptimizeResult
     seconds: float
+    judged: tuple = ()
 
     @property
     def evaluations(self) -> int:
@@ -300,7 +303,7 @@ def plan(
             termination=_search_limits(termination) if budget.shared else None,
             options=orientation_options,
         )
-        oriented = judge_orientation(prepared, oriented, judge)
+        oriented = judge_orientation(prepared, oriented, judge, spec.printer.up)
     turned = spec.build(oriented.prepared)
     if not mode.deforms:
         return Plan(mode, turned, oriented, None, seed)
@@ -337,29 +340,59 @@ def solve(
     return plan(prepared, spec, mode, budget, seed=seed, judge=judge, **plan_options).run(optimizer, callbacks=callbacks, resume=resume, judge=judge)
 
 
-def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | None") -> Oriented:
-    """The orientation found, or the shape as given when the slicer says it needs less support.
+def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | None", up: np.ndarray | None = None) -> Oriented:
+    """The orientation PrusaSlicer prefers among the shape as given and the search's best few.
 
-    The orientation search minimises a proxy too; with a slicer the turn is kept
-    only when PrusaSlicer agrees, so orienting never makes a part worse.
+    The orientation search minimises a proxy. With a slicer (``judge.top_k``
+    > 0) the ``top_k`` best distinct orientations it found
+    (:func:`optimizers.orientation.distinct_orientations`, best first) and the
+    shape as given are sliced, and the least support wins (ties: the shape as
+    given, then the better proxy value), so orienting never makes a part
+    worse. Every sliced orientation is recorded in ``Oriented.judged``.
     """
     if judge is None or judge.top_k <= 0 or judge.slice_fn is None or prepared.rig.dim != 3:
         return oriented
-    faces = prepared.output.faces
-    given_mm, turned_mm = judge.slice_fn([(prepared.output.vertices, faces), (oriented.prepared.output.vertices, faces)])
-    if not (np.isfinite(given_mm) and np.isfinite(turned_mm)) or turned_mm <= given_mm:
-        return oriented
     found = oriented.orientation
-    identity = dataclasses.replace(
-        found, rotation=np.eye(len(found.center)), angles=np.zeros_like(found.angles),
-        energy_after=found.energy_before, parameters=np.zeros_like(found.parameters),
+    up = np.asarray(up if up is not None else (0.0, 0.0, 1.0), dtype=float)
+    choices = [
+        orientation_at(x, energy, found.center, found.energy_before, found.evaluations)
+        for x, energy in distinct_orientations(oriented.search, up, judge.top_k)
+    ] or [found]
+    faces = prepared.output.faces
+    given = prepared.output.vertices
+    supports = [float(mm) for mm in judge.slice_fn([(given, faces)] + [(o.apply(given), faces) for o in choices])]
+    judged = tuple(
+        {"orientation": "as given" if i == 0 else f"found {i}", "angles": (np.zeros_like(found.angles) if i == 0 else o.angles).tolist(),
+         "energy": found.energy_before if i == 0 else o.energy_after, "slicer_support_mm": mm if math.isfinite(mm) else None}
+        for i, (o, mm) in enumerate(zip([None] + choices, supports))
     )
+    measured = [i for i, mm in enumerate(supports) if math.isfinite(mm)]
+    if not measured:
+        return dataclasses.replace(oriented, judged=judged)
+    best = min(measured, key=lambda i: (supports[i], i))
+    if best == 0:
+        identity = dataclasses.replace(
+            found, rotation=np.eye(len(found.center)), angles=np.zeros_like(found.angles),
+            energy_after=found.energy_before, parameters=np.zeros_like(found.parameters),
+        )
+        notice = (
+            f"orientation judged by the slicer: the shape as given needs {supports[0]:.0f} mm of support filament, "
+            f"the {len(choices)} best orientations found {min(supports[1:]):.0f} mm or more; the shape is kept as given"
+        )
+        kept = Prepared(prepared.name, prepared.rig, prepared.output, oriented.prepared.notices + (notice,))
+        return Oriented(kept, identity, oriented.search, oriented.seconds, judged)
+    chosen = choices[best - 1]
+    if best == 1 and np.array_equal(chosen.rotation, found.rotation):
+        return dataclasses.replace(oriented, judged=judged)
     notice = (
-        f"orientation judged by the slicer: the shape as given needs {given_mm:.0f} mm of support filament, "
-        f"the orientation found {turned_mm:.0f} mm; the shape is kept as given"
+        f"orientation judged by the slicer: found {best} of {len(choices)} needs the least support "
+        f"({supports[best]:.0f} mm of filament; as given {supports[0]:.0f} mm, the proxy's best {supports[1]:.0f} mm)"
     )
-    kept = Prepared(prepared.name, prepared.rig, prepared.output, oriented.prepared.notices + (notice,))
-    return Oriented(kept, identity, oriented.search, oriented.seconds)
+    turned = Prepared(
+        prepared.name, rotate_rig(prepared.rig, chosen),
+        OutputSurface(chosen.apply(given), faces, prepared.output.weights), oriented.prepared.notices + (notice,),
+    )
+    return Oriented(turned, chosen, oriented.search, oriented.seconds, judged)
 
 
 def _search_limits(termination: Termination) -> Termination | None:

@@ -47,13 +47,22 @@ from supportless.framework.orientation import (
     rotations_taking,
 )
 
+from .archive import Archive
 from .optimizer import Optimizer
 from .options import build_options
 from .result import IterationInfo
 from .run import Run
 from .termination import Status, Termination
 
-__all__ = ["OrientationOptions", "OrientationSearch", "OrientationState", "best_orientation", "search_orientation", "rigid_bounds"]
+__all__ = [
+    "OrientationOptions", "OrientationSearch", "OrientationState", "best_orientation", "distinct_orientations",
+    "orientation_at", "search_orientation", "rigid_bounds",
+]
+
+#: Orientations the search keeps for a final judge (the archive), and the least
+#: angle between the shape directions two of them turn up for them to differ.
+KEPT_ORIENTATIONS = 32
+DISTINCT_DEGREES = 10.0
 
 
 @dataclass(frozen=True)
@@ -273,20 +282,58 @@ def search_orientation(
         return np.asarray(term(DeformationBatch(context, X)), dtype=float)
 
     lower, upper = rigid_bounds(dim)
-    result = search.minimize(objective, lower, upper, termination=termination, seed=seed, callbacks=callbacks)
-    x = np.asarray(result.x, dtype=float)
-    angles = x[dim:].copy()
+    # The best distinct orientations, for a final judge (distinct_orientations).
+    archive = Archive(lower, upper, size=KEPT_ORIENTATIONS, radius=1e-3)
+    result = search.minimize(objective, lower, upper, termination=termination, seed=seed, callbacks=callbacks, archive=archive)
     state = result.state
-    found = OrientationResult(
+    before = state.start_value if state is not None else math.nan
+    return orientation_at(result.x, float(result.fun), center, before, int(result.nfev)), result
+
+
+def orientation_at(x: np.ndarray, energy: float, center: np.ndarray, energy_before: float, evaluations: int) -> OrientationResult:
+    """The :class:`OrientationResult` of the one-handle rig's parameters ``x = [0, angles]``."""
+    x = np.asarray(x, dtype=float).copy()
+    dim = len(center)
+    angles = x[dim:].copy()
+    return OrientationResult(
         rotation=skinning.rotation_matrices(angles, dim),
         angles=angles,
-        center=center.copy(),
-        energy_before=state.start_value if state is not None else math.nan,
-        energy_after=float(result.fun),
-        evaluations=int(result.nfev),
+        center=np.asarray(center, dtype=float).copy(),
+        energy_before=energy_before,
+        energy_after=float(energy),
+        evaluations=evaluations,
         parameters=x,
     )
-    return found, result
+
+
+def distinct_orientations(result: Any, up: np.ndarray, count: int, min_degrees: float = DISTINCT_DEGREES) -> list[tuple[np.ndarray, float]]:
+    """The ``count`` best orientations of a search's result that differ, best first: (x, energy) pairs.
+
+    Two orientations are one when the shape directions they turn up (R^T d_p)
+    are within ``min_degrees``: a spin about the print direction changes
+    neither the energy nor the slicer's support. The search's best point comes
+    first; the rest come from its archive.
+    """
+    up = np.asarray(up, dtype=float)
+    dim = up.size
+    pool = [(np.asarray(result.x, dtype=float), float(result.fun))]
+    archive = getattr(result, "archive", None)
+    if archive is not None:
+        pool += [(np.asarray(x, dtype=float), float(v)) for x, v in zip(archive.points, archive.values)]
+    cos_min = math.cos(math.radians(min_degrees))
+    kept: list[tuple[np.ndarray, float]] = []
+    directions: list[np.ndarray] = []
+    for x, value in pool:
+        if len(kept) >= count:
+            break
+        if not math.isfinite(value):
+            continue
+        turned_up = skinning.rotation_matrices(x[None, dim:], dim)[0].T @ up
+        if any(float(turned_up @ d) > cos_min for d in directions):
+            continue
+        kept.append((x, value))
+        directions.append(turned_up)
+    return kept
 
 
 def best_orientation(vertices: np.ndarray, faces: np.ndarray, printer: Printer, **kwargs: Any) -> OrientationResult:

@@ -118,13 +118,46 @@ def test_the_orientation_is_kept_only_when_the_slicer_agrees():
     prepared, oriented = _oriented_mushroom()
     assert not np.allclose(oriented.orientation.rotation, np.eye(3))  # the search turned it
     # A slicer that prefers the shape as given: the turn is undone, and the notice says why.
-    kept = judge_orientation(prepared, oriented, Judge(4, 16, lambda meshes: [1.0, 2.0]))
+    kept = judge_orientation(prepared, oriented, Judge(4, 16, lambda meshes: [1.0] + [2.0] * (len(meshes) - 1)))
     assert np.array_equal(kept.orientation.rotation, np.eye(3))
     assert np.array_equal(kept.prepared.output.vertices, prepared.output.vertices)
     assert "kept as given" in kept.prepared.notices[-1]
-    # One that prefers the turn (or no slicer at all): the orientation found stays.
-    assert judge_orientation(prepared, oriented, Judge(4, 16, lambda meshes: [2.0, 1.0])) is oriented
+    assert [j["orientation"] for j in kept.judged][0] == "as given" and kept.judged[0]["slicer_support_mm"] == 1.0
+    # One that prefers the search's best (or no slicer at all): the orientation found stays.
+    liked = judge_orientation(prepared, oriented, Judge(4, 16, lambda meshes: [2.0, 1.0] + [3.0] * (len(meshes) - 2)))
+    assert liked.prepared is oriented.prepared and liked.orientation is oriented.orientation
     assert judge_orientation(prepared, oriented, Judge()) is oriented
+
+
+def test_the_slicer_picks_among_the_best_distinct_orientations():
+    from supportless.experiments.solve import Judge, judge_orientation
+    from supportless.optimizers.orientation import distinct_orientations
+
+    prepared, oriented = _oriented_mushroom()
+    up = np.array([0.0, 0.0, 1.0])
+    choices = distinct_orientations(oriented.search, up, 4)
+    assert len(choices) == 4 and np.array_equal(choices[0][0], oriented.search.x)
+    assert [v for _, v in choices] == sorted(v for _, v in choices)
+    # Distinct: the shape directions they turn up are more than 10 degrees apart.
+    from supportless.framework.skinning import rotation_matrices
+
+    ups = np.array([rotation_matrices(x[None, 3:], 3)[0].T @ up for x, _ in choices])
+    cosines = ups @ ups.T
+    assert (cosines[~np.eye(4, dtype=bool)] < np.cos(np.radians(10.0))).all()
+    # A slicer that likes the third best: that orientation is returned, the shape turned by it.
+    seen = []
+
+    def third_best(meshes):
+        seen.append(len(meshes))
+        return [5.0, 4.0, 3.0, 1.0, 2.0][: len(meshes)]
+
+    picked = judge_orientation(prepared, oriented, Judge(4, 16, third_best), up)
+    assert seen == [5]  # the shape as given and the four best
+    assert np.array_equal(picked.orientation.parameters, choices[2][0])
+    np.testing.assert_allclose(picked.prepared.output.vertices, picked.orientation.apply(prepared.output.vertices))
+    np.testing.assert_allclose(picked.prepared.rig.solid.vertices, picked.orientation.apply(prepared.rig.solid.vertices))
+    assert [j["slicer_support_mm"] for j in picked.judged] == [5.0, 4.0, 3.0, 1.0, 2.0]
+    assert "found 3 of 4" in picked.prepared.notices[-1]
 
 
 def test_the_real_slicer_keeps_the_mushroom_upside_down(prusa_slicer):
@@ -133,4 +166,9 @@ def test_the_real_slicer_keeps_the_mushroom_upside_down(prusa_slicer):
 
     prepared, oriented = _oriented_mushroom()
     fn = lambda meshes: [r.support_mm for r in slice_meshes(meshes, (0.0, 0.0, 1.0), 45.0, settings=SlicerSettings(size_mm=50))]
-    assert judge_orientation(prepared, oriented, Judge(4, 16, fn)) is oriented
+    judged = judge_orientation(prepared, oriented, Judge(4, 16, fn), np.array([0.0, 0.0, 1.0]))
+    supports = [j["slicer_support_mm"] for j in judged.judged]
+    assert judged.judged[0]["orientation"] == "as given" and len(supports) == 5 and supports[0] > 0
+    best = supports.index(min(supports))
+    assert best > 0  # a turn (the cap on the plate) beats the mushroom as given
+    np.testing.assert_allclose(judged.orientation.angles, judged.judged[best]["angles"])
