@@ -71,6 +71,7 @@ from benchmarks.outcome_tables import (
 )
 from benchmarks.slice_cache import SliceCache
 from supportless.experiments.schema import BoundsConf, Mode, PrinterConf
+from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
 
 
 @dataclass(frozen=True)
@@ -376,11 +377,13 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--handles", type=int, nargs="+", default=[0], help="automatic handle count(s); 0 = each shape's default set")
     p.add_argument("--energy-alpha", type=float, nargs="+", default=[Settings.energy_alpha_max], help="overhang energy's alpha_max (degrees); 0 = the printer's")
     p.add_argument("--seed", type=int, default=Settings.seed)
-    p.add_argument("--size-mm", type=float, default=100.0, help="the rest shape's largest extent on the slicer's bed")
+    p.add_argument("--size-mm", type=float, default=DEFAULT_PRINT_SIZE_MM,
+                   help="the rest shape's largest extent on the slicer's bed (default: the printer's print size, the judge's scale)")
     p.add_argument("--no-slicer", action="store_true")
     p.add_argument("--no-limits", action="store_true", help="optimise without the default distortion limits (the table before them)")
-    p.add_argument("--select", type=int, default=0, metavar="K",
-                   help="the app's final judge: slice the best K candidates and the rest shape, keep the least support (0: the optimum)")
+    p.add_argument("--select", type=int, default=None, metavar="K",
+                   help="the app's final judge: slice the best K candidates (and orientations) and the rest shape, keep the least "
+                        "support (0: the optimum; default: the app's, 4 when prusa-slicer is installed and the slicer columns are on)")
     p.add_argument("--slice-cache", type=Path, default=None, help="JSON file of slicer results to reuse between runs")
     p.add_argument("--quick", action="store_true", help="two built-in shapes (3D and 2D), 600 evaluations")
     p.add_argument("--json", type=Path, default=None, help="write every row here")
@@ -406,6 +409,11 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.quick:
         args.meshes, args.evaluations, args.swarm = ["mushroom", "mushroom2d"], [600], [20]
+    if args.select is None:
+        from supportless.experiments.measure.slicer import slicer_available
+
+        # The app's default (select.slicer_top_k: null): the judge slices when it can.
+        args.select = 4 if slicer_available() and not args.no_slicer else 0
     if args.from_json:
         rows = [r for path in args.from_json for r in from_json(json.loads(path.read_text()))]
         meta = {"source": [str(p) for p in args.from_json]}

@@ -141,7 +141,7 @@ def _median(values: list[float]) -> float:
 
 
 def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
-    """Medians per mode and whether each goal of issue 6 holds.
+    """Medians per mode and whether each outcome goal (issue 15, :func:`_issue15_goals`) holds.
 
     Slicer medians are over the 3D meshes; a result that breaks a side
     condition (Hausdorff > 5 %, self-intersection) counts as 0 % reduction in
@@ -177,55 +177,86 @@ def goal_summary(rows: Sequence[Row]) -> tuple[str, dict[str, Any]]:
             f"- Left out of the medians, as their rest shape needs (almost) no support "
             f"(column support < {NOTHING_TO_REDUCE:g} x volume): {', '.join(skipped)}."
         )
-    for mode in OPTIMISING:
-        if mode in summary:
-            value = summary[mode]["slicer_valid"]
-            if not math.isfinite(value):
-                goals.append(f"- Goal 1, mode {mode}: not measured (no slicer results).")
-                continue
-            holds = value >= 0.5
-            goals.append(
-                f"- Goal 1 (median slicer-measured support reduction >= 50 % with Hausdorff <= 5 % and no "
-                f"self-intersection), mode {mode}: median reduction {100 * value:.1f} % (invalid results "
-                f"counted as 0) -> **{'holds' if holds else 'NOT reached'}**."
-            )
-            summary[f"goal1 {mode}"] = holds
-    measured_both = all(math.isfinite(summary.get(m, {}).get("slicer_valid", math.nan)) for m in (ORIENT, ORIENT_DEFORM))
-    if ORIENT in summary and ORIENT_DEFORM in summary and not measured_both:
-        goals.append("- Goal 2: not measured (no slicer results).")
-    elif ORIENT in summary and ORIENT_DEFORM in summary:
-        gap = summary[ORIENT_DEFORM]["slicer_valid"] - summary[ORIENT]["slicer_valid"]
-        holds = gap >= 0.15
+    goals += _issue15_goals(rows, summary)
+    return "\n".join(lines + [""] + goals), summary
+
+
+#: Issue 15's outcome goals, all judged by the slicer within the default limits.
+DEFORM_GOAL = 0.35  # deform alone: median slicer reduction over the 3D meshes
+BUNNY_GOAL = 0.45  # deform alone, the bunny
+LEFT_GOAL = 0.40  # orient then deform: median share of what the best orientation leaves that is removed
+LEFT_MIN = 0.05  # ... over the meshes whose best orientation leaves at least this share of the rest's support
+
+
+def _slicer_mm(row: Row | None) -> float:
+    return float(row.slicer["support_mm"]) if row is not None and row.slicer and row.slicer.get("support_mm") is not None else math.nan
+
+
+def _issue15_goals(rows: Sequence[Row], summary: dict[str, Any]) -> list[str]:
+    """The three outcome goals of issue 15, on the 3D meshes the slicer measured.
+
+    1. deform alone: median slicer reduction >= 35 % (a result outside the
+       default limits counts as 0 %), the bunny >= 45 %;
+    2. orient then deform removes >= 40 % of the support the best orientation
+       leaves: per mesh, (S_orient - S_orient_deform) / S_orient (0 when outside
+       the limits), median over the meshes whose orientation leaves >= 5 % of
+       the rest's support;
+    3. orientation alone is never worse than the rest shape.
+    """
+    goals: list[str] = []
+    three = [r for r in rows if r.dim == 3 and r.slicer and math.isfinite(slicer_reduction(r))]
+    by = {(r.mesh, r.mode): r for r in three}
+    deform = [r for r in three if r.mode == Mode.deform.value and needs_support(r)]
+    if not deform:
+        goals.append("- Goal 1 (deform alone): not measured (no slicer results).")
+    else:
+        median = _median([slicer_reduction(r) if valid(r) else 0.0 for r in deform])
+        holds = median >= DEFORM_GOAL
+        line = (
+            f"- Goal 1 (deform alone, median slicer reduction >= {100 * DEFORM_GOAL:.0f} % within the default limits): "
+            f"{100 * median:.1f} % over {len(deform)} meshes -> **{'holds' if holds else 'NOT reached'}**"
+        )
+        bunny = by.get(("bunny", Mode.deform.value))
+        if bunny is not None:
+            value = slicer_reduction(bunny) if valid(bunny) else 0.0
+            summary["goal1 bunny"] = value >= BUNNY_GOAL
+            line += f"; the bunny {100 * value:.1f} % (goal {100 * BUNNY_GOAL:.0f} %) -> **{'holds' if value >= BUNNY_GOAL else 'NOT reached'}**"
+        goals.append(line + ".")
+        summary["goal1"] = holds
+    removed: dict[str, float] = {}
+    for r in three:
+        if r.mode != ORIENT_DEFORM:
+            continue
+        oriented, rest = by.get((r.mesh, ORIENT)), by.get((r.mesh, REST))
+        left, start = _slicer_mm(oriented), _slicer_mm(rest)
+        if not (math.isfinite(left) and math.isfinite(start) and start > 0) or left < LEFT_MIN * start:
+            continue
+        removed[r.mesh] = (1.0 - _slicer_mm(r) / left) if valid(r) else 0.0
+    if removed:
+        median = _median(list(removed.values()))
+        holds = median >= LEFT_GOAL
+        listed = ", ".join(f"{mesh} {100 * v:.1f} %" for mesh, v in removed.items())
         goals.append(
-            f"- Goal 2 ({ORIENT_DEFORM} at least 15 points better than orientation alone): median reduction "
-            f"{100 * summary[ORIENT_DEFORM]['slicer_valid']:.1f} % vs {100 * summary[ORIENT]['slicer_valid']:.1f} %, "
-            f"gap {100 * gap:+.1f} points -> **{'holds' if holds else 'NOT reached'}**."
+            f"- Goal 2 (orient then deform removes >= {100 * LEFT_GOAL:.0f} % of what the best orientation leaves, over the "
+            f"meshes where it leaves >= {100 * LEFT_MIN:.0f} % of the rest's support): median {100 * median:.1f} % ({listed}) "
+            f"-> **{'holds' if holds else 'NOT reached'}**."
         )
         summary["goal2"] = holds
-        # How much room the set leaves: no median exceeds 100 %, so where orientation
-        # alone already removes everything from most meshes, goal 2 cannot hold.
-        ceiling = 1.0 - summary[ORIENT]["slicer_valid"]
+    elif any(r.mode == ORIENT_DEFORM for r in three):
+        goals.append(f"- Goal 2: no mesh where the best orientation leaves >= {100 * LEFT_MIN:.0f} % of the rest's support.")
+    worse = []
+    oriented_rows = [r for r in three if r.mode == ORIENT]
+    for r in oriented_rows:
+        start = _slicer_mm(by.get((r.mesh, REST)))
+        if math.isfinite(start) and _slicer_mm(r) > start * (1.0 + 1e-6):
+            worse.append(f"{r.mesh} {100 * (_slicer_mm(r) / start - 1.0):+.1f} %")
+    if oriented_rows:
+        summary["goal3"] = not worse
         goals.append(
-            f"- Room for goal 2 on this mesh set: even 100 % reduction on every mesh would beat orientation "
-            f"alone by {100 * ceiling:+.1f} points."
+            f"- Goal 3 (orientation alone never worse than the rest shape): "
+            + (f"**holds** on all {len(oriented_rows)} meshes." if not worse else f"**NOT reached**: {', '.join(worse)}.")
         )
-        # The gap per mesh, on the meshes where orientation alone leaves support to remove.
-        def valid_reduction(r: Row) -> float:
-            return slicer_reduction(r) if valid(r) else 0.0
-
-        oriented = {r.mesh: r for r in rows if r.mode == ORIENT and r.dim == 3 and r.slicer and needs_support(r)}
-        combined = {r.mesh: r for r in rows if r.mode == ORIENT_DEFORM and r.dim == 3 and r.slicer}
-        gaps = {
-            mesh: valid_reduction(combined[mesh]) - valid_reduction(r)
-            for mesh, r in oriented.items() if mesh in combined and valid_reduction(r) < 1.0 - 1e-9
-        }
-        if gaps:
-            listed = ", ".join(f"{mesh} {100 * g:+.1f}" for mesh, g in gaps.items())
-            goals.append(
-                f"- Per mesh where orientation alone leaves slicer support ({listed} points): median gap "
-                f"{100 * _median(list(gaps.values())):+.1f} points (a reading of goal 2 per mesh, not the goal as written)."
-            )
-    return "\n".join(lines + [""] + goals), summary
+    return goals
 
 
 def pareto_table(rows: Sequence[Row], mesh: str) -> str:
