@@ -140,7 +140,7 @@ CASES: dict[str, MeshCase] = {
 }
 BUILTINS_3D = ("mushroom", "cantilever", "arch", "figure")
 BUILTINS_2D = ("mushroom2d", "cantilever2d", "arch2d", "figure2d")
-SHARED_3D = ("cow", "fandisk", "bunny")
+SHARED_3D = ("cow", "fandisk", "bunny", "beetle", "suzanne", "teapot", "ogre")
 ALL = BUILTINS_3D + SHARED_3D + BUILTINS_2D + ("woody",)
 
 
