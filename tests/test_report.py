@@ -253,3 +253,25 @@ def test_the_pareto_view_reads_the_slicer_where_every_run_measured_it(tmp_path):
     assert source == ("slicer", "after", "slicer_support_reduction") and "PrusaSlicer" in label
     source, label = _reduction_source([row(0.1), row(None)])
     assert source == ("metrics", "after", "support_reduction") and "column-cast" in label
+
+
+def test_reference_points_parse_and_reach_the_pareto_view(sweep, tmp_path):
+    from supportless.experiments.report.plots import ReferencePoint
+    from supportless.framework.errors import ConfigError
+
+    point = ReferencePoint.parse("prototype=41.5,22,0.04")
+    assert point == ReferencePoint("prototype", 0.415, 0.22, 0.0004)
+    assert ReferencePoint.parse("x=10,5").volume_change != ReferencePoint.parse("x=10,5").volume_change  # NaN: no volume
+    for bad in ("41.5,22", "p=41.5", "p=a,b", "=1,2"):
+        with pytest.raises(ConfigError, match="LABEL=REDUCTION,HAUSDORFF"):
+            ReferencePoint.parse(bad)
+    plain = report.write_report([sweep], tmp_path / "plain")
+    marked = report.write_report([sweep], tmp_path / "marked", [point])
+    assert plain.files["pareto"].read_bytes() != marked.files["pareto"].read_bytes()
+
+
+def test_report_command_takes_points(sweep, tmp_path, capsys):
+    from supportless.experiments.report.write import main
+
+    assert main([str(sweep), "--out", str(tmp_path / "cli"), "--point", "prototype=41.5,22,0.04"]) == 0
+    assert (tmp_path / "cli" / "report_pareto.png").is_file()

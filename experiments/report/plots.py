@@ -3,17 +3,19 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
 
 from supportless.experiments.render import figure_png_bytes, pyplot
+from supportless.framework.errors import ConfigError
 from supportless.experiments.schema import Mode
 
 from .load import RunRow
 from .tables import Group
 
-__all__ = ["plot_convergence", "pareto_front", "plot_pareto", "plot_mesh_bars", "report_plots"]
+__all__ = ["ReferencePoint", "plot_convergence", "pareto_front", "plot_pareto", "plot_mesh_bars", "report_plots"]
 
 
 def _series(row: RunRow) -> str:
@@ -95,12 +97,39 @@ def _reduction_source(rows: Sequence[RunRow]) -> tuple[tuple[str, ...], str]:
     return ("metrics", "after", "support_reduction"), "support reduction, column-cast (%)"
 
 
-def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group]) -> bytes | None:
-    """Support reduction (the slicer's where every run measured it) against distortion,
-    one colour per group, the front as a line."""
+@dataclass(frozen=True)
+class ReferencePoint:
+    """A result from elsewhere drawn on the Pareto view (fractions, like the runs'):
+    its support reduction, Hausdorff after alignment and volume change."""
+
+    label: str
+    reduction: float
+    hausdorff: float
+    volume_change: float = math.nan
+
+    @classmethod
+    def parse(cls, text: str) -> "ReferencePoint":
+        """``LABEL=REDUCTION,HAUSDORFF[,VOLUME]`` in per cent, e.g. ``prototype=41.5,22,0.04``."""
+        label, _, numbers = text.partition("=")
+        try:
+            values = [float(v) / 100.0 for v in numbers.split(",")]
+        except ValueError:
+            values = []
+        if not label.strip() or len(values) not in (2, 3) or not all(math.isfinite(v) for v in values):
+            raise ConfigError(
+                f"reference point {text!r} is not LABEL=REDUCTION,HAUSDORFF[,VOLUME]",
+                "give per cents, e.g. --point prototype=41.5,22,0.04",
+            )
+        return cls(label.strip(), *values)
+
+
+def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group], references: Sequence[ReferencePoint] = ()) -> bytes | None:
+    """Support reduction (the slicer's where every run measured it) against distortion:
+    the Hausdorff distance after alignment (left, the front as a line) and the volume
+    change (right), one colour per group; ``references`` as labelled stars."""
     source, ylabel = _reduction_source(rows)
     points = [
-        (g.label, r.number("metrics", "after", "hausdorff_rel"), r.number(*source))
+        (g.label, r.number("metrics", "after", "hausdorff_rel"), r.number(*source), r.number("metrics", "after", "volume_change_rel"))
         for g in groups
         for r in g.ok_rows
     ]
@@ -108,23 +137,34 @@ def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group]) -> bytes | None
     if not points:
         return None
     plt = pyplot()
-    figure, axes = plt.subplots(figsize=(7.5, 4.6))
+    figure, (axes, volume_axes) = plt.subplots(1, 2, figsize=(11.0, 4.6), sharey=True, gridspec_kw={"width_ratios": [3, 2]})
     labels = [g.label for g in groups]
     for i, label in enumerate(labels):
-        xs = [100 * p[1] for p in points if p[0] == label]
-        ys = [100 * p[2] for p in points if p[0] == label]
-        if xs:
-            axes.scatter(xs, ys, s=28, color=f"C{i % 10}", label=label, alpha=0.85)
+        mine = [p for p in points if p[0] == label]
+        if mine:
+            axes.scatter([100 * p[1] for p in mine], [100 * p[2] for p in mine], s=28, color=f"C{i % 10}", label=label, alpha=0.85)
+            volume_axes.scatter([100 * p[3] for p in mine], [100 * p[2] for p in mine], s=28, color=f"C{i % 10}", alpha=0.85)
     distortion = np.array([p[1] for p in points])
     reduction = np.array([p[2] for p in points])
     front = pareto_front(distortion, reduction)
     axes.plot(100 * distortion[front], 100 * reduction[front], color="black", linewidth=1, alpha=0.6, label="Pareto front")
-    axes.axhline(0, color="grey", linewidth=0.8)
+    for point in references:
+        axes.scatter([100 * point.hausdorff], [100 * point.reduction], marker="*", s=160, color="black", zorder=3)
+        axes.annotate(point.label, (100 * point.hausdorff, 100 * point.reduction), textcoords="offset points", xytext=(6, 4), fontsize=8)
+        if math.isfinite(point.volume_change):
+            volume_axes.scatter([100 * point.volume_change], [100 * point.reduction], marker="*", s=160, color="black", zorder=3)
+            volume_axes.annotate(point.label, (100 * point.volume_change, 100 * point.reduction), textcoords="offset points",
+                                 xytext=(6, 4), fontsize=8)
+    for ax in (axes, volume_axes):
+        ax.axhline(0, color="grey", linewidth=0.8)
+        ax.grid(alpha=0.3)
     axes.set_xlabel("distortion: Hausdorff after rigid alignment (% of diagonal)")
     axes.set_ylabel(ylabel)
     axes.set_title("Support reduction against distortion")
-    axes.grid(alpha=0.3)
     axes.legend(fontsize=7, loc="best")
+    volume_axes.axvline(0, color="grey", linewidth=0.8)
+    volume_axes.set_xlabel("volume change (%)")
+    volume_axes.set_title("... and against the volume change")
     figure.tight_layout()
     return figure_png_bytes(figure, dpi=100)
 
@@ -159,11 +199,13 @@ def plot_mesh_bars(rows: Sequence[RunRow]) -> bytes | None:
     return figure_png_bytes(figure, dpi=100)
 
 
-def report_plots(rows: Sequence[RunRow], groups: Sequence[Group]) -> dict[str, tuple[str, bytes | None]]:
+def report_plots(
+    rows: Sequence[RunRow], groups: Sequence[Group], references: Sequence[ReferencePoint] = ()
+) -> dict[str, tuple[str, bytes | None]]:
     """Every figure of the report, ``{key: (caption, PNG bytes or None when there is nothing to draw)}``,
     in page order; the key names the file ``report_<key>.png``."""
     return {
         "convergence": ("Convergence per optimizer", plot_convergence(rows)),
-        "pareto": ("Support reduction against distortion (Pareto view)", plot_pareto(rows, groups)),
+        "pareto": ("Support reduction against distortion (Pareto view)", plot_pareto(rows, groups, references)),
         "meshes": ("Support reduction per mesh", plot_mesh_bars(rows)),
     }

@@ -18,7 +18,7 @@ from supportless.framework.atomic import atomic_write_bytes, atomic_write_text
 from supportless.framework.errors import ConfigError
 
 from .load import OK_STATUSES, RunRow, find_runs, load_run
-from .plots import report_plots
+from .plots import ReferencePoint, report_plots
 from .tables import MODES_CAPTION, compact_table, fmt, gallery, modes_table, relative, summarise, summary_table, table
 
 __all__ = ["Report", "Contents", "write_report", "write_csv", "write_markdown", "write_html", "main"]
@@ -60,7 +60,7 @@ class Contents:
         return f"supportless report: {len(self.rows)} runs, {len(self.failed)} failed"
 
     @classmethod
-    def of(cls, directories: Sequence[str | Path], out_dir: Path, paths: Sequence[Path]) -> "Contents":
+    def of(cls, directories: Sequence[str | Path], out_dir: Path, paths: Sequence[Path], references: Sequence = ()) -> "Contents":
         rows = [load_run(p) for p in paths]
         base = Path(os.path.commonpath([str(p) for p in paths])) if len(paths) > 1 else paths[0].parent
         groups = summarise(rows)
@@ -73,7 +73,7 @@ class Contents:
             compact=compact_table(rows, base),
             summary=summary_table(groups),
             modes=modes_table(rows),
-            plots=report_plots(rows, groups),
+            plots=report_plots(rows, groups, references),
             gallery=gallery(rows),
         )
 
@@ -91,8 +91,9 @@ def _check_writable(folder: Path) -> None:
         ) from None
 
 
-def write_report(directories: Sequence[str | Path], out: str | Path | None = None) -> Report:
-    """Write report.md, report.html and report.csv for the runs under ``directories``."""
+def write_report(directories: Sequence[str | Path], out: str | Path | None = None, references: Sequence[ReferencePoint] = ()) -> Report:
+    """Write report.md, report.html and report.csv for the runs under ``directories``;
+    ``references`` (results from elsewhere) are drawn on the Pareto view."""
     paths = find_runs(directories)
     if not paths:
         raise ConfigError(
@@ -101,7 +102,7 @@ def write_report(directories: Sequence[str | Path], out: str | Path | None = Non
         )
     out_dir = Path(out) if out is not None else (Path(directories[0]) if len(directories) == 1 else Path("report"))
     _check_writable(out_dir)
-    contents = Contents.of(directories, out_dir, paths)
+    contents = Contents.of(directories, out_dir, paths, references)
     written = {"csv": write_csv(contents)}
     for key, (_, png) in contents.plots.items():
         if png is not None:
@@ -240,8 +241,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="supportless report", description="Compare runs and sweeps.")
     parser.add_argument("dirs", nargs="+", metavar="DIR", help="run or sweep output folders")
     parser.add_argument("--out", metavar="DIR", help="where to write (default: the one DIR given, else ./report)")
+    parser.add_argument(
+        "--point", action="append", default=[], metavar="LABEL=R,H[,V]",
+        help="a result from elsewhere on the Pareto view: support reduction, Hausdorff and volume change in per cent "
+             "(e.g. prototype=41.5,22,0.04); may repeat",
+    )
     args = parser.parse_args(argv)
-    report = write_report(args.dirs, args.out)
+    references = [ReferencePoint.parse(text) for text in args.point]
+    report = write_report(args.dirs, args.out, references)
     files = report.files
     print(f"report of {len(report.rows)} runs ({len(report.failed)} failed): {files['md']}, {files['html']}, {files['csv']}")
     return 0
