@@ -300,7 +300,7 @@ def run_mesh(
     list of :class:`Row`; the rest row carries the reference values every other row is compared to
     """
     from supportless.experiments.measure.slicer import common_scale
-    from supportless.experiments.solve import orient
+    from supportless.experiments.solve import judge_orientation, orient
     from supportless.framework.energy import Printer
     from supportless.framework.pipeline import HandleSpec, prepare
 
@@ -322,7 +322,10 @@ def run_mesh(
         params = settings.overhang_params()
         key = (settings.handles, tuple(sorted(params.items())))
         if key not in oriented_by_handles:
-            oriented_by_handles[key] = orient(prepared_for(settings.handles), printer, _orientation_term(settings), seed=settings.seed)
+            prepared = prepared_for(settings.handles)
+            found = orient(prepared, printer, _orientation_term(settings), seed=settings.seed)
+            # Judged once, as the app does (the slicer picks among the best orientations and the shape as given).
+            oriented_by_handles[key] = judge_orientation(prepared, found, _judge(printer, settings), printer.up)
         return oriented_by_handles[key]
 
     rest_problem = _spec(printer, base).build(prepared_for(base.handles))

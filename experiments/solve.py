@@ -287,7 +287,8 @@ def plan(
     orientation_term : the energy term the orientation search minimises (the orient modes need it)
     orientation_options : :class:`OrientationOptions` of the search
     problem : ``spec.build(prepared)``, when the caller has built it already
-    oriented : an orientation searched earlier for this shape, term and seed (reused, not searched again)
+    oriented : an orientation searched earlier for this shape, term and seed (reused, not searched
+        again; judged here unless it was judged already)
     judge : with a slicer (``top_k > 0``), the orientation found is kept only when the
         slicer agrees it needs less support than the shape as given (:func:`judge_orientation`)
     """
@@ -303,6 +304,7 @@ def plan(
             termination=_search_limits(termination) if budget.shared else None,
             options=orientation_options,
         )
+    if not oriented.judged:  # a reused orientation is judged once, like a fresh one
         oriented = judge_orientation(prepared, oriented, judge, spec.printer.up)
     turned = spec.build(oriented.prepared)
     if not mode.deforms:

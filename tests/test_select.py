@@ -172,3 +172,25 @@ def test_the_real_slicer_keeps_the_mushroom_upside_down(prusa_slicer):
     best = supports.index(min(supports))
     assert best > 0  # a turn (the cap on the plate) beats the mushroom as given
     np.testing.assert_allclose(judged.orientation.angles, judged.judged[best]["angles"])
+
+
+def test_a_reused_orientation_is_judged_once():
+    from supportless.experiments.solve import Budget, Judge, ProblemSpec, plan
+    from supportless.framework.energy import Printer
+    from supportless.framework.pipeline import DEFAULT_TERMS
+
+    prepared, oriented = _oriented_mushroom()
+    calls = []
+
+    def prefers_as_given(meshes):
+        calls.append(len(meshes))
+        return [1.0] + [2.0] * (len(meshes) - 1)
+
+    spec = ProblemSpec(Printer.default(3), tuple(DEFAULT_TERMS), 15.0, 0.05)
+    solving = plan(prepared, spec, "orient", Budget(Termination(max_evaluations=300)), seed=0, oriented=oriented,
+                   judge=Judge(4, 16, prefers_as_given))
+    assert calls == [5] and np.array_equal(solving.oriented.orientation.rotation, np.eye(3))
+    # Judged already: not sliced again.
+    again = plan(prepared, spec, "orient_deform", Budget(Termination(max_evaluations=300), shared=False), seed=0, oriented=solving.oriented,
+                 judge=Judge(4, 16, prefers_as_given))
+    assert calls == [5] and again.oriented is solving.oriented
