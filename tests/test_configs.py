@@ -424,3 +424,6 @@ def test_the_front_preset_sweeps_the_hausdorff_limit_with_the_stretch_limit_off(
     assert limits[0] == 0.01 and limits[-1] == 0.25 and limits == sorted(limits)
     assert cfg.limits.stretch is None
     assert validate(compose_app(["+experiment=front", "limits.hausdorff=0.25"])).limits.active == ("hausdorff", "volume", "inverted", "overlap")
+    # The box is widened past the default so that the Hausdorff limit is what binds.
+    default = compose_app([])
+    assert cfg.bounds.max_angle_deg > default.bounds.max_angle_deg and cfg.bounds.max_translation > default.bounds.max_translation
