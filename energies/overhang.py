@@ -30,6 +30,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+from numba import njit, prange
 
 from supportless.framework.energy import DEFAULT_ALPHA_MAX, DeformationBatch, EnergyContext, check_alpha_max
 from supportless.framework.errors import ConfigError
@@ -130,6 +131,14 @@ class OverhangEnergy:
         return np.where(self.risky(batch), batch.facet_areas, 0.0).sum(axis=1)
 
     def __call__(self, batch: DeformationBatch) -> np.ndarray:
+        areas = np.ascontiguousarray(batch.facet_areas, dtype=np.float64)
+        up_dot = np.ascontiguousarray(batch.up_dot_normals, dtype=np.float64)
+        heights = np.ascontiguousarray(batch.facet_heights, dtype=np.float64)
+        total = _overhang_sums(areas, up_dot, heights, self.tau, self.plate_tolerance, VARIANTS.index(self.variant))
+        return total * self.scale
+
+    def reference(self, batch: DeformationBatch) -> np.ndarray:
+        """The NumPy formulation of :meth:`__call__` that the compiled sum replaced (for the tests)."""
         p = self.penalties(batch)
         if self.variant == "count":
             total = p.sum(axis=1)
@@ -141,3 +150,34 @@ class OverhangEnergy:
             weight = batch.facet_areas * np.abs(batch.up_dot_normals) * batch.facet_heights
             total = np.where(p > 0.0, weight, 0.0).sum(axis=1)
         return total * self.scale
+
+
+@njit(parallel=True, cache=True)
+def _overhang_sums(areas, up_dot, heights, tau, plate_tolerance, variant):
+    """(P,) unnormalised sums of every variant (``variant`` indexes VARIANTS), one pass.
+
+    NumPy builds four (P, f) temporaries (hinge, plate mask, weight, product)
+    for the same sum; here each facet is read once. ``prange`` is the compiled
+    loop over the batch. A NaN hinge (a NaN vertex) propagates as in the NumPy
+    formulation: into count, area and smooth, not into prism (``p > 0`` is false).
+    """
+    P, nf = areas.shape
+    out = np.empty(P)
+    for p in prange(P):
+        total = 0.0
+        for f in range(nf):
+            if heights[p, f] <= plate_tolerance:
+                continue
+            hinge = -up_dot[p, f] - tau
+            if variant == 2:  # prism
+                if hinge > 0.0:
+                    total += areas[p, f] * abs(up_dot[p, f]) * heights[p, f]
+            elif not hinge <= 0.0:  # > 0, or NaN
+                if variant == 0:  # count
+                    total += hinge
+                elif variant == 1:  # area
+                    total += areas[p, f] * hinge
+                else:  # smooth
+                    total += areas[p, f] * hinge * hinge
+        out[p] = total
+    return out

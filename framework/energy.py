@@ -19,9 +19,8 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 
 import numpy as np
-from numba import njit, prange
-
 from . import skinning
+from .facets import surface_geometry_3d
 
 if TYPE_CHECKING:  # pragma: no cover
     from .rig import Rig
@@ -120,13 +119,19 @@ class DeformationBatch:
 
     Every cached property is computed at most once per batch, whichever term
     asks first. Arrays are shaped (P, ...).
+
+    ``skin_volume=True`` (the problem sets it when a limit reads the volume
+    mesh) skins every volume-mesh vertex in one product, boundary vertices
+    first (:attr:`surface_first_vertices`), and the surface is a view of it:
+    no vertex is skinned twice.
     """
 
-    def __init__(self, context: EnergyContext, X: np.ndarray):
+    def __init__(self, context: EnergyContext, X: np.ndarray, *, skin_volume: bool = False):
         self.context = context
         self.rig = context.rig
         self.printer = context.printer
         self.X = np.atleast_2d(np.asarray(X, dtype=float))
+        self.skin_volume = bool(skin_volume)
         self._memo: dict = {}
 
     def shared(self, key, compute):
@@ -145,22 +150,54 @@ class DeformationBatch:
         return skinning.transforms(self.X, self.rig.handles.centroids)
 
     @cached_property
+    def surface_first_vertices(self) -> np.ndarray:
+        """(P, n, d) every volume-mesh vertex deformed, in ``rig.surface_first``
+        order: the s boundary vertices first, then the interior."""
+        return skinning.deform(self.rig.surface_first_lbs, self.transforms)
+
+    @property
+    def volume_skinned(self) -> bool:
+        """Whether this batch skins (or has skinned) the whole volume mesh surface first."""
+        return self.skin_volume or "surface_first_vertices" in self.__dict__
+
+    @cached_property
     def surface_vertices(self) -> np.ndarray:
-        """(P, s, d) deformed positions of the volume mesh's boundary vertices."""
+        """(P, s, d) deformed positions of the volume mesh's boundary vertices
+        (a view of :attr:`surface_first_vertices` when the volume is skinned)."""
+        if self.volume_skinned:
+            return self.surface_first_vertices[:, : len(self.rig.surface_vertex_ids)]
         return skinning.deform(self.rig.surface_lbs, self.transforms)
+
+    @property
+    def surface_rows(self) -> np.ndarray:
+        """(P, n' >= s, d) C-contiguous array whose first s rows per shape are
+        :attr:`surface_vertices`: what compiled kernels read (a strided view
+        would keep them from vectorising)."""
+        if self.volume_skinned:
+            return self.surface_first_vertices
+        return self.surface_vertices
 
     @cached_property
     def volume_vertices(self) -> np.ndarray:
-        """(P, n, d) deformed positions of all volume-mesh vertices."""
+        """(P, n, d) deformed positions of all volume-mesh vertices, in the mesh's order."""
+        if self.volume_skinned:
+            return self.surface_first_vertices[:, self.rig.surface_first[1]]
         return skinning.deform(self.rig.lbs, self.transforms)
+
+    @cached_property
+    def _geometry_3d(self) -> tuple[np.ndarray, ...]:
+        """(normals, areas, n . d_p, vertex heights, facet heights) of a 3D batch, one compiled pass."""
+        F = np.ascontiguousarray(self.rig.surface_faces, dtype=np.int64)
+        s = len(self.rig.surface_vertex_ids)
+        return surface_geometry_3d(self.surface_rows, s, F, np.ascontiguousarray(self.printer.up, dtype=np.float64))
 
     @cached_property
     def _facet_frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Unit outward normals (P, f, d) and areas (P, f)."""
+        if self.rig.dim == 3:
+            return self._geometry_3d[0], self._geometry_3d[1]
         V = self.surface_vertices
         F = self.rig.surface_faces
-        if self.rig.dim == 3:
-            return _facet_frame_3d(V, F)
         edge = V[:, F[:, 1]] - V[:, F[:, 0]]
         # Boundary edges run counter-clockwise: outward is the edge turned right.
         scaled = np.stack([edge[..., 1], -edge[..., 0]], axis=-1)
@@ -188,12 +225,16 @@ class DeformationBatch:
 
         The plate passes through the lowest point of each deformed shape.
         """
+        if self.rig.dim == 3:
+            return self._geometry_3d[3]
         h = self.surface_vertices @ self.printer.up
         return h - h.min(axis=1, keepdims=True)
 
     @cached_property
     def facet_heights(self) -> np.ndarray:
         """(P, f) height of each facet centroid above the plate."""
+        if self.rig.dim == 3:
+            return self._geometry_3d[4]
         h, F = self.vertex_heights, self.rig.surface_faces
         # Column gathers: (P, f, d) fancy indexing plus a mean is 3x slower.
         total = h[:, F[:, 0]].copy()
@@ -204,40 +245,9 @@ class DeformationBatch:
     @cached_property
     def up_dot_normals(self) -> np.ndarray:
         """(P, f) n_f . d_p."""
+        if self.rig.dim == 3:
+            return self._geometry_3d[2]
         return self.facet_normals @ self.printer.up
-
-
-@njit(parallel=True, cache=True)
-def _facet_frame_3d(V, F):
-    """Unit normals (P, f, 3) and areas (P, f) of triangles, in one pass.
-
-    NumPy needs a dozen (P, f, 3) temporaries for the same thing, and this is
-    the hottest shared quantity of a batch. ``prange`` is a compiled parallel
-    loop over the batch, not a Python loop.
-    """
-    P = V.shape[0]
-    nf = F.shape[0]
-    normals = np.empty((P, nf, 3))
-    area = np.empty((P, nf))
-    for p in prange(P):
-        for f in range(nf):
-            a, b, c = F[f, 0], F[f, 1], F[f, 2]
-            ux = V[p, b, 0] - V[p, a, 0]
-            uy = V[p, b, 1] - V[p, a, 1]
-            uz = V[p, b, 2] - V[p, a, 2]
-            wx = V[p, c, 0] - V[p, a, 0]
-            wy = V[p, c, 1] - V[p, a, 1]
-            wz = V[p, c, 2] - V[p, a, 2]
-            nx = uy * wz - uz * wy
-            ny = uz * wx - ux * wz
-            nz = ux * wy - uy * wx
-            length = np.sqrt(nx * nx + ny * ny + nz * nz)
-            area[p, f] = 0.5 * length
-            inv = 1.0 / length if length > 0.0 else 0.0
-            normals[p, f, 0] = nx * inv
-            normals[p, f, 1] = ny * inv
-            normals[p, f, 2] = nz * inv
-    return normals, area
 
 
 @runtime_checkable

@@ -140,10 +140,14 @@ def enclosed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
 def _aligned_deviations(V, rest_centred):
     """Per shape: the largest corresponding-vertex distance after Kabsch, compiled.
 
+    V is (P, n >= s, d); its first s = len(rest_centred) rows per shape are the
+    points (the batch's surface-first skinning carries the interior behind them).
+
     numpy needs several (P, s, d) temporaries and a batched SVD for the same
     thing, five times slower at P = 200 on the bunny proxy.
     """
-    P, s, d = V.shape
+    P, d = V.shape[0], V.shape[2]
+    s = rest_centred.shape[0]
     deviation = np.empty(P)
     for p in prange(P):
         W = V[p]
@@ -301,7 +305,14 @@ class LimitSet:
         self._rest_centred = np.ascontiguousarray(self.rest_surface - self.rest_surface.mean(axis=0))
         # The volume of a tet mesh is its elements' sum (= the boundary's enclosed
         # volume), which the element pass computes anyway.
-        self.gauge = ElementGauge(solid.vertices, solid.elements) if {"volume", "stretch", "inverted"} & set(self.names) else None
+        self.reads_volume = bool({"volume", "stretch", "inverted"} & set(self.names))
+        self.gauge = ElementGauge(solid.vertices, solid.elements) if self.reads_volume else None
+        # The same gauge over the batch's surface-first vertex order
+        # (DeformationBatch.surface_first_vertices), so a batch skins each vertex once.
+        self._surface_first_gauge = None
+        if self.gauge is not None:
+            order, position = rig.surface_first
+            self._surface_first_gauge = ElementGauge(solid.vertices[order], position[np.asarray(solid.elements)])
         self.rest_volume = float(self.gauge.rest_volumes.sum()) if self.gauge is not None else float(solid.volume)
         if ("volume" in self.names) and not abs(self.rest_volume) > 0:
             raise ConfigError("the solid encloses no volume, so its volume change has no meaning", "switch the volume limit off (limits.volume=null)")
@@ -321,10 +332,12 @@ class LimitSet:
         -(flattest volume ratio), overlap fraction."""
         out: dict[str, np.ndarray] = {}
         if "hausdorff" in self.names:
-            V = np.ascontiguousarray(batch.surface_vertices, dtype=np.float64)
-            out["hausdorff"] = _aligned_deviations(V, self._rest_centred) / self.diagonal
+            out["hausdorff"] = _aligned_deviations(batch.surface_rows, self._rest_centred) / self.diagonal
         if self.gauge is not None:
-            strain, flattest, volume = self.gauge.measure(batch.volume_vertices)
+            if batch.volume_skinned:
+                strain, flattest, volume = self._surface_first_gauge.measure(batch.surface_first_vertices)
+            else:
+                strain, flattest, volume = self.gauge.measure(batch.volume_vertices)
             out["volume"] = np.abs(volume / self.rest_volume - 1.0)
             if "stretch" in self.names:
                 out["stretch"] = strain

@@ -83,7 +83,9 @@ class Problem:
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if X.shape[1] != self.num_parameters:
             raise ValueError(f"expected (P, {self.num_parameters}) parameters, got {X.shape}")
-        return DeformationBatch(self.context, X)
+        # A limit that reads the volume mesh gets it from the same skinning as the surface.
+        skin_volume = self.limits is not None and self.limits.reads_volume
+        return DeformationBatch(self.context, X, skin_volume=skin_volume)
 
     def evaluate_terms(self, X: np.ndarray) -> tuple[np.ndarray, dict[str, np.ndarray]]:
         return self.energy.evaluate_terms(self.batch(X))

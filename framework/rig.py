@@ -71,3 +71,22 @@ class Rig:
     def rest_surface(self) -> np.ndarray:
         """(s, d) rest positions of the boundary vertices."""
         return self.solid.vertices[self.surface_vertex_ids]
+
+    @cached_property
+    def surface_first(self) -> tuple[np.ndarray, np.ndarray]:
+        """(order (n,), position (n,)): the volume-mesh vertices with the boundary
+        vertices first (``order[:s] = surface_vertex_ids``), and where each vertex
+        went (``order[position[i]] = i``). One skinning of M[order] gives the
+        surface and the volume alike, so no vertex is skinned twice."""
+        n = len(self.solid.vertices)
+        surface = self.surface_vertex_ids
+        interior = np.setdiff1d(np.arange(n), surface, assume_unique=True)
+        order = np.concatenate([surface, interior])
+        position = np.empty(n, dtype=np.int64)
+        position[order] = np.arange(n)
+        return order, position
+
+    @cached_property
+    def surface_first_lbs(self) -> np.ndarray:
+        """M[order], (n, (d+1) m): the LBS matrix with the boundary rows first (:attr:`surface_first`)."""
+        return np.ascontiguousarray(self.lbs[self.surface_first[0]])

@@ -1,0 +1,89 @@
+"""The shared facet geometry of a batch of deformed surfaces, in one compiled pass.
+
+``surface_geometry_3d`` turns the (P, s, 3) deformed boundary vertices into
+every per-facet quantity the terms share (METHOD section 6): unit outward
+normals, areas, n . d_p, the height of each vertex above the build plate (the
+plate through each shape's lowest vertex) and of each facet centroid. NumPy
+needs a dozen (P, f, 3) temporaries and five passes for the same thing; here
+each shape's vertices are read once for the heights and once for the facets,
+while they are in cache. ``prange`` is a compiled parallel loop over the
+batch, not a Python loop.
+
+``surface_geometry_reference`` is the NumPy formulation it replaced, kept for
+the tests (tests/test_kernels.py).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(parallel=True, cache=True)
+def surface_geometry_3d(V, s, F, up):
+    """Per-batch facet geometry of triangle surfaces.
+
+    Parameters
+    ----------
+    V : (P, n, 3) deformed vertices, C-contiguous; the first s rows of each shape are the surface
+    s : number of surface vertices (F indexes rows 0..s-1)
+    F : (f, 3) int64 outward triangles
+    up : (3,) unit print direction d_p
+
+    Returns
+    -------
+    normals (P, f, 3) unit (zero for a degenerate facet), areas (P, f),
+    up_dot (P, f) n . d_p, vertex_heights (P, s) above each shape's lowest
+    vertex, facet_heights (P, f) of the centroids (the mean of the corners' heights)
+    """
+    P = V.shape[0]
+    nf = F.shape[0]
+    normals = np.empty((P, nf, 3))
+    areas = np.empty((P, nf))
+    up_dot = np.empty((P, nf))
+    vertex_heights = np.empty((P, s))
+    facet_heights = np.empty((P, nf))
+    ux_, uy_, uz_ = up[0], up[1], up[2]
+    for p in prange(P):
+        lowest = np.inf
+        for i in range(s):
+            h = V[p, i, 0] * ux_ + V[p, i, 1] * uy_ + V[p, i, 2] * uz_
+            vertex_heights[p, i] = h
+            lowest = min(lowest, h)
+        for i in range(s):
+            vertex_heights[p, i] -= lowest
+        for f in range(nf):
+            a, b, c = F[f, 0], F[f, 1], F[f, 2]
+            ux = V[p, b, 0] - V[p, a, 0]
+            uy = V[p, b, 1] - V[p, a, 1]
+            uz = V[p, b, 2] - V[p, a, 2]
+            wx = V[p, c, 0] - V[p, a, 0]
+            wy = V[p, c, 1] - V[p, a, 1]
+            wz = V[p, c, 2] - V[p, a, 2]
+            nx = uy * wz - uz * wy
+            ny = uz * wx - ux * wz
+            nz = ux * wy - uy * wx
+            length = np.sqrt(nx * nx + ny * ny + nz * nz)
+            areas[p, f] = 0.5 * length
+            inv = 1.0 / length if length > 0.0 else 0.0
+            nx *= inv
+            ny *= inv
+            nz *= inv
+            normals[p, f, 0] = nx
+            normals[p, f, 1] = ny
+            normals[p, f, 2] = nz
+            up_dot[p, f] = nx * ux_ + ny * uy_ + nz * uz_
+            facet_heights[p, f] = (vertex_heights[p, a] + vertex_heights[p, b] + vertex_heights[p, c]) / 3.0
+    return normals, areas, up_dot, vertex_heights, facet_heights
+
+
+def surface_geometry_reference(V: np.ndarray, F: np.ndarray, up: np.ndarray):
+    """The NumPy formulation of :func:`surface_geometry_3d` (the same five arrays)."""
+    V = np.asarray(V, dtype=float)
+    a, b, c = V[:, F[:, 0]], V[:, F[:, 1]], V[:, F[:, 2]]
+    scaled = np.cross(b - a, c - a)
+    length = np.linalg.norm(scaled, axis=-1)
+    normals = scaled / np.where(length > 0, length, 1.0)[..., None]
+    h = V @ up
+    h = h - h.min(axis=1, keepdims=True)
+    return normals, 0.5 * length, normals @ up, h, h[:, F].mean(axis=2)

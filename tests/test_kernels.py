@@ -1,0 +1,100 @@
+"""The compiled batch kernels of issue 11 against the NumPy formulations they replaced.
+
+Each kernel is compared with its reference on batches of large random
+deformations (folded, partly inverted shapes, so no branch is left out). The
+tolerance is 1e-10 relative unless a test says why not; heights near 0 are
+compared with an absolute tolerance of 1e-12 x the shape's size instead,
+because their relative error is meaningless there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from supportless.energies.overhang import VARIANTS
+from supportless.framework.energy import DeformationBatch
+from supportless.framework.facets import surface_geometry_3d, surface_geometry_reference
+from supportless.framework.limits import Limits, LimitSet
+from supportless.framework.registry import ENERGIES
+
+from solids import box_union, make_context
+
+RTOL = 1e-10
+
+
+def folded_context(alpha_max: float = 45.0):
+    """An L-shaped solid with three handles (big random deformations fold it onto itself)."""
+    solid = box_union([((0, 0, 0), (3, 1, 1)), ((0, 0, 1), (1, 1, 3))], refine=0.5)
+    return make_context(solid, [(2.5, 0.5, 0.5), (0.5, 0.5, 0.5), (0.5, 0.5, 2.5)], alpha_max=alpha_max)
+
+
+def random_parameters(context, count=12, seed=0, scale=1.5):
+    X = np.random.default_rng(seed).uniform(-scale, scale, size=(count, context.rig.num_parameters))
+    X[0] = 0.0
+    return X
+
+
+@pytest.mark.parametrize("up", [(0.0, 0.0, 1.0), (0.3, -0.5, 0.8)])
+def test_fused_facet_geometry_equals_numpy(up):
+    context = folded_context()
+    rig = context.rig
+    up = np.asarray(up) / np.linalg.norm(up)
+    V = DeformationBatch(context, random_parameters(context)).surface_vertices
+    F = np.ascontiguousarray(rig.surface_faces, dtype=np.int64)
+    expected = surface_geometry_reference(V, F, up)
+    # The kernel reads the first s rows of a longer array (the batch's surface-first skinning).
+    padded = np.concatenate([V, np.full((len(V), 5, 3), np.nan)], axis=1)
+    got = surface_geometry_3d(padded, V.shape[1], F, up)
+    size = float(np.ptp(V, axis=1).max())
+    for name, a, b in zip(("normals", "areas", "n . d_p", "vertex heights", "facet heights"), got, expected):
+        assert a.shape == b.shape, name
+        atol = 1e-12 * size if "heights" in name else 1e-14
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=atol, err_msg=name)
+    assert np.all(got[3].min(axis=1) == 0.0)  # the plate is through each shape's lowest vertex
+
+
+def test_a_degenerate_facet_has_a_zero_normal_and_area():
+    V = np.array([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0]]])
+    F = np.array([[0, 1, 2], [0, 1, 3]], dtype=np.int64)
+    normals, areas, up_dot, _, _ = surface_geometry_3d(V, 4, F, np.array([0.0, 0.0, 1.0]))
+    assert areas[0, 0] == 0.0 and np.all(normals[0, 0] == 0.0) and up_dot[0, 0] == 0.0
+    np.testing.assert_allclose(normals[0, 1], [0, 0, 1]) and np.testing.assert_allclose(areas[0, 1], 0.5)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_compiled_overhang_sum_equals_numpy(variant):
+    """Summation order differs (sequential against NumPy's pairwise sums): 1e-10 relative holds with room."""
+    context = folded_context()
+    energy = ENERGIES.create("overhang", context, variant=variant, margin=5.0)
+    batch = DeformationBatch(context, random_parameters(context, seed=2))
+    got, expected = energy(batch), energy.reference(batch)
+    assert np.count_nonzero(expected) >= 3, expected  # the comparison sees real values
+    np.testing.assert_allclose(got, expected, rtol=RTOL, atol=1e-15)
+
+
+def test_the_surface_first_skinning_is_the_same_deformation():
+    context = folded_context()
+    rig = context.rig
+    X = random_parameters(context, seed=3)
+    apart = DeformationBatch(context, X)
+    together = DeformationBatch(context, X, skin_volume=True)
+    order, position = rig.surface_first
+    assert np.array_equal(order[: len(rig.surface_vertex_ids)], rig.surface_vertex_ids)
+    assert np.array_equal(order[position], np.arange(len(order)))
+    np.testing.assert_allclose(together.surface_vertices, apart.surface_vertices, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(together.volume_vertices, apart.volume_vertices, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(together.surface_rows[:, len(order) - 1], apart.volume_vertices[:, order[-1]], atol=1e-13)
+
+
+def test_the_limits_read_the_surface_first_skinning_as_the_volume():
+    context = folded_context()
+    limit_set = LimitSet(context, Limits(), overlap=ENERGIES.create("intersection", context))
+    assert limit_set.reads_volume
+    X = random_parameters(context, seed=4, scale=0.4)
+    apart = limit_set.measure(DeformationBatch(context, X))
+    together = limit_set.measure(DeformationBatch(context, X, skin_volume=True))
+    assert set(apart) == set(Limits().active)
+    for name in apart:
+        assert np.count_nonzero(apart[name]) >= 2 or name == "overlap", name
+        np.testing.assert_allclose(together[name], apart[name], rtol=RTOL, atol=1e-14, err_msg=name)
