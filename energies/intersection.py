@@ -66,5 +66,5 @@ class IntersectionEnergy:
 
     def __call__(self, batch: DeformationBatch) -> np.ndarray:
         # Shared on the batch: the overlap limit casts the same rays as this term.
-        volume = batch.shared(self._key, lambda: self.grid.overlap(batch.surface_vertices, self.faces, batch.vertex_heights))
+        volume = batch.shared(self._key, lambda: self.grid.overlap(batch.surface_rows, self.faces, batch.vertex_heights))
         return volume * self.scale

@@ -315,16 +315,14 @@ def _rasterise(g, h, faces, nu, nv):
                 e0 = A0 * x + r0
                 e1 = A1 * x + r1
                 e2 = A2 * x + r2
-                if not (
-                    (e0 > 0.0 or (e0 == 0.0 and t0))
-                    and (e1 > 0.0 or (e1 == 0.0 and t1))
-                    and (e2 > 0.0 or (e2 == 0.0 and t2))
-                ):
-                    continue
+                # Branch-free: the slot is written always and kept when inside
+                # (n <= the points tested so far < capacity). The three tests
+                # are coin flips near a facet's edges, which branches pay for.
+                inside = ((e0 > 0.0) | ((e0 == 0.0) & t0)) & ((e1 > 0.0) | ((e1 == 0.0) & t1)) & ((e2 > 0.0) | ((e2 == 0.0) & t2))
                 rays[n] = y * nu + x
                 heights[n] = hx * x + hy * y + hc
                 facets[n] = f
-                n += 1
+                n += np.int64(inside)
     return rays, heights, facets, n, entering
 
 
@@ -412,12 +410,45 @@ def _support_sweep(offsets, heights, facets, risky):
 
 @njit(parallel=True, cache=True)
 def _overlap_batch(plane, heights, faces, counts):
+    """The overlap of each shape from grid-plane coordinates computed outside
+    (NumPy); the reference of :func:`_overlap_batch_rows`."""
     P = plane.shape[0]
     out = np.zeros(P)
     for p in prange(P):
         # Depth 2 needs two entries before two exits: rays with fewer than
         # 4 hits add nothing, so they need no sorting.
         offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane[p], heights[p], faces, counts, 4)
+        if cell_area > 0.0:
+            out[p] = cell_area * _overlap_sweep(offsets, hs, fs, entering)
+    return out
+
+
+@njit(cache=True)
+def _plane_coordinates(W, count, axes):
+    """(count, d-1) grid-plane coordinates of the first ``count`` rows of W
+    (s', d): ``W[:count] @ axes.T``, written out per row."""
+    k, d = axes.shape
+    plane = np.empty((count, k))
+    for i in range(count):
+        for a in range(k):
+            total = 0.0
+            for b in range(d):
+                total += W[i, b] * axes[a, b]
+            plane[i, a] = total
+    return plane
+
+
+@njit(parallel=True, cache=True)
+def _overlap_batch_rows(V, count, axes, heights, faces, counts):
+    """The overlap of each shape straight from its vertices: V (P, n >= count, d),
+    of which the first ``count`` rows are the surface; each shape's grid-plane
+    coordinates are computed in the compiled loop while its vertices are in
+    cache (NumPy's product builds a (P, s, d-1) array first)."""
+    P = V.shape[0]
+    out = np.zeros(P)
+    for p in prange(P):
+        plane = _plane_coordinates(V[p], count, axes)
+        offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, heights[p], faces, counts, 4)
         if cell_area > 0.0:
             out[p] = cell_area * _overlap_sweep(offsets, hs, fs, entering)
     return out
@@ -486,7 +517,9 @@ class RayGrid:
 
         Parameters
         ----------
-        vertices : (P, s, d) surface vertices of a batch of shapes
+        vertices : (P, s, d) surface vertices of a batch of shapes, or a
+            (P, n > s, d) array whose first s rows per shape are (the batch's
+            ``surface_rows``; s is then the number of columns of ``heights``)
         faces : (f, d) outward facets (triangles in 3D, edges in 2D)
         heights : optional (P, s) heights along d_p (e.g. the batch's
             vertex_heights); any per-shape offset gives the same result
@@ -495,6 +528,21 @@ class RayGrid:
         -------
         (P,) array
         """
+        V = np.ascontiguousarray(vertices, dtype=np.float64)
+        faces = np.ascontiguousarray(faces, dtype=np.int64)
+        if heights is None:
+            return self.overlap_reference(V, faces)
+        heights = np.ascontiguousarray(heights, dtype=np.float64)
+        count = heights.shape[1]
+        if V.ndim != 3 or heights.shape[0] != V.shape[0] or V.shape[1] < count:
+            raise ValueError(f"vertices {V.shape} do not hold the {heights.shape} heights' surface rows")
+        return _overlap_batch_rows(V, count, np.ascontiguousarray(self.frame[:-1]), heights, faces, self.counts)
+
+    def overlap_reference(self, vertices: np.ndarray, faces: np.ndarray, heights: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`overlap` with the grid-plane coordinates from NumPy (the formulation
+        the compiled one replaced, for the tests)."""
+        if heights is not None:
+            vertices = np.asarray(vertices)[:, : np.shape(heights)[1]]
         plane, heights = self._coordinates(vertices, heights)
         faces = np.ascontiguousarray(faces, dtype=np.int64)
         return _overlap_batch(plane, heights, faces, self.counts)

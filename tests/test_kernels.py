@@ -98,3 +98,33 @@ def test_the_limits_read_the_surface_first_skinning_as_the_volume():
     for name in apart:
         assert np.count_nonzero(apart[name]) >= 2 or name == "overlap", name
         np.testing.assert_allclose(together[name], apart[name], rtol=RTOL, atol=1e-14, err_msg=name)
+
+
+def test_the_overlap_from_the_surface_rows_equals_the_numpy_plane_path():
+    """Same rays, same hits: the grid-plane coordinates are computed in the kernel
+    instead of by NumPy's product. Both are snapped to 2^-16 grid units before any
+    test, so a last-bit difference of the product could flip a hit only for a
+    vertex within 1e-16 of a snapping midpoint; the batch here has none (the
+    values agree to 1e-12, and the coordinates themselves to 1e-15)."""
+    from supportless.energies.raygrid import _plane_coordinates
+
+    context = folded_context()
+    energy = ENERGIES.create("intersection", context)
+    batch = DeformationBatch(context, random_parameters(context, seed=5), skin_volume=True)
+    rows, heights = batch.surface_rows, batch.vertex_heights
+    assert rows.shape[1] > heights.shape[1]  # the interior rows follow the surface
+    got = energy.grid.overlap(rows, energy.faces, heights)
+    expected = energy.grid.overlap_reference(rows, energy.faces, heights)
+    assert np.count_nonzero(expected) >= 3, expected
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=0.0)
+    axes = np.ascontiguousarray(energy.grid.frame[:-1])
+    plane = _plane_coordinates(rows[1], heights.shape[1], axes)
+    np.testing.assert_allclose(plane, batch.surface_vertices[1] @ axes.T, rtol=0.0, atol=1e-15 * np.abs(rows).max())
+
+
+def test_the_overlap_rejects_heights_that_do_not_fit_the_rows():
+    context = folded_context()
+    energy = ENERGIES.create("intersection", context)
+    batch = DeformationBatch(context, random_parameters(context, count=2))
+    with pytest.raises(ValueError, match="surface rows"):
+        energy.grid.overlap(batch.surface_vertices[:, :5], energy.faces, batch.vertex_heights)
