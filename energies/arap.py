@@ -78,65 +78,142 @@ def cluster_elements(weights: np.ndarray, elements: np.ndarray, clusters: int | 
     return np.unique(labels, return_inverse=True)[1].ravel()
 
 
+@njit(cache=True)
+def _jacobi_block(S, t):
+    """max over rotations R of tr(R S[t]): the largest eigenvalue of Horn's
+    symmetric 4 x 4 quaternion matrix (backward stable, no SVD), found by
+    Jacobi sweeps."""
+    N = np.empty((4, 4))
+    sxx, sxy, sxz = S[t, 0, 0], S[t, 0, 1], S[t, 0, 2]
+    syx, syy, syz = S[t, 1, 0], S[t, 1, 1], S[t, 1, 2]
+    szx, szy, szz = S[t, 2, 0], S[t, 2, 1], S[t, 2, 2]
+    N[0, 0] = sxx + syy + szz
+    N[0, 1] = N[1, 0] = syz - szy
+    N[0, 2] = N[2, 0] = szx - sxz
+    N[0, 3] = N[3, 0] = sxy - syx
+    N[1, 1] = sxx - syy - szz
+    N[1, 2] = N[2, 1] = sxy + syx
+    N[1, 3] = N[3, 1] = szx + sxz
+    N[2, 2] = -sxx + syy - szz
+    N[2, 3] = N[3, 2] = syz + szy
+    N[3, 3] = -sxx - syy + szz
+    scale = 0.0
+    for i in range(4):
+        for j in range(4):
+            scale += N[i, j] * N[i, j]
+    for sweep in range(30):
+        off = 0.0
+        for i in range(4):
+            for j in range(i + 1, 4):
+                off += N[i, j] * N[i, j]
+        if off <= 1e-32 * scale or off == 0.0:
+            break
+        for p in range(3):
+            for q in range(p + 1, 4):
+                apq = N[p, q]
+                if apq == 0.0:
+                    continue
+                theta = (N[q, q] - N[p, p]) / (2.0 * apq)
+                sign = 1.0 if theta >= 0.0 else -1.0
+                tan = sign / (abs(theta) + np.sqrt(theta * theta + 1.0))
+                cos = 1.0 / np.sqrt(tan * tan + 1.0)
+                sin = tan * cos
+                for k in range(4):
+                    akp = N[k, p]
+                    akq = N[k, q]
+                    N[k, p] = cos * akp - sin * akq
+                    N[k, q] = sin * akp + cos * akq
+                for k in range(4):
+                    apk = N[p, k]
+                    aqk = N[q, k]
+                    N[p, k] = cos * apk - sin * aqk
+                    N[q, k] = sin * apk + cos * aqk
+    best = N[0, 0]
+    for i in range(1, 4):
+        if N[i, i] > best:
+            best = N[i, i]
+    return best
+
+
+
+
+#: Newton steps on the characteristic quartic before a block falls back to Jacobi.
+_NEWTON_STEPS = 16
+
+
 @njit(parallel=True, cache=True)
 def _max_rotation_trace_3d(S):
-    """max over rotations R of tr(R S) for each 3 x 3 block: the largest
-    eigenvalue of Horn's symmetric 4 x 4 quaternion matrix (backward stable,
-    no SVD), found by Jacobi sweeps. A compiled, multi-threaded loop (prange)
-    over the P k blocks, not a Python loop."""
+    """max over rotations R of tr(R S) for each 3 x 3 block: the largest root
+    of the characteristic quartic of Horn's 4 x 4 matrix (Theobald's QCP), by
+    Newton's method from an upper bound. A compiled, multi-threaded loop
+    (prange) over the P k blocks, not a Python loop.
+
+    Newton from above the largest root of a real-rooted polynomial falls to it
+    monotonically and, for a simple root, quadratically: a few steps, against
+    the Jacobi sweeps' hundreds of flops per block. A multiple largest root
+    (e.g. S a reflection, sigma_2 = -sign(det S) sigma_3) converges only
+    linearly; a block not converged after ``_NEWTON_STEPS`` steps is solved by
+    the Jacobi sweeps (:func:`_jacobi_block`) instead, so every value is as
+    accurate as the sweeps'.
+    """
     n = S.shape[0]
     out = np.empty(n)
     for t in prange(n):
-        N = np.empty((4, 4))
         sxx, sxy, sxz = S[t, 0, 0], S[t, 0, 1], S[t, 0, 2]
         syx, syy, syz = S[t, 1, 0], S[t, 1, 1], S[t, 1, 2]
         szx, szy, szz = S[t, 2, 0], S[t, 2, 1], S[t, 2, 2]
-        N[0, 0] = sxx + syy + szz
-        N[0, 1] = N[1, 0] = syz - szy
-        N[0, 2] = N[2, 0] = szx - sxz
-        N[0, 3] = N[3, 0] = sxy - syx
-        N[1, 1] = sxx - syy - szz
-        N[1, 2] = N[2, 1] = sxy + syx
-        N[1, 3] = N[3, 1] = szx + sxz
-        N[2, 2] = -sxx + syy - szz
-        N[2, 3] = N[3, 2] = syz + szy
-        N[3, 3] = -sxx - syy + szz
-        scale = 0.0
-        for i in range(4):
-            for j in range(4):
-                scale += N[i, j] * N[i, j]
-        for sweep in range(30):
-            off = 0.0
-            for i in range(4):
-                for j in range(i + 1, 4):
-                    off += N[i, j] * N[i, j]
-            if off <= 1e-32 * scale or off == 0.0:
+        sxx2, syy2, szz2 = sxx * sxx, syy * syy, szz * szz
+        sxy2, syz2, sxz2 = sxy * sxy, syz * syz, sxz * sxz
+        syx2, szy2, szx2 = syx * syx, szy * szy, szx * szx
+        frobenius2 = sxx2 + syy2 + szz2 + sxy2 + syx2 + sxz2 + szx2 + syz2 + szy2
+        if frobenius2 == 0.0:
+            out[t] = 0.0
+            continue
+        # lambda^4 + c2 lambda^2 + c1 lambda + c0 (Horn's matrix is traceless):
+        # c2 = -tr(N^2) / 2 = -2 |S|_F^2, c1 = -8 det S, c0 = det N.
+        c2 = -2.0 * frobenius2
+        c1 = 8.0 * (sxx * syz * szy + syy * szx * sxz + szz * sxy * syx - sxx * syy * szz - syz * szx * sxy - szy * syx * sxz)
+        syzszymsyyszz2 = 2.0 * (syz * szy - syy * szz)
+        sxx2syy2szz2syz2szy2 = syy2 + szz2 - sxx2 + syz2 + szy2
+        sxy2sxz2syx2szx2 = sxy2 + sxz2 - syx2 - szx2
+        sxzpszx, syzpszy, sxypsyx = sxz + szx, syz + szy, sxy + syx
+        syzmszy, sxzmszx, sxymsyx = syz - szy, sxz - szx, sxy - syx
+        sxxpsyy, sxxmsyy = sxx + syy, sxx - syy
+        c0 = (
+            sxy2sxz2syx2szx2 * sxy2sxz2syx2szx2
+            + (sxx2syy2szz2syz2szy2 + syzszymsyyszz2) * (sxx2syy2szz2syz2szy2 - syzszymsyyszz2)
+            + (-sxzpszx * syzmszy + sxymsyx * (sxxmsyy - szz)) * (-sxzmszx * syzpszy + sxymsyx * (sxxmsyy + szz))
+            + (-sxzpszx * syzpszy - sxypsyx * (sxxpsyy - szz)) * (-sxzmszx * syzmszy - sxypsyx * (sxxpsyy + szz))
+            + (sxypsyx * syzpszy + sxzpszx * (sxxmsyy + szz)) * (-sxymsyx * syzmszy + sxzpszx * (sxxpsyy + szz))
+            + (sxypsyx * syzmszy + sxzmszx * (sxxmsyy - szz)) * (-sxymsyx * syzpszy + sxzmszx * (sxxpsyy - szz))
+        )
+        # sigma_1 + sigma_2 + sigma_3 <= sqrt(3) |S|_F (Cauchy-Schwarz): above every root.
+        root = np.sqrt(3.0 * frobenius2)
+        converged = False
+        for _ in range(_NEWTON_STEPS):
+            x2 = root * root
+            b = (x2 + c2) * root
+            a = b + c1
+            slope = 2.0 * x2 * root + b + a
+            if not slope > 0.0:
                 break
-            for p in range(3):
-                for q in range(p + 1, 4):
-                    apq = N[p, q]
-                    if apq == 0.0:
-                        continue
-                    theta = (N[q, q] - N[p, p]) / (2.0 * apq)
-                    sign = 1.0 if theta >= 0.0 else -1.0
-                    tan = sign / (abs(theta) + np.sqrt(theta * theta + 1.0))
-                    cos = 1.0 / np.sqrt(tan * tan + 1.0)
-                    sin = tan * cos
-                    for k in range(4):
-                        akp = N[k, p]
-                        akq = N[k, q]
-                        N[k, p] = cos * akp - sin * akq
-                        N[k, q] = sin * akp + cos * akq
-                    for k in range(4):
-                        apk = N[p, k]
-                        aqk = N[q, k]
-                        N[p, k] = cos * apk - sin * aqk
-                        N[q, k] = sin * apk + cos * aqk
-        best = N[0, 0]
-        for i in range(1, 4):
-            if N[i, i] > best:
-                best = N[i, i]
-        out[t] = best
+            delta = (a * root + c0) / slope
+            root -= delta
+            if abs(delta) <= 1e-15 * abs(root):
+                converged = True
+                break
+        out[t] = root if converged else _jacobi_block(S, t)
+    return out
+
+
+@njit(parallel=True, cache=True)
+def _max_rotation_trace_jacobi(S):
+    """The Jacobi sweeps on every block (the kernel :func:`_max_rotation_trace_3d`
+    replaced, and its fallback), for the tests."""
+    n = S.shape[0]
+    out = np.empty(n)
+    for t in prange(n):
+        out[t] = _jacobi_block(S, t)
     return out
 
 

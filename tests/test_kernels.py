@@ -128,3 +128,45 @@ def test_the_overlap_rejects_heights_that_do_not_fit_the_rows():
     batch = DeformationBatch(context, random_parameters(context, count=2))
     with pytest.raises(ValueError, match="surface rows"):
         energy.grid.overlap(batch.surface_vertices[:, :5], energy.faces, batch.vertex_heights)
+
+
+def test_the_quartic_rotation_trace_equals_the_jacobi_sweeps_and_the_svd():
+    """Near-rigid blocks (the common case), random ones, and the degenerate ones
+    that take the Jacobi fallback (a reflection: a triple largest root; zero;
+    rank one). Errors are relative to the block's largest entry: 1e-13 (both
+    methods are backward stable; measured 1e-14)."""
+    from supportless.energies.arap import _max_rotation_trace_3d, _max_rotation_trace_jacobi
+
+    rng = np.random.default_rng(0)
+    S = rng.normal(size=(600, 3, 3))
+    S[:200] = np.eye(3) + 1e-3 * rng.normal(size=(200, 3, 3))
+    S[200:210] = np.diag([1.0, 1.0, -1.0])
+    S[210:220] = 0.0
+    S[220:230] = np.outer([1.0, 2.0, 3.0], [0.5, 0.1, 2.0])
+    S[230:240] = np.diag([2.0, 1.0, 1e-9])
+    sigma = np.linalg.svd(S, compute_uv=False)
+    expected = sigma[:, 0] + sigma[:, 1] + np.sign(np.linalg.det(S)) * sigma[:, 2]
+    scale = np.maximum(np.abs(S).reshape(len(S), -1).max(axis=1), 1e-300)
+    fast, sweeps = _max_rotation_trace_3d(S), _max_rotation_trace_jacobi(S)
+    assert np.max(np.abs(fast - expected) / scale) < 1e-13
+    assert np.max(np.abs(fast - sweeps) / scale) < 1e-13
+    np.testing.assert_allclose(fast[200:210], 1.0, rtol=1e-12)  # the reflection: its best rotation keeps trace 1
+
+
+def test_arap_with_the_quartic_equals_arap_with_the_sweeps():
+    """The energy cancels (quadratic - rotated + rest): a 1e-15 error per block
+    becomes ~1e-13 of the energy for the near-rest batch; 1e-10 relative holds."""
+    from supportless.energies import arap
+
+    context = folded_context()
+    energy = ENERGIES.create("arap", context, clusters=8)
+    batch = DeformationBatch(context, random_parameters(context, seed=6, scale=0.05))
+    T = batch.transforms
+    S = np.ascontiguousarray((energy.covariance @ T).reshape(-1, 3, 3))
+    got = energy.unclamped(batch)
+    rotated = arap._max_rotation_trace_jacobi(S).reshape(len(T), -1).sum(axis=1)
+    quadratic = 0.5 * np.einsum("pcd,pcd->p", T, energy.laplacian @ T)
+    expected = (quadratic - rotated + energy.rest_term) * energy.scale
+    assert np.all(expected[1:] > 1e-8), expected
+    np.testing.assert_allclose(got[1:], expected[1:], rtol=RTOL)
+    assert abs(got[0]) < 1e-13  # the rest pose
