@@ -62,7 +62,7 @@ class TimedObjective:
         batch = self.problem.batch(X)
         batch.surface_vertices
         start = self._clock("LBS (V' = M T)", start)
-        batch.facet_normals, batch.facet_heights
+        batch.facet_areas, batch.facet_heights
         start = self._clock("shared facet geometry", start)
         energy = self.problem.energy
         values = {}

@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 
 import numpy as np
 from . import skinning
-from .facets import surface_geometry_3d
+from .facets import facet_normals_3d, surface_geometry_3d
 
 if TYPE_CHECKING:  # pragma: no cover
     from .rig import Rig
@@ -186,7 +186,7 @@ class DeformationBatch:
 
     @cached_property
     def _geometry_3d(self) -> tuple[np.ndarray, ...]:
-        """(normals, areas, n . d_p, vertex heights, facet heights) of a 3D batch, one compiled pass."""
+        """(areas, n . d_p, vertex heights, facet heights) of a 3D batch, one compiled pass."""
         F = np.ascontiguousarray(self.rig.surface_faces, dtype=np.int64)
         s = len(self.rig.surface_vertex_ids)
         return surface_geometry_3d(self.surface_rows, s, F, np.ascontiguousarray(self.printer.up, dtype=np.float64))
@@ -195,7 +195,8 @@ class DeformationBatch:
     def _facet_frame(self) -> tuple[np.ndarray, np.ndarray]:
         """Unit outward normals (P, f, d) and areas (P, f)."""
         if self.rig.dim == 3:
-            return self._geometry_3d[0], self._geometry_3d[1]
+            F = np.ascontiguousarray(self.rig.surface_faces, dtype=np.int64)
+            return facet_normals_3d(self.surface_rows, F), self._geometry_3d[0]
         V = self.surface_vertices
         F = self.rig.surface_faces
         edge = V[:, F[:, 1]] - V[:, F[:, 0]]
@@ -207,6 +208,8 @@ class DeformationBatch:
     @cached_property
     def facet_areas(self) -> np.ndarray:
         """(P, f) facet areas (edge lengths in 2D)."""
+        if self.rig.dim == 3:
+            return self._geometry_3d[0]
         return self._facet_frame[1]
 
     @cached_property
@@ -226,7 +229,7 @@ class DeformationBatch:
         The plate passes through the lowest point of each deformed shape.
         """
         if self.rig.dim == 3:
-            return self._geometry_3d[3]
+            return self._geometry_3d[2]
         h = self.surface_vertices @ self.printer.up
         return h - h.min(axis=1, keepdims=True)
 
@@ -234,7 +237,7 @@ class DeformationBatch:
     def facet_heights(self) -> np.ndarray:
         """(P, f) height of each facet centroid above the plate."""
         if self.rig.dim == 3:
-            return self._geometry_3d[4]
+            return self._geometry_3d[3]
         h, F = self.vertex_heights, self.rig.surface_faces
         # Column gathers: (P, f, d) fancy indexing plus a mean is 3x slower.
         total = h[:, F[:, 0]].copy()
@@ -246,7 +249,7 @@ class DeformationBatch:
     def up_dot_normals(self) -> np.ndarray:
         """(P, f) n_f . d_p."""
         if self.rig.dim == 3:
-            return self._geometry_3d[2]
+            return self._geometry_3d[1]
         return self.facet_normals @ self.printer.up
 
 

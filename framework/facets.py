@@ -1,9 +1,10 @@
 """The shared facet geometry of a batch of deformed surfaces, in one compiled pass.
 
 ``surface_geometry_3d`` turns the (P, s, 3) deformed boundary vertices into
-every per-facet quantity the terms share (METHOD section 6): unit outward
-normals, areas, n . d_p, the height of each vertex above the build plate (the
-plate through each shape's lowest vertex) and of each facet centroid. NumPy
+every per-facet quantity the default terms share (METHOD section 6): areas,
+n . d_p of the unit outward normals, the height of each vertex above the
+build plate (the plate through each shape's lowest vertex) and of each facet
+centroid; ``facet_normals_3d`` gives the normals themselves when a term asks. NumPy
 needs a dozen (P, f, 3) temporaries and five passes for the same thing; here
 each shape's vertices are read once for the heights and once for the facets,
 while they are in cache. ``prange`` is a compiled parallel loop over the
@@ -21,7 +22,7 @@ from numba import njit, prange
 
 @njit(parallel=True, cache=True)
 def surface_geometry_3d(V, s, F, up):
-    """Per-batch facet geometry of triangle surfaces.
+    """Per-batch facet geometry of triangle surfaces (what every default term reads).
 
     Parameters
     ----------
@@ -32,13 +33,14 @@ def surface_geometry_3d(V, s, F, up):
 
     Returns
     -------
-    normals (P, f, 3) unit (zero for a degenerate facet), areas (P, f),
-    up_dot (P, f) n . d_p, vertex_heights (P, s) above each shape's lowest
-    vertex, facet_heights (P, f) of the centroids (the mean of the corners' heights)
+    areas (P, f), up_dot (P, f) n . d_p of the unit normal (0 for a degenerate
+    facet), vertex_heights (P, s) above each shape's lowest vertex,
+    facet_heights (P, f) of the centroids (the mean of the corners' heights).
+    The normals themselves are not stored (no default term reads them; they are
+    half the bytes this pass would write): :func:`facet_normals_3d`.
     """
     P = V.shape[0]
     nf = F.shape[0]
-    normals = np.empty((P, nf, 3))
     areas = np.empty((P, nf))
     up_dot = np.empty((P, nf))
     vertex_heights = np.empty((P, s))
@@ -66,19 +68,42 @@ def surface_geometry_3d(V, s, F, up):
             length = np.sqrt(nx * nx + ny * ny + nz * nz)
             areas[p, f] = 0.5 * length
             inv = 1.0 / length if length > 0.0 else 0.0
-            nx *= inv
-            ny *= inv
-            nz *= inv
-            normals[p, f, 0] = nx
-            normals[p, f, 1] = ny
-            normals[p, f, 2] = nz
-            up_dot[p, f] = nx * ux_ + ny * uy_ + nz * uz_
+            # The unit normal's components first, as facet_normals_3d stores them, then the dot.
+            up_dot[p, f] = (nx * inv) * ux_ + (ny * inv) * uy_ + (nz * inv) * uz_
             facet_heights[p, f] = (vertex_heights[p, a] + vertex_heights[p, b] + vertex_heights[p, c]) / 3.0
-    return normals, areas, up_dot, vertex_heights, facet_heights
+    return areas, up_dot, vertex_heights, facet_heights
+
+
+@njit(parallel=True, cache=True)
+def facet_normals_3d(V, F):
+    """(P, f, 3) unit outward normals of triangles (zero for a degenerate facet);
+    V (P, n, 3), F indexing its rows."""
+    P = V.shape[0]
+    nf = F.shape[0]
+    normals = np.empty((P, nf, 3))
+    for p in prange(P):
+        for f in range(nf):
+            a, b, c = F[f, 0], F[f, 1], F[f, 2]
+            ux = V[p, b, 0] - V[p, a, 0]
+            uy = V[p, b, 1] - V[p, a, 1]
+            uz = V[p, b, 2] - V[p, a, 2]
+            wx = V[p, c, 0] - V[p, a, 0]
+            wy = V[p, c, 1] - V[p, a, 1]
+            wz = V[p, c, 2] - V[p, a, 2]
+            nx = uy * wz - uz * wy
+            ny = uz * wx - ux * wz
+            nz = ux * wy - uy * wx
+            length = np.sqrt(nx * nx + ny * ny + nz * nz)
+            inv = 1.0 / length if length > 0.0 else 0.0
+            normals[p, f, 0] = nx * inv
+            normals[p, f, 1] = ny * inv
+            normals[p, f, 2] = nz * inv
+    return normals
 
 
 def surface_geometry_reference(V: np.ndarray, F: np.ndarray, up: np.ndarray):
-    """The NumPy formulation of :func:`surface_geometry_3d` (the same five arrays)."""
+    """The NumPy formulation of :func:`surface_geometry_3d` and :func:`facet_normals_3d`:
+    (normals, areas, n . d_p, vertex heights, facet heights)."""
     V = np.asarray(V, dtype=float)
     a, b, c = V[:, F[:, 0]], V[:, F[:, 1]], V[:, F[:, 2]]
     scaled = np.cross(b - a, c - a)

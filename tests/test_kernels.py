@@ -14,7 +14,7 @@ import pytest
 
 from supportless.energies.overhang import VARIANTS
 from supportless.framework.energy import DeformationBatch
-from supportless.framework.facets import surface_geometry_3d, surface_geometry_reference
+from supportless.framework.facets import facet_normals_3d, surface_geometry_3d, surface_geometry_reference
 from supportless.framework.limits import Limits, LimitSet
 from supportless.framework.registry import ENERGIES
 
@@ -45,7 +45,7 @@ def test_fused_facet_geometry_equals_numpy(up):
     expected = surface_geometry_reference(V, F, up)
     # The kernel reads the first s rows of a longer array (the batch's surface-first skinning).
     padded = np.concatenate([V, np.full((len(V), 5, 3), np.nan)], axis=1)
-    got = surface_geometry_3d(padded, V.shape[1], F, up)
+    got = (facet_normals_3d(padded, F), *surface_geometry_3d(padded, V.shape[1], F, up))
     size = float(np.ptp(V, axis=1).max())
     for name, a, b in zip(("normals", "areas", "n . d_p", "vertex heights", "facet heights"), got, expected):
         assert a.shape == b.shape, name
@@ -57,9 +57,11 @@ def test_fused_facet_geometry_equals_numpy(up):
 def test_a_degenerate_facet_has_a_zero_normal_and_area():
     V = np.array([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0]]])
     F = np.array([[0, 1, 2], [0, 1, 3]], dtype=np.int64)
-    normals, areas, up_dot, _, _ = surface_geometry_3d(V, 4, F, np.array([0.0, 0.0, 1.0]))
+    areas, up_dot, _, _ = surface_geometry_3d(V, 4, F, np.array([0.0, 0.0, 1.0]))
+    normals = facet_normals_3d(V, F)
     assert areas[0, 0] == 0.0 and np.all(normals[0, 0] == 0.0) and up_dot[0, 0] == 0.0
-    np.testing.assert_allclose(normals[0, 1], [0, 0, 1]) and np.testing.assert_allclose(areas[0, 1], 0.5)
+    np.testing.assert_allclose(normals[0, 1], [0, 0, 1])
+    np.testing.assert_allclose(areas[0, 1], 0.5)
 
 
 @pytest.mark.parametrize("variant", VARIANTS)
