@@ -30,6 +30,8 @@ SUITE = {
     "reference": [["benchmarks.bench_reference"]],
     "scaling": [["benchmarks.bench_scaling"]],
     "cores": [["benchmarks.bench_cores"]],
+    # Each compiled kernel of one evaluation against this machine's measured peak (issue 11).
+    "roofline": [["benchmarks.bench_roofline"]],
 }
 _BUNNY_DEFORM = ["benchmarks.bench_outcome", "--meshes", "bunny", "--modes", "rest", "deform"]
 # The outcome figures of docs/benchmarks.md and docs/bench/results.md, and the

@@ -40,9 +40,8 @@ from dataclasses import dataclass, fields
 from typing import Callable, Mapping
 
 import numpy as np
-from numba import njit, prange
-
 from .errors import ConfigError
+from .limit_kernels import _aligned_deviations, _element_limits
 from .solid import simplex_volumes
 
 #: Constraint names in the order of the columns of ``LimitSet.__call__``.
@@ -136,111 +135,12 @@ def enclosed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return (a[..., 0] * b[..., 1] - b[..., 0] * a[..., 1]).sum(axis=1) / 2.0
 
 
-@njit(parallel=True, fastmath=True, cache=True)
-def _aligned_deviations(V, rest_centred):
-    """Per shape: the largest corresponding-vertex distance after Kabsch, compiled.
-
-    V is (P, n >= s, d); its first s = len(rest_centred) rows per shape are the
-    points (the batch's surface-first skinning carries the interior behind them).
-
-    numpy needs several (P, s, d) temporaries and a batched SVD for the same
-    thing, five times slower at P = 200 on the bunny proxy.
-    """
-    P, d = V.shape[0], V.shape[2]
-    s = rest_centred.shape[0]
-    deviation = np.empty(P)
-    for p in prange(P):
-        W = V[p]
-        centre = np.zeros(d)
-        for i in range(s):
-            for k in range(d):
-                centre[k] += W[i, k]
-        centre /= s
-        H = np.zeros((d, d))
-        for i in range(s):
-            for a in range(d):
-                ra = rest_centred[i, a]
-                for b in range(d):
-                    H[a, b] += ra * W[i, b]
-        # sum_i r_i (w_i - c)^T = sum_i r_i w_i^T, the rest points being centred.
-        U, _, Vt = np.linalg.svd(H)
-        R = Vt.T @ U.T
-        if np.linalg.det(R) < 0.0:
-            for a in range(d):
-                Vt[d - 1, a] = -Vt[d - 1, a]
-            R = Vt.T @ U.T
-        worst = 0.0
-        for i in range(s):
-            gap = 0.0
-            for a in range(d):
-                rotated = 0.0
-                for b in range(d):
-                    rotated += R[a, b] * rest_centred[i, b]
-                g = W[i, a] - centre[a] - rotated
-                gap += g * g
-            worst = max(worst, gap)
-        deviation[p] = np.sqrt(worst)
-    return deviation
-
-
 def mesh_edges(elements: np.ndarray) -> np.ndarray:
     """(e, 2) unique edges of simplices (tetrahedra or triangles)."""
     elements = np.asarray(elements, dtype=np.int64)
     k = elements.shape[1]
     pairs = np.concatenate([elements[:, [i, j]] for i in range(k) for j in range(i + 1, k)])
     return np.unique(np.sort(pairs, axis=1), axis=0)
-
-
-@njit(parallel=True, fastmath=True, cache=True)
-def _element_limits(V, edges, inverse_squared_lengths, elements, inverse_volumes):
-    """Largest |l'/l - 1| over edges, smallest vol'/vol over elements and the
-    total volume (the enclosed volume of the boundary, for a tet mesh), per shape.
-
-    One compiled pass per shape (numpy needs (P, e, d) temporaries for each);
-    ``prange`` is the loop over the batch. The strain takes the extreme squared
-    length ratios and one square root each, not one per edge; ``fastmath`` lets
-    the min/max reductions vectorise (values agree with the strict order to 1e-15).
-    """
-    P, d = V.shape[0], V.shape[2]
-    strain = np.zeros(P)
-    flattest = np.full(P, np.inf)
-    volume = np.zeros(P)
-    for p in prange(P):
-        W = V[p]
-        high = 1.0
-        low = 1.0
-        for e in range(edges.shape[0]):
-            i, j = edges[e, 0], edges[e, 1]
-            s = 0.0
-            for k in range(d):
-                g = W[i, k] - W[j, k]
-                s += g * g
-            ratio = s * inverse_squared_lengths[e]
-            high = max(high, ratio)
-            low = min(low, ratio)
-        strain[p] = max(np.sqrt(high) - 1.0, 1.0 - np.sqrt(low))
-        least = np.inf
-        total = 0.0
-        if d == 3:
-            for t in range(elements.shape[0]):
-                a, b, c, q = elements[t, 0], elements[t, 1], elements[t, 2], elements[t, 3]
-                ux, uy, uz = W[b, 0] - W[a, 0], W[b, 1] - W[a, 1], W[b, 2] - W[a, 2]
-                vx, vy, vz = W[c, 0] - W[a, 0], W[c, 1] - W[a, 1], W[c, 2] - W[a, 2]
-                wx, wy, wz = W[q, 0] - W[a, 0], W[q, 1] - W[a, 1], W[q, 2] - W[a, 2]
-                vol = (ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx)) / 6.0
-                least = min(least, vol * inverse_volumes[t])
-                total += vol
-        else:
-            for t in range(elements.shape[0]):
-                a, b, c = elements[t, 0], elements[t, 1], elements[t, 2]
-                ux, uy = W[b, 0] - W[a, 0], W[b, 1] - W[a, 1]
-                vx, vy = W[c, 0] - W[a, 0], W[c, 1] - W[a, 1]
-                vol = (ux * vy - uy * vx) / 2.0
-                least = min(least, vol * inverse_volumes[t])
-                total += vol
-        flattest[p] = least
-        volume[p] = total
-    return strain, flattest, volume
 
 
 class ElementGauge:

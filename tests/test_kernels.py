@@ -172,3 +172,29 @@ def test_arap_with_the_quartic_equals_arap_with_the_sweeps():
     assert np.all(expected[1:] > 1e-8), expected
     np.testing.assert_allclose(got[1:], expected[1:], rtol=RTOL)
     assert abs(got[0]) < 1e-13  # the rest pose
+
+
+def test_the_written_out_3d_limit_kernels_equal_the_generic_ones():
+    """Same loops, the dimension written out; ``fastmath`` may reorder the sums
+    (the centre, the covariance, the total volume): 1e-10 relative holds with room."""
+    from supportless.framework.limit_kernels import (
+        _aligned_deviations_3d,
+        _aligned_deviations_any,
+        _element_limits_3d,
+        _element_limits_any,
+    )
+
+    context = folded_context()
+    limit_set = LimitSet(context, Limits(), overlap=ENERGIES.create("intersection", context))
+    batch = DeformationBatch(context, random_parameters(context, seed=7, scale=2.0), skin_volume=True)
+    W = batch.surface_first_vertices
+    rest = limit_set._rest_centred
+    deviation = _aligned_deviations_3d(W, rest)
+    assert np.count_nonzero(deviation[1:]) == len(W) - 1
+    np.testing.assert_allclose(deviation, _aligned_deviations_any(W, rest), rtol=RTOL, atol=1e-13)
+    gauge = limit_set._surface_first_gauge
+    arrays = (W, gauge.edges, gauge._inverse_squared_lengths, gauge.elements, gauge._inverse_volumes)
+    got, expected = _element_limits_3d(*arrays), _element_limits_any(*arrays)
+    assert np.any(expected[1] < 0)  # some shapes turn an element inside out
+    for a, b in zip(got, expected):
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=1e-13)

@@ -1,0 +1,248 @@
+"""Each compiled kernel of one evaluation against this machine's measured peak (a roofline).
+
+``python -m benchmarks.bench_roofline [--repeat 15]``
+
+1. The peak, measured here: a numba multiply-add loop over an L1-resident
+   array (``fastmath``, so it vectorises; bounded by one store per cycle, the
+   practical peak of a loop that writes) on one core and on every core
+   (``prange``), and a streaming triad
+   ``a = b + s c`` over arrays far larger than the caches (bytes counted as
+   STREAM does: 24 per element, the write-allocate read not counted).
+2. Per kernel of ``Problem.evaluate_constrained`` at P = 200 on the bunny
+   proxy (default energy and limits): its flops and its compulsory bytes per
+   evaluation, counted from the kernel's loops (the ``count_*`` functions
+   below say what each loop does per item; a square root or division counts
+   as one flop, a comparison as none), the median wall time of one batch
+   alone, and the achieved flop/s and bytes/s as fractions of the peaks.
+   Compulsory bytes: each input array a shape reads and each output it
+   writes, once per evaluation (the per-shape data fit in L2, so that is what
+   crosses the memory interface when the batch does not fit in cache);
+   constant arrays shared by the batch (the LBS matrix, faces, edges) are
+   counted once per batch, divided by P. Each kernel is timed alone on the
+   batch's arrays, warm in cache: a kernel above 100 % of the triad's bytes/s
+   reads from cache, not memory.
+
+The ray grid's counts depend on the shapes (how many grid points each facet's
+box holds): they are measured on the batch itself by casting its rays
+(``RayGrid.hits`` on 8 shapes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+from numba import get_num_threads, njit, prange
+
+from .common import machine, table
+
+LANES = 512  # doubles per thread: 4 KiB, L1-resident
+
+
+@njit(fastmath=True, cache=True)
+def _fma_loop(x, reps):
+    """reps x len(x) multiply-adds x = a x + b on an L1-resident array: the loop
+    vectorises (independent elements), so it runs at the core's vector FMA rate
+    bounded by one store per cycle; no kernel of an evaluation does better."""
+    a, b = 0.9999999, 1e-9
+    for _ in range(reps):
+        for i in range(x.shape[0]):
+            x[i] = x[i] * a + b
+    return x
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def _fma_parallel(x, reps):
+    for t in prange(x.shape[0]):
+        _fma_loop(x[t], reps)
+    return x
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def _triad(a, b, c, s):
+    for i in prange(a.shape[0]):
+        a[i] = b[i] + s * c[i]
+
+
+def _best(fn, repeat):
+    fn()
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return min(times)
+
+
+def peaks(repeat: int = 5) -> dict[str, float]:
+    """flop/s on one core and on all, and triad bytes/s (best of ``repeat``)."""
+    reps = 100_000
+    one = np.random.default_rng(0).uniform(0.5, 1.0, LANES)
+    flops = 2.0 * LANES * reps
+    single = flops / _best(lambda: _fma_loop(one, reps), repeat)
+    threads = get_num_threads()
+    many = np.random.default_rng(0).uniform(0.5, 1.0, (threads, LANES))
+    parallel = threads * flops / _best(lambda: _fma_parallel(many, reps), repeat)
+    n = 1 << 25  # 3 x 256 MiB
+    a, b, c = np.empty(n), np.ones(n), np.ones(n)
+    triad = 24.0 * n / _best(lambda: _triad(a, b, c, 3.0), repeat)
+    return {"flop/s, one core": single, f"flop/s, {threads} threads": parallel, "triad bytes/s": triad, "threads": threads}
+
+
+# ---------------------------------------------------------------- counts per evaluation (flops, bytes)
+
+
+def count_lbs(n, cols, P):
+    """V' = M T: n x cols x 3 multiply-adds; reads T, writes V', M once per batch."""
+    return 2.0 * n * cols * 3, 8.0 * (cols * 3 + n * 3) + 8.0 * n * cols / P
+
+
+def count_geometry(s, f, P):
+    """Per vertex: height 5, min 1, shift 1. Per facet: 6 differences, cross 9,
+    squared norm 5, sqrt 1, area 1, reciprocal 1, unit normal . d_p 8, centroid
+    height 3. Reads the s vertices, writes areas, n . d_p, facet and vertex heights."""
+    return 7.0 * s + 35.0 * f, 8.0 * (3 * s + s + 3 * f) + 24.0 * f / P
+
+
+def count_overhang(f, P):
+    """Per facet: hinge 2, |n . d_p| area height 3, sum 1 (prism). Reads three (f,) arrays."""
+    return 6.0 * f, 24.0 * f
+
+
+def count_arap(k, cols, P):
+    """S = A T (k 3 x cols x 3 multiply-adds), T^T L T (cols^2 3 + cols 3 multiply-adds),
+    per block the quartic's coefficients (~110) and ~5 Newton steps (~12 each).
+    Reads T, writes S; A and L once per batch."""
+    flops = 2.0 * (3 * k) * cols * 3 + 2.0 * (cols * cols * 3 + cols * 3) + k * (110 + 5 * 12)
+    return flops, 8.0 * (cols * 3 + 9 * k) + 8.0 * (3 * k * cols + cols * cols) / P
+
+
+def count_kabsch(s, P):
+    """Per point: centre 3, covariance 18; deviation: rotate 15, difference 3,
+    squared norm 5, max 0; plus a 3 x 3 SVD (~1,000). Reads the s points and the rest points."""
+    return 44.0 * s + 1000.0, 8.0 * 3 * s + 8.0 * 3 * s / P
+
+
+def count_elements(n, edges, tets, P):
+    """Per edge: 3 differences, squared length 5, ratio 1. Per tet: 9 differences,
+    determinant 14, /6 1, ratio 1, sum 1. Reads the n vertices; edges, tets and
+    their rest measures once per batch."""
+    return 9.0 * edges + 26.0 * tets, 8.0 * 3 * n + (24.0 * edges + 40.0 * tets) / P
+
+
+def count_overlap(s, f, boxed, rows, tested, hits, P):
+    """Per vertex: plane 10, snapping 8. Per facet: its box 8; per facet with a
+    non-empty box: projected area 5, three edge functions 21, heights 18,
+    reciprocals 4. Per box row: 3 edge offsets 6, span bounds 6. Per point
+    tested: edge functions 6, height 4. Per hit kept on a ray with 4 or more
+    hits: depth sweep 2 (sorting: comparisons only). Reads the s vertices and
+    heights, writes the hits (ray, height, facet: 16 bytes each)."""
+    flops = 18.0 * s + 8.0 * f + 48.0 * boxed + 12.0 * rows + 10.0 * tested + 2.0 * hits
+    return flops, 8.0 * 4 * s + 16.0 * hits + 24.0 * f / P
+
+
+def grid_counts(grid, V, heights, faces, shapes: int = 8):
+    """Mean (facets with a non-empty box, box rows, box points, hits) per shape, cast here."""
+    from supportless.energies.raygrid import _candidate_boxes, _grid_setup
+
+    totals = np.zeros(4)
+    for p in range(shapes):
+        plane = np.ascontiguousarray(V[p] @ grid.frame[:-1].T)
+        g, _, _, _ = _grid_setup(plane, grid.counts)
+        boxes, _ = _candidate_boxes(g, faces, int(grid.counts[0]), int(grid.counts[1]))
+        width = boxes[:, 1] - boxes[:, 0] + 1
+        height = boxes[:, 3] - boxes[:, 2] + 1
+        boxed = (width > 0) & (height > 0)
+        hits = grid.hits(V[p], faces, heights[p])
+        totals += [boxed.sum(), height[boxed].sum(), (width * height)[boxed].sum(), len(hits.heights)]
+    return totals / shapes
+
+
+def run(repeat: int = 15) -> str:
+    from supportless.energies.arap import _max_rotation_trace_3d
+    from supportless.energies.overhang import VARIANTS, _overhang_sums
+    from supportless.energies.raygrid import _overlap_batch_rows
+    from supportless.framework import skinning
+    from supportless.framework.facets import surface_geometry_3d
+    from supportless.framework.limits import _aligned_deviations, _element_limits
+
+    from .bench_reference import PARTICLES, reference_problem
+
+    peak = peaks()
+    _, problem, _ = reference_problem()
+    rig, P = problem.rig, PARTICLES
+    X = 0.3 * np.random.default_rng(0).uniform(problem.lower, problem.upper, (P, problem.num_parameters))
+    batch = problem.batch(X)
+    T = batch.transforms
+    W = batch.surface_first_vertices
+    s, f = len(rig.surface_vertex_ids), len(rig.surface_faces)
+    n, cols = rig.lbs.shape
+    F = np.ascontiguousarray(rig.surface_faces, dtype=np.int64)
+    up = np.ascontiguousarray(problem.printer.up, dtype=np.float64)
+    areas, up_dot, vertex_heights, facet_heights = surface_geometry_3d(W, s, F, up)
+    overhang = problem.energy.terms["overhang"]
+    arap = problem.energy.terms["arap"]
+    S = np.ascontiguousarray((arap.covariance @ T).reshape(-1, 3, 3))
+    limits = problem.limits
+    gauge = limits._surface_first_gauge
+    grid = problem.energy.terms["intersection"].grid
+    axes = np.ascontiguousarray(grid.frame[:-1])
+    boxed, rows, tested, hits = grid_counts(grid, batch.surface_vertices, vertex_heights, F)
+
+    def arap_products():
+        0.5 * np.einsum("pcd,pcd->p", T, arap.laplacian @ T)
+        arap.covariance @ T
+
+    kernels = [
+        ("LBS V' = M T (BLAS, surface and volume at once)", lambda: skinning.deform(rig.surface_first_lbs, T), count_lbs(n, cols, P)),
+        ("facet geometry (facets.surface_geometry_3d)", lambda: surface_geometry_3d(W, s, F, up), count_geometry(s, f, P)),
+        ("overhang prism sum (overhang._overhang_sums)", lambda: _overhang_sums(areas, up_dot, facet_heights, overhang.tau, overhang.plate_tolerance, VARIANTS.index(overhang.variant)), count_overhang(f, P)),
+        ("ARAP products A T, T^T L T (BLAS)", arap_products, (count_arap(arap.num_clusters, cols, P)[0] - arap.num_clusters * 170.0, count_arap(arap.num_clusters, cols, P)[1])),
+        ("ARAP max tr(R S), 64 blocks (arap._max_rotation_trace_3d)", lambda: _max_rotation_trace_3d(S), (arap.num_clusters * 170.0, 8.0 * 9 * arap.num_clusters)),
+        ("self-intersection ray grid (raygrid._overlap_batch_rows)", lambda: _overlap_batch_rows(W, s, axes, vertex_heights, F, grid.counts), count_overlap(s, f, boxed, rows, tested, hits, P)),
+        ("limit: Kabsch deviation (limits._aligned_deviations)", lambda: _aligned_deviations(W, limits._rest_centred), count_kabsch(s, P)),
+        ("limits: strain, inversion, volume (limits._element_limits)", lambda: _element_limits(W, gauge.edges, gauge._inverse_squared_lengths, gauge.elements, gauge._inverse_volumes), count_elements(n, len(gauge.edges), len(gauge.elements), P)),
+    ]
+    flop_peak = peak[f"flop/s, {peak['threads']} threads"]
+    out_rows = []
+    total_seconds = 0.0
+    for label, fn, (flops, bytes_) in kernels:
+        seconds = float(np.median([_time(fn) for _ in range(repeat)]))
+        total_seconds += seconds
+        flop_rate, byte_rate = flops * P / seconds, bytes_ * P / seconds
+        out_rows.append([label, f"{flops:,.0f}", f"{bytes_:,.0f}", f"{flops / bytes_:.2f}", f"{1e3 * seconds:.2f}",
+                         f"{flop_rate / 1e9:.2f}", f"{flop_rate / flop_peak:.1%}", f"{byte_rate / 1e9:.2f}", f"{byte_rate / peak['triad bytes/s']:.1%}"])
+    full = float(np.median([_time(lambda: problem.evaluate_constrained(X)) for _ in range(repeat)]))
+    head = (
+        f"Machine: {machine()}\n\n"
+        f"Measured peak: {peak['flop/s, one core'] / 1e9:.1f} Gflop/s on one core, {flop_peak / 1e9:.1f} Gflop/s on "
+        f"{peak['threads']} threads (numba FMA loop), {peak['triad bytes/s'] / 1e9:.1f} GB/s streaming triad "
+        f"(machine balance {flop_peak / peak['triad bytes/s']:.1f} flop/byte).\n\n"
+        f"Bunny proxy: {n} vertices ({s} on the surface), {f} facets, {len(gauge.edges)} edges, {len(gauge.elements)} tets, "
+        f"{cols} LBS columns, {arap.num_clusters} ARAP clusters, {int(grid.counts[0])} x {int(grid.counts[1])} rays; "
+        f"per shape {boxed:,.0f} facets with a non-empty box, {rows:,.0f} box rows, {tested:,.0f} box points, {hits:,.0f} hits.\n\n"
+        f"P = {P}: one evaluate_constrained batch {1e3 * full:.1f} ms ({P / full:,.0f} evaluations/s); the kernels alone "
+        f"{1e3 * total_seconds:.1f} ms (the rest: transforms, NumPy glue, the limits' normalisation).\n\n"
+    )
+    header = ["kernel", "flops / evaluation", "bytes / evaluation", "flop/byte", "ms per batch of 200",
+              "Gflop/s", "of peak flop/s", "GB/s", "of triad bytes/s"]
+    return head + table(header, out_rows)
+
+
+def _time(fn) -> float:
+    start = time.perf_counter()
+    fn()
+    return time.perf_counter() - start
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeat", type=int, default=15)
+    args = parser.parse_args(argv)
+    print(run(args.repeat))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

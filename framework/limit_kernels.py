@@ -1,0 +1,214 @@
+"""The compiled kernels of the distortion limits: aligned deviation (Kabsch) and the element pass.
+
+Each has a 3D kernel with the dimension written out (scalar accumulators the
+compiler keeps in registers and vectorises; a loop over ``range(d)`` with d
+known only at run time keeps them in memory) and the dimension-generic kernel
+it replaced, which serves 2D and is the tests' reference
+(tests/test_kernels.py). ``prange`` is the compiled loop over the batch.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+def _aligned_deviations(V, rest_centred):
+    """(P,) largest corresponding-vertex distance after the best rigid alignment:
+    V (P, n >= s, d) whose first s = len(rest_centred) rows are the points."""
+    if V.shape[2] == 3:
+        return _aligned_deviations_3d(V, rest_centred)
+    return _aligned_deviations_any(V, rest_centred)
+
+
+def _element_limits(V, edges, inverse_squared_lengths, elements, inverse_volumes):
+    """(strain, flattest volume ratio, total volume), each (P,): see :func:`_element_limits_any`."""
+    if V.shape[2] == 3:
+        return _element_limits_3d(V, edges, inverse_squared_lengths, elements, inverse_volumes)
+    return _element_limits_any(V, edges, inverse_squared_lengths, elements, inverse_volumes)
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def _aligned_deviations_3d(V, rest):
+    """:func:`_aligned_deviations_any` for d = 3, written out."""
+    P = V.shape[0]
+    s = rest.shape[0]
+    deviation = np.empty(P)
+    for p in prange(P):
+        cx = cy = cz = 0.0
+        h00 = h01 = h02 = h10 = h11 = h12 = h20 = h21 = h22 = 0.0
+        for i in range(s):
+            x, y, z = V[p, i, 0], V[p, i, 1], V[p, i, 2]
+            rx, ry, rz = rest[i, 0], rest[i, 1], rest[i, 2]
+            cx += x
+            cy += y
+            cz += z
+            h00 += rx * x
+            h01 += rx * y
+            h02 += rx * z
+            h10 += ry * x
+            h11 += ry * y
+            h12 += ry * z
+            h20 += rz * x
+            h21 += rz * y
+            h22 += rz * z
+        cx /= s
+        cy /= s
+        cz /= s
+        # sum_i r_i (w_i - c)^T = sum_i r_i w_i^T, the rest points being centred.
+        H = np.empty((3, 3))
+        H[0, 0], H[0, 1], H[0, 2] = h00, h01, h02
+        H[1, 0], H[1, 1], H[1, 2] = h10, h11, h12
+        H[2, 0], H[2, 1], H[2, 2] = h20, h21, h22
+        U, _, Vt = np.linalg.svd(H)
+        R = Vt.T @ U.T
+        if np.linalg.det(R) < 0.0:
+            for a in range(3):
+                Vt[2, a] = -Vt[2, a]
+            R = Vt.T @ U.T
+        r00, r01, r02 = R[0, 0], R[0, 1], R[0, 2]
+        r10, r11, r12 = R[1, 0], R[1, 1], R[1, 2]
+        r20, r21, r22 = R[2, 0], R[2, 1], R[2, 2]
+        worst = 0.0
+        for i in range(s):
+            rx, ry, rz = rest[i, 0], rest[i, 1], rest[i, 2]
+            gx = V[p, i, 0] - cx - (r00 * rx + r01 * ry + r02 * rz)
+            gy = V[p, i, 1] - cy - (r10 * rx + r11 * ry + r12 * rz)
+            gz = V[p, i, 2] - cz - (r20 * rx + r21 * ry + r22 * rz)
+            worst = max(worst, gx * gx + gy * gy + gz * gz)
+        deviation[p] = np.sqrt(worst)
+    return deviation
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def _element_limits_3d(V, edges, inverse_squared_lengths, elements, inverse_volumes):
+    """:func:`_element_limits_any` for tetrahedra, written out."""
+    P = V.shape[0]
+    strain = np.zeros(P)
+    flattest = np.full(P, np.inf)
+    volume = np.zeros(P)
+    for p in prange(P):
+        high = 1.0
+        low = 1.0
+        for e in range(edges.shape[0]):
+            i, j = edges[e, 0], edges[e, 1]
+            gx = V[p, i, 0] - V[p, j, 0]
+            gy = V[p, i, 1] - V[p, j, 1]
+            gz = V[p, i, 2] - V[p, j, 2]
+            ratio = (gx * gx + gy * gy + gz * gz) * inverse_squared_lengths[e]
+            high = max(high, ratio)
+            low = min(low, ratio)
+        strain[p] = max(np.sqrt(high) - 1.0, 1.0 - np.sqrt(low))
+        least = np.inf
+        total = 0.0
+        for t in range(elements.shape[0]):
+            a, b, c, q = elements[t, 0], elements[t, 1], elements[t, 2], elements[t, 3]
+            ux, uy, uz = V[p, b, 0] - V[p, a, 0], V[p, b, 1] - V[p, a, 1], V[p, b, 2] - V[p, a, 2]
+            vx, vy, vz = V[p, c, 0] - V[p, a, 0], V[p, c, 1] - V[p, a, 1], V[p, c, 2] - V[p, a, 2]
+            wx, wy, wz = V[p, q, 0] - V[p, a, 0], V[p, q, 1] - V[p, a, 1], V[p, q, 2] - V[p, a, 2]
+            vol = (ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx)) / 6.0
+            least = min(least, vol * inverse_volumes[t])
+            total += vol
+        flattest[p] = least
+        volume[p] = total
+    return strain, flattest, volume
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def _aligned_deviations_any(V, rest_centred):
+    """Per shape: the largest corresponding-vertex distance after Kabsch, compiled.
+
+    V is (P, n >= s, d); its first s = len(rest_centred) rows per shape are the
+    points (the batch's surface-first skinning carries the interior behind them).
+
+    numpy needs several (P, s, d) temporaries and a batched SVD for the same
+    thing, five times slower at P = 200 on the bunny proxy.
+    """
+    P, d = V.shape[0], V.shape[2]
+    s = rest_centred.shape[0]
+    deviation = np.empty(P)
+    for p in prange(P):
+        W = V[p]
+        centre = np.zeros(d)
+        for i in range(s):
+            for k in range(d):
+                centre[k] += W[i, k]
+        centre /= s
+        H = np.zeros((d, d))
+        for i in range(s):
+            for a in range(d):
+                ra = rest_centred[i, a]
+                for b in range(d):
+                    H[a, b] += ra * W[i, b]
+        # sum_i r_i (w_i - c)^T = sum_i r_i w_i^T, the rest points being centred.
+        U, _, Vt = np.linalg.svd(H)
+        R = Vt.T @ U.T
+        if np.linalg.det(R) < 0.0:
+            for a in range(d):
+                Vt[d - 1, a] = -Vt[d - 1, a]
+            R = Vt.T @ U.T
+        worst = 0.0
+        for i in range(s):
+            gap = 0.0
+            for a in range(d):
+                rotated = 0.0
+                for b in range(d):
+                    rotated += R[a, b] * rest_centred[i, b]
+                g = W[i, a] - centre[a] - rotated
+                gap += g * g
+            worst = max(worst, gap)
+        deviation[p] = np.sqrt(worst)
+    return deviation
+
+
+
+@njit(parallel=True, fastmath=True, cache=True)
+def _element_limits_any(V, edges, inverse_squared_lengths, elements, inverse_volumes):
+    """Largest |l'/l - 1| over edges, smallest vol'/vol over elements and the
+    total volume (the enclosed volume of the boundary, for a tet mesh), per shape.
+
+    One compiled pass per shape (numpy needs (P, e, d) temporaries for each);
+    ``prange`` is the loop over the batch. The strain takes the extreme squared
+    length ratios and one square root each, not one per edge; ``fastmath`` lets
+    the min/max reductions vectorise (values agree with the strict order to 1e-15).
+    """
+    P, d = V.shape[0], V.shape[2]
+    strain = np.zeros(P)
+    flattest = np.full(P, np.inf)
+    volume = np.zeros(P)
+    for p in prange(P):
+        W = V[p]
+        high = 1.0
+        low = 1.0
+        for e in range(edges.shape[0]):
+            i, j = edges[e, 0], edges[e, 1]
+            s = 0.0
+            for k in range(d):
+                g = W[i, k] - W[j, k]
+                s += g * g
+            ratio = s * inverse_squared_lengths[e]
+            high = max(high, ratio)
+            low = min(low, ratio)
+        strain[p] = max(np.sqrt(high) - 1.0, 1.0 - np.sqrt(low))
+        least = np.inf
+        total = 0.0
+        if d == 3:
+            for t in range(elements.shape[0]):
+                a, b, c, q = elements[t, 0], elements[t, 1], elements[t, 2], elements[t, 3]
+                ux, uy, uz = W[b, 0] - W[a, 0], W[b, 1] - W[a, 1], W[b, 2] - W[a, 2]
+                vx, vy, vz = W[c, 0] - W[a, 0], W[c, 1] - W[a, 1], W[c, 2] - W[a, 2]
+                wx, wy, wz = W[q, 0] - W[a, 0], W[q, 1] - W[a, 1], W[q, 2] - W[a, 2]
+                vol = (ux * (vy * wz - vz * wy) - uy * (vx * wz - vz * wx) + uz * (vx * wy - vy * wx)) / 6.0
+                least = min(least, vol * inverse_volumes[t])
+                total += vol
+        else:
+            for t in range(elements.shape[0]):
+                a, b, c = elements[t, 0], elements[t, 1], elements[t, 2]
+                ux, uy = W[b, 0] - W[a, 0], W[b, 1] - W[a, 1]
+                vx, vy = W[c, 0] - W[a, 0], W[c, 1] - W[a, 1]
+                vol = (ux * vy - uy * vx) / 2.0
+                least = min(least, vol * inverse_volumes[t])
+                total += vol
+        flattest[p] = least
+        volume[p] = total
+    return strain, flattest, volume
