@@ -162,7 +162,7 @@ def grid_counts(grid, V, heights, faces, shapes: int = 8):
 def run(repeat: int = 15) -> str:
     from supportless.energies.arap import _max_rotation_trace_3d
     from supportless.energies.overhang import VARIANTS, _overhang_sums
-    from supportless.energies.raygrid import _overlap_batch_rows
+    from supportless.energies.overlap_cast import _overlap_batch_rows
     from supportless.framework import skinning
     from supportless.framework.facets import surface_geometry_3d
     from supportless.framework.limits import _aligned_deviations, _element_limits
@@ -200,7 +200,7 @@ def run(repeat: int = 15) -> str:
         ("overhang prism sum (overhang._overhang_sums)", lambda: _overhang_sums(areas, up_dot, facet_heights, overhang.tau, overhang.plate_tolerance, VARIANTS.index(overhang.variant)), count_overhang(f, P)),
         ("ARAP products A T, T^T L T (BLAS)", arap_products, (count_arap(arap.num_clusters, cols, P)[0] - arap.num_clusters * 170.0, count_arap(arap.num_clusters, cols, P)[1])),
         ("ARAP max tr(R S), 64 blocks (arap._max_rotation_trace_3d)", lambda: _max_rotation_trace_3d(S), (arap.num_clusters * 170.0, 8.0 * 9 * arap.num_clusters)),
-        ("self-intersection ray grid (raygrid._overlap_batch_rows)", lambda: _overlap_batch_rows(W, s, axes, vertex_heights, F, grid.counts), count_overlap(s, f, boxed, rows, tested, hits, P)),
+        ("self-intersection ray grid (overlap_cast._overlap_batch_rows)", lambda: _overlap_batch_rows(W, s, axes, vertex_heights, F, grid.counts), count_overlap(s, f, boxed, rows, tested, hits, P)),
         ("limit: Kabsch deviation (limits._aligned_deviations)", lambda: _aligned_deviations(W, limits._rest_centred), count_kabsch(s, P)),
         ("limits: strain, inversion, volume (limits._element_limits)", lambda: _element_limits(W, gauge.edges, gauge._inverse_squared_lengths, gauge.elements, gauge._inverse_volumes), count_elements(n, len(gauge.edges), len(gauge.elements), P)),
     ]

@@ -108,7 +108,7 @@ def test_the_overlap_from_the_surface_rows_equals_the_numpy_plane_path():
     test, so a last-bit difference of the product could flip a hit only for a
     vertex within 1e-16 of a snapping midpoint; the batch here has none (the
     values agree to 1e-12, and the coordinates themselves to 1e-15)."""
-    from supportless.energies.raygrid import _plane_coordinates
+    from supportless.energies.overlap_cast import _plane_coordinates
 
     context = folded_context()
     energy = ENERGIES.create("intersection", context)
@@ -198,3 +198,21 @@ def test_the_written_out_3d_limit_kernels_equal_the_generic_ones():
     assert np.any(expected[1] < 0)  # some shapes turn an element inside out
     for a, b in zip(got, expected):
         np.testing.assert_allclose(a, b, rtol=RTOL, atol=1e-13)
+
+
+def test_the_overlap_of_two_crossing_boxes_is_their_intersection():
+    """Two unit boxes overlapping in a 0.5 x 0.5 x 1 block: the exact value is 0.25
+    (the grid resolves it to its cell size: within 2 %). Against the NumPy-plane
+    path to 1e-12: the plane coordinates' last bit moves the cell area's."""
+    from supportless.energies.raygrid import RayGrid
+    a = box_union([((0, 0, 0), (1, 1, 1))])
+    b = box_union([((0.5, 0.5, 0), (1.5, 1.5, 1))])
+    V = np.concatenate([a.vertices[np.unique(a.boundary)], b.vertices[np.unique(b.boundary)]])
+    ia, la = np.unique(a.boundary, return_inverse=True)
+    ib, lb = np.unique(b.boundary, return_inverse=True)
+    F = np.concatenate([la.reshape(a.boundary.shape), lb.reshape(b.boundary.shape) + len(ia)])
+    grid = RayGrid((0.0, 0.0, 1.0), 64)
+    heights = (V[:, 2] - V[:, 2].min())[None]
+    got = grid.overlap(V[None], F, heights)
+    np.testing.assert_allclose(got, grid.overlap_reference(V[None], F, heights), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(got, [0.25], rtol=0.02)
