@@ -200,6 +200,24 @@ def _candidate_boxes(g, faces, nu, nv):
     f_count, corners = faces.shape
     boxes = np.empty((f_count, 4), np.int64)
     total = 0
+    if corners == 3:
+        # Triangles written out (the corner loop below keeps its bounds in memory).
+        for f in range(f_count):
+            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+            ax, bx, cx = g[a, 0], g[b, 0], g[c, 0]
+            ay, by, cy = g[a, 1], g[b, 1], g[c, 1]
+            # The corner loop's order of min/max, so a NaN corner gives the same box.
+            x0 = max(0, int(np.ceil(min(min(min(np.inf, ax), bx), cx))))
+            x1 = min(nu - 1, int(np.floor(max(max(max(-np.inf, ax), bx), cx))))
+            y0 = max(0, int(np.ceil(min(min(min(np.inf, ay), by), cy))))
+            y1 = min(nv - 1, int(np.floor(max(max(max(-np.inf, ay), by), cy))))
+            boxes[f, 0] = x0
+            boxes[f, 1] = x1
+            boxes[f, 2] = y0
+            boxes[f, 3] = y1
+            if x0 <= x1 and y0 <= y1:
+                total += (x1 - x0 + 1) * (y1 - y0 + 1)
+        return boxes, total
     for f in range(f_count):
         xmin = np.inf
         xmax = -np.inf
