@@ -81,7 +81,12 @@ class TimedObjective:
     def _evaluate_constrained(self, X):
         batch, total, values = self._terms(X)
         start = time.perf_counter()
-        batch.volume_vertices
+        # What the limits read: the volume mesh in the mesh's order, or (a batch
+        # that skins surface and volume at once) the surface-first array, done already.
+        if getattr(batch, "volume_skinned", False):
+            batch.surface_first_vertices
+        else:
+            batch.volume_vertices
         start = self._clock("limits: LBS of the volume mesh", start)
         constraints = self.problem.limits(batch)
         self._clock("limits: constraint values", start)
