@@ -76,14 +76,15 @@ def _best(fn, repeat):
 
 
 def peaks(repeat: int = 5) -> dict[str, float]:
-    """flop/s on one core and on all, and triad bytes/s (best of ``repeat``)."""
-    reps = 100_000
+    """flop/s on one core and on all (best of 8 ``repeat`` short runs: on a shared
+    machine the best run is the one that had its cores), and triad bytes/s (best of ``repeat``)."""
+    reps = 20_000
     one = np.random.default_rng(0).uniform(0.5, 1.0, LANES)
     flops = 2.0 * LANES * reps
-    single = flops / _best(lambda: _fma_loop(one, reps), repeat)
+    single = flops / _best(lambda: _fma_loop(one, reps), 8 * repeat)
     threads = get_num_threads()
     many = np.random.default_rng(0).uniform(0.5, 1.0, (threads, LANES))
-    parallel = threads * flops / _best(lambda: _fma_parallel(many, reps), repeat)
+    parallel = threads * flops / _best(lambda: _fma_parallel(many, reps), 8 * repeat)
     n = 1 << 25  # 3 x 256 MiB
     a, b, c = np.empty(n), np.ones(n), np.ones(n)
     triad = 24.0 * n / _best(lambda: _triad(a, b, c, 3.0), repeat)
@@ -204,7 +205,10 @@ def run(repeat: int = 15) -> str:
         ("limit: Kabsch deviation (limits._aligned_deviations)", lambda: _aligned_deviations(W, limits._rest_centred), count_kabsch(s, P)),
         ("limits: strain, inversion, volume (limits._element_limits)", lambda: _element_limits(W, gauge.edges, gauge._inverse_squared_lengths, gauge.elements, gauge._inverse_volumes), count_elements(n, len(gauge.edges), len(gauge.elements), P)),
     ]
-    flop_peak = peak[f"flop/s, {peak['threads']} threads"]
+    # On a shared machine the all-threads loop may get less than one core's worth;
+    # the peak is never taken below one core's.
+    all_threads = peak[f"flop/s, {peak['threads']} threads"]
+    flop_peak = max(all_threads, peak["flop/s, one core"])
     out_rows = []
     total_seconds = 0.0
     for label, fn, (flops, bytes_) in kernels:
@@ -216,8 +220,9 @@ def run(repeat: int = 15) -> str:
     full = float(np.median([_time(lambda: problem.evaluate_constrained(X)) for _ in range(repeat)]))
     head = (
         f"Machine: {machine()}\n\n"
-        f"Measured peak: {peak['flop/s, one core'] / 1e9:.1f} Gflop/s on one core, {flop_peak / 1e9:.1f} Gflop/s on "
-        f"{peak['threads']} threads (numba FMA loop), {peak['triad bytes/s'] / 1e9:.1f} GB/s streaming triad "
+        f"Measured peak: {peak['flop/s, one core'] / 1e9:.1f} Gflop/s on one core, "
+        f"{all_threads / 1e9:.1f} Gflop/s on {peak['threads']} threads (numba multiply-add "
+        f"loop; the fractions below are of {flop_peak / 1e9:.1f}), {peak['triad bytes/s'] / 1e9:.1f} GB/s streaming triad "
         f"(machine balance {flop_peak / peak['triad bytes/s']:.1f} flop/byte).\n\n"
         f"Bunny proxy: {n} vertices ({s} on the surface), {f} facets, {len(gauge.edges)} edges, {len(gauge.elements)} tets, "
         f"{cols} LBS columns, {arap.num_clusters} ARAP clusters, {int(grid.counts[0])} x {int(grid.counts[1])} rays; "
