@@ -23,8 +23,8 @@ median of several calls) and CPU milliseconds per batch:
 7. ARAP against its cluster count;
 8. the accuracy of the ray grid's overlap volume against the resolution, with
    and without the grid twist, on 40 random pairs of overlapping boxes;
-9. what a fused compiled kernel for the shared facet quantities would give
-   (a proposal for framework/energy.py, measured here, not used by the code).
+9. what a fused compiled kernel for the shared facet quantities gives
+   (measured here as first proposed; issue 11 adopted it: framework/facets.py).
 """
 
 from __future__ import annotations
