@@ -216,3 +216,30 @@ def test_the_overlap_of_two_crossing_boxes_is_their_intersection():
     got = grid.overlap(V[None], F, heights)
     np.testing.assert_allclose(got, grid.overlap_reference(V[None], F, heights), rtol=1e-12, atol=0)
     np.testing.assert_allclose(got, [0.25], rtol=0.02)
+
+
+def test_the_written_out_triangle_boxes_equal_a_brute_force_count():
+    """Each facet's candidate grid points by NumPy (ceil of the corners' minimum,
+    floor of their maximum, clipped to the grid), and their total."""
+    from supportless.energies.overlap_cast import _plane_coordinates
+    from supportless.energies.raygrid import _candidate_boxes, _grid_setup
+
+    context = folded_context()
+    energy = ENERGIES.create("intersection", context)
+    batch = DeformationBatch(context, random_parameters(context, count=3, seed=9))
+    faces = np.ascontiguousarray(energy.faces, dtype=np.int64)
+    nu, nv = (int(n) for n in energy.grid.counts)
+    for p in range(3):
+        plane = _plane_coordinates(batch.surface_vertices[p], batch.surface_vertices.shape[1], np.ascontiguousarray(energy.grid.frame[:-1]))
+        g = _grid_setup(plane, energy.grid.counts)[0]
+        boxes, total = _candidate_boxes(g, faces, nu, nv)
+        corners = g[faces]  # (f, 3, 2)
+        expected = np.stack([
+            np.maximum(0, np.ceil(corners[..., 0].min(axis=1))),
+            np.minimum(nu - 1, np.floor(corners[..., 0].max(axis=1))),
+            np.maximum(0, np.ceil(corners[..., 1].min(axis=1))),
+            np.minimum(nv - 1, np.floor(corners[..., 1].max(axis=1))),
+        ], axis=1).astype(np.int64)
+        assert np.array_equal(boxes, expected)
+        width, height = expected[:, 1] - expected[:, 0] + 1, expected[:, 3] - expected[:, 2] + 1
+        assert total == int(np.sum(np.where((width > 0) & (height > 0), width * height, 0))) > 0
