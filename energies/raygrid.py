@@ -200,6 +200,24 @@ def _candidate_boxes(g, faces, nu, nv):
     f_count, corners = faces.shape
     boxes = np.empty((f_count, 4), np.int64)
     total = 0
+    if corners == 3:
+        # Triangles written out (the corner loop below keeps its bounds in memory).
+        for f in range(f_count):
+            a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+            ax, bx, cx = g[a, 0], g[b, 0], g[c, 0]
+            ay, by, cy = g[a, 1], g[b, 1], g[c, 1]
+            # The corner loop's order of min/max, so a NaN corner gives the same box.
+            x0 = max(0, int(np.ceil(min(min(min(np.inf, ax), bx), cx))))
+            x1 = min(nu - 1, int(np.floor(max(max(max(-np.inf, ax), bx), cx))))
+            y0 = max(0, int(np.ceil(min(min(min(np.inf, ay), by), cy))))
+            y1 = min(nv - 1, int(np.floor(max(max(max(-np.inf, ay), by), cy))))
+            boxes[f, 0] = x0
+            boxes[f, 1] = x1
+            boxes[f, 2] = y0
+            boxes[f, 3] = y1
+            if x0 <= x1 and y0 <= y1:
+                total += (x1 - x0 + 1) * (y1 - y0 + 1)
+        return boxes, total
     for f in range(f_count):
         xmin = np.inf
         xmax = -np.inf
@@ -315,16 +333,14 @@ def _rasterise(g, h, faces, nu, nv):
                 e0 = A0 * x + r0
                 e1 = A1 * x + r1
                 e2 = A2 * x + r2
-                if not (
-                    (e0 > 0.0 or (e0 == 0.0 and t0))
-                    and (e1 > 0.0 or (e1 == 0.0 and t1))
-                    and (e2 > 0.0 or (e2 == 0.0 and t2))
-                ):
-                    continue
+                # Branch-free: the slot is written always and kept when inside
+                # (n <= the points tested so far < capacity). The three tests
+                # are coin flips near a facet's edges, which branches pay for.
+                inside = ((e0 > 0.0) | ((e0 == 0.0) & t0)) & ((e1 > 0.0) | ((e1 == 0.0) & t1)) & ((e2 > 0.0) | ((e2 == 0.0) & t2))
                 rays[n] = y * nu + x
                 heights[n] = hx * x + hy * y + hc
                 facets[n] = f
-                n += 1
+                n += np.int64(inside)
     return rays, heights, facets, n, entering
 
 
@@ -412,6 +428,8 @@ def _support_sweep(offsets, heights, facets, risky):
 
 @njit(parallel=True, cache=True)
 def _overlap_batch(plane, heights, faces, counts):
+    """The overlap of each shape from grid-plane coordinates computed outside
+    (NumPy); the reference of :func:`energies.overlap_cast._overlap_batch_rows`."""
     P = plane.shape[0]
     out = np.zeros(P)
     for p in prange(P):
@@ -486,7 +504,9 @@ class RayGrid:
 
         Parameters
         ----------
-        vertices : (P, s, d) surface vertices of a batch of shapes
+        vertices : (P, s, d) surface vertices of a batch of shapes, or a
+            (P, n > s, d) array whose first s rows per shape are (the batch's
+            ``surface_rows``; s is then the number of columns of ``heights``)
         faces : (f, d) outward facets (triangles in 3D, edges in 2D)
         heights : optional (P, s) heights along d_p (e.g. the batch's
             vertex_heights); any per-shape offset gives the same result
@@ -495,6 +515,23 @@ class RayGrid:
         -------
         (P,) array
         """
+        V = np.ascontiguousarray(vertices, dtype=np.float64)
+        faces = np.ascontiguousarray(faces, dtype=np.int64)
+        if heights is None:
+            return self.overlap_reference(V, faces)
+        heights = np.ascontiguousarray(heights, dtype=np.float64)
+        count = heights.shape[1]
+        if V.ndim != 3 or heights.shape[0] != V.shape[0] or V.shape[1] < count:
+            raise ValueError(f"vertices {V.shape} do not hold the {heights.shape} heights' surface rows")
+        from .overlap_cast import overlap_batch_rows
+
+        return overlap_batch_rows(V, count, np.ascontiguousarray(self.frame[:-1]), heights, faces, self.counts)
+
+    def overlap_reference(self, vertices: np.ndarray, faces: np.ndarray, heights: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`overlap` with the grid-plane coordinates from NumPy (the formulation
+        the compiled one replaced, for the tests)."""
+        if heights is not None:
+            vertices = np.asarray(vertices)[:, : np.shape(heights)[1]]
         plane, heights = self._coordinates(vertices, heights)
         faces = np.ascontiguousarray(faces, dtype=np.int64)
         return _overlap_batch(plane, heights, faces, self.counts)

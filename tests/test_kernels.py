@@ -1,0 +1,245 @@
+"""The compiled batch kernels of issue 11 against the NumPy formulations they replaced.
+
+Each kernel is compared with its reference on batches of large random
+deformations (folded, partly inverted shapes, so no branch is left out). The
+tolerance is 1e-10 relative unless a test says why not; heights near 0 are
+compared with an absolute tolerance of 1e-12 x the shape's size instead,
+because their relative error is meaningless there.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from supportless.energies.overhang import VARIANTS
+from supportless.framework.energy import DeformationBatch
+from supportless.framework.facets import facet_normals_3d, surface_geometry_3d, surface_geometry_reference
+from supportless.framework.limits import Limits, LimitSet
+from supportless.framework.registry import ENERGIES
+
+from solids import box_union, make_context
+
+RTOL = 1e-10
+
+
+def folded_context(alpha_max: float = 45.0):
+    """An L-shaped solid with three handles (big random deformations fold it onto itself)."""
+    solid = box_union([((0, 0, 0), (3, 1, 1)), ((0, 0, 1), (1, 1, 3))], refine=0.5)
+    return make_context(solid, [(2.5, 0.5, 0.5), (0.5, 0.5, 0.5), (0.5, 0.5, 2.5)], alpha_max=alpha_max)
+
+
+def random_parameters(context, count=12, seed=0, scale=1.5):
+    X = np.random.default_rng(seed).uniform(-scale, scale, size=(count, context.rig.num_parameters))
+    X[0] = 0.0
+    return X
+
+
+@pytest.mark.parametrize("up", [(0.0, 0.0, 1.0), (0.3, -0.5, 0.8)])
+def test_fused_facet_geometry_equals_numpy(up):
+    context = folded_context()
+    rig = context.rig
+    up = np.asarray(up) / np.linalg.norm(up)
+    V = DeformationBatch(context, random_parameters(context)).surface_vertices
+    F = np.ascontiguousarray(rig.surface_faces, dtype=np.int64)
+    expected = surface_geometry_reference(V, F, up)
+    # The kernel reads the first s rows of a longer array (the batch's surface-first skinning).
+    padded = np.concatenate([V, np.full((len(V), 5, 3), np.nan)], axis=1)
+    got = (facet_normals_3d(padded, F), *surface_geometry_3d(padded, V.shape[1], F, up))
+    size = float(np.ptp(V, axis=1).max())
+    for name, a, b in zip(("normals", "areas", "n . d_p", "vertex heights", "facet heights"), got, expected):
+        assert a.shape == b.shape, name
+        atol = 1e-12 * size if "heights" in name else 1e-14
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=atol, err_msg=name)
+    assert np.all(got[3].min(axis=1) == 0.0)  # the plate is through each shape's lowest vertex
+
+
+def test_a_degenerate_facet_has_a_zero_normal_and_area():
+    V = np.array([[[0.0, 0, 0], [1, 0, 0], [2, 0, 0], [0, 1, 0]]])
+    F = np.array([[0, 1, 2], [0, 1, 3]], dtype=np.int64)
+    areas, up_dot, _, _ = surface_geometry_3d(V, 4, F, np.array([0.0, 0.0, 1.0]))
+    normals = facet_normals_3d(V, F)
+    assert areas[0, 0] == 0.0 and np.all(normals[0, 0] == 0.0) and up_dot[0, 0] == 0.0
+    np.testing.assert_allclose(normals[0, 1], [0, 0, 1])
+    np.testing.assert_allclose(areas[0, 1], 0.5)
+
+
+@pytest.mark.parametrize("variant", VARIANTS)
+def test_compiled_overhang_sum_equals_numpy(variant):
+    """Summation order differs (sequential against NumPy's pairwise sums): 1e-10 relative holds with room."""
+    context = folded_context()
+    energy = ENERGIES.create("overhang", context, variant=variant, margin=5.0)
+    batch = DeformationBatch(context, random_parameters(context, seed=2))
+    got, expected = energy(batch), energy.reference(batch)
+    assert np.count_nonzero(expected) >= 3, expected  # the comparison sees real values
+    np.testing.assert_allclose(got, expected, rtol=RTOL, atol=1e-15)
+
+
+def test_the_surface_first_skinning_is_the_same_deformation():
+    context = folded_context()
+    rig = context.rig
+    X = random_parameters(context, seed=3)
+    apart = DeformationBatch(context, X)
+    together = DeformationBatch(context, X, skin_volume=True)
+    order, position = rig.surface_first
+    assert np.array_equal(order[: len(rig.surface_vertex_ids)], rig.surface_vertex_ids)
+    assert np.array_equal(order[position], np.arange(len(order)))
+    np.testing.assert_allclose(together.surface_vertices, apart.surface_vertices, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(together.volume_vertices, apart.volume_vertices, rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(together.surface_rows[:, len(order) - 1], apart.volume_vertices[:, order[-1]], atol=1e-13)
+
+
+def test_the_limits_read_the_surface_first_skinning_as_the_volume():
+    context = folded_context()
+    limit_set = LimitSet(context, Limits(), overlap=ENERGIES.create("intersection", context))
+    assert limit_set.reads_volume
+    X = random_parameters(context, seed=4, scale=0.4)
+    apart = limit_set.measure(DeformationBatch(context, X))
+    together = limit_set.measure(DeformationBatch(context, X, skin_volume=True))
+    assert set(apart) == set(Limits().active)
+    for name in apart:
+        assert np.count_nonzero(apart[name]) >= 2 or name == "overlap", name
+        np.testing.assert_allclose(together[name], apart[name], rtol=RTOL, atol=1e-14, err_msg=name)
+
+
+def test_the_overlap_from_the_surface_rows_equals_the_numpy_plane_path():
+    """Same rays, same hits: the grid-plane coordinates are computed in the kernel
+    instead of by NumPy's product. Both are snapped to 2^-16 grid units before any
+    test, so a last-bit difference of the product could flip a hit only for a
+    vertex within 1e-16 of a snapping midpoint; the batch here has none (the
+    values agree to 1e-12, and the coordinates themselves to 1e-15)."""
+    from supportless.energies.overlap_cast import _plane_coordinates
+
+    context = folded_context()
+    energy = ENERGIES.create("intersection", context)
+    batch = DeformationBatch(context, random_parameters(context, seed=5), skin_volume=True)
+    rows, heights = batch.surface_rows, batch.vertex_heights
+    assert rows.shape[1] > heights.shape[1]  # the interior rows follow the surface
+    got = energy.grid.overlap(rows, energy.faces, heights)
+    expected = energy.grid.overlap_reference(rows, energy.faces, heights)
+    assert np.count_nonzero(expected) >= 3, expected
+    np.testing.assert_allclose(got, expected, rtol=1e-12, atol=0.0)
+    axes = np.ascontiguousarray(energy.grid.frame[:-1])
+    plane = _plane_coordinates(rows[1], heights.shape[1], axes)
+    np.testing.assert_allclose(plane, batch.surface_vertices[1] @ axes.T, rtol=0.0, atol=1e-15 * np.abs(rows).max())
+
+
+def test_the_overlap_rejects_heights_that_do_not_fit_the_rows():
+    context = folded_context()
+    energy = ENERGIES.create("intersection", context)
+    batch = DeformationBatch(context, random_parameters(context, count=2))
+    with pytest.raises(ValueError, match="surface rows"):
+        energy.grid.overlap(batch.surface_vertices[:, :5], energy.faces, batch.vertex_heights)
+
+
+def test_the_quartic_rotation_trace_equals_the_jacobi_sweeps_and_the_svd():
+    """Near-rigid blocks (the common case), random ones, and the degenerate ones
+    that take the Jacobi fallback (a reflection: a triple largest root; zero;
+    rank one). Errors are relative to the block's largest entry: 1e-13 (both
+    methods are backward stable; measured 1e-14)."""
+    from supportless.energies.arap import _max_rotation_trace_3d, _max_rotation_trace_jacobi
+
+    rng = np.random.default_rng(0)
+    S = rng.normal(size=(600, 3, 3))
+    S[:200] = np.eye(3) + 1e-3 * rng.normal(size=(200, 3, 3))
+    S[200:210] = np.diag([1.0, 1.0, -1.0])
+    S[210:220] = 0.0
+    S[220:230] = np.outer([1.0, 2.0, 3.0], [0.5, 0.1, 2.0])
+    S[230:240] = np.diag([2.0, 1.0, 1e-9])
+    sigma = np.linalg.svd(S, compute_uv=False)
+    expected = sigma[:, 0] + sigma[:, 1] + np.sign(np.linalg.det(S)) * sigma[:, 2]
+    scale = np.maximum(np.abs(S).reshape(len(S), -1).max(axis=1), 1e-300)
+    fast, sweeps = _max_rotation_trace_3d(S), _max_rotation_trace_jacobi(S)
+    assert np.max(np.abs(fast - expected) / scale) < 1e-13
+    assert np.max(np.abs(fast - sweeps) / scale) < 1e-13
+    np.testing.assert_allclose(fast[200:210], 1.0, rtol=1e-12)  # the reflection: its best rotation keeps trace 1
+
+
+def test_arap_with_the_quartic_equals_arap_with_the_sweeps():
+    """The energy cancels (quadratic - rotated + rest): a 1e-15 error per block
+    becomes ~1e-13 of the energy for the near-rest batch; 1e-10 relative holds."""
+    from supportless.energies import arap
+
+    context = folded_context()
+    energy = ENERGIES.create("arap", context, clusters=8)
+    batch = DeformationBatch(context, random_parameters(context, seed=6, scale=0.05))
+    T = batch.transforms
+    S = np.ascontiguousarray((energy.covariance @ T).reshape(-1, 3, 3))
+    got = energy.unclamped(batch)
+    rotated = arap._max_rotation_trace_jacobi(S).reshape(len(T), -1).sum(axis=1)
+    quadratic = 0.5 * np.einsum("pcd,pcd->p", T, energy.laplacian @ T)
+    expected = (quadratic - rotated + energy.rest_term) * energy.scale
+    assert np.all(expected[1:] > 1e-8), expected
+    np.testing.assert_allclose(got[1:], expected[1:], rtol=RTOL)
+    assert abs(got[0]) < 1e-13  # the rest pose
+
+
+def test_the_written_out_3d_limit_kernels_equal_the_generic_ones():
+    """Same loops, the dimension written out; ``fastmath`` may reorder the sums
+    (the centre, the covariance, the total volume): 1e-10 relative holds with room."""
+    from supportless.framework.limit_kernels import (
+        _aligned_deviations_3d,
+        _aligned_deviations_any,
+        _element_limits_3d,
+        _element_limits_any,
+    )
+
+    context = folded_context()
+    limit_set = LimitSet(context, Limits(), overlap=ENERGIES.create("intersection", context))
+    batch = DeformationBatch(context, random_parameters(context, seed=7, scale=2.0), skin_volume=True)
+    W = batch.surface_first_vertices
+    rest = limit_set._rest_centred
+    deviation = _aligned_deviations_3d(W, rest)
+    assert np.count_nonzero(deviation[1:]) == len(W) - 1
+    np.testing.assert_allclose(deviation, _aligned_deviations_any(W, rest), rtol=RTOL, atol=1e-13)
+    gauge = limit_set._surface_first_gauge
+    arrays = (W, gauge.edges, gauge._inverse_squared_lengths, gauge.elements, gauge._inverse_volumes)
+    got, expected = _element_limits_3d(*arrays), _element_limits_any(*arrays)
+    assert np.any(expected[1] < 0)  # some shapes turn an element inside out
+    for a, b in zip(got, expected):
+        np.testing.assert_allclose(a, b, rtol=RTOL, atol=1e-13)
+
+
+def test_the_overlap_of_two_crossing_boxes_is_their_intersection():
+    """Two unit boxes overlapping in a 0.5 x 0.5 x 1 block: the exact value is 0.25
+    (the grid resolves it to its cell size: within 2 %). Against the NumPy-plane
+    path to 1e-12: the plane coordinates' last bit moves the cell area's."""
+    from supportless.energies.raygrid import RayGrid
+    a = box_union([((0, 0, 0), (1, 1, 1))])
+    b = box_union([((0.5, 0.5, 0), (1.5, 1.5, 1))])
+    V = np.concatenate([a.vertices[np.unique(a.boundary)], b.vertices[np.unique(b.boundary)]])
+    ia, la = np.unique(a.boundary, return_inverse=True)
+    ib, lb = np.unique(b.boundary, return_inverse=True)
+    F = np.concatenate([la.reshape(a.boundary.shape), lb.reshape(b.boundary.shape) + len(ia)])
+    grid = RayGrid((0.0, 0.0, 1.0), 64)
+    heights = (V[:, 2] - V[:, 2].min())[None]
+    got = grid.overlap(V[None], F, heights)
+    np.testing.assert_allclose(got, grid.overlap_reference(V[None], F, heights), rtol=1e-12, atol=0)
+    np.testing.assert_allclose(got, [0.25], rtol=0.02)
+
+
+def test_the_written_out_triangle_boxes_equal_a_brute_force_count():
+    """Each facet's candidate grid points by NumPy (ceil of the corners' minimum,
+    floor of their maximum, clipped to the grid), and their total."""
+    from supportless.energies.overlap_cast import _plane_coordinates
+    from supportless.energies.raygrid import _candidate_boxes, _grid_setup
+
+    context = folded_context()
+    energy = ENERGIES.create("intersection", context)
+    batch = DeformationBatch(context, random_parameters(context, count=3, seed=9))
+    faces = np.ascontiguousarray(energy.faces, dtype=np.int64)
+    nu, nv = (int(n) for n in energy.grid.counts)
+    for p in range(3):
+        plane = _plane_coordinates(batch.surface_vertices[p], batch.surface_vertices.shape[1], np.ascontiguousarray(energy.grid.frame[:-1]))
+        g = _grid_setup(plane, energy.grid.counts)[0]
+        boxes, total = _candidate_boxes(g, faces, nu, nv)
+        corners = g[faces]  # (f, 3, 2)
+        expected = np.stack([
+            np.maximum(0, np.ceil(corners[..., 0].min(axis=1))),
+            np.minimum(nu - 1, np.floor(corners[..., 0].max(axis=1))),
+            np.maximum(0, np.ceil(corners[..., 1].min(axis=1))),
+            np.minimum(nv - 1, np.floor(corners[..., 1].max(axis=1))),
+        ], axis=1).astype(np.int64)
+        assert np.array_equal(boxes, expected)
+        width, height = expected[:, 1] - expected[:, 0] + 1, expected[:, 3] - expected[:, 2] + 1
+        assert total == int(np.sum(np.where((width > 0) & (height > 0), width * height, 0))) > 0
