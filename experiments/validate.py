@@ -279,17 +279,20 @@ def validate(cfg: DictConfig) -> Settings:
         cfg.printer.alpha_max, "printer.alpha_max", low=0, high=90, open_low=True, open_high=True,
         fix="set printer.alpha_max between 0 and 90 degrees (45 is common)",
     )
+    # The cache first: a file read here for its dimension is parsed once, for prepare too.
+    cache = Cache(_absolute(cfg.cache.dir) if cfg.cache.dir else None, enabled=bool(cfg.cache.enabled))
     direction = None
     if cfg.printer.direction is not None:
         direction = Printer(tuple(float(v) for v in cfg.printer.direction), alpha_max).direction
         if builtin is not None:
             dim = builtin[1]
         else:
-            # A file's dimension is known once it is read: read it now (a second, cheap
-            # read, only when a direction is given) rather than after its volume mesh.
+            # A file's dimension is known once it is read: read it now (only when a
+            # direction is given) rather than after its volume mesh; through the
+            # cache, so that prepare loads the parsed arrays instead of parsing again.
             from supportless.framework.mesh import load_mesh
 
-            dim = load_mesh(mesh_spec).dim
+            dim = load_mesh(mesh_spec, cache=cache).dim
         if len(direction) != dim:
             raise ConfigError(
                 f"printer.direction {list(cfg.printer.direction)} has {len(direction)} components but {mesh_spec} is {dim}D",
@@ -322,7 +325,6 @@ def validate(cfg: DictConfig) -> Settings:
     _integer(output.checkpoint_every, "output.checkpoint_every", 1, "checkpoint every N >= 1 iterations")
     _number(output.snapshot_seconds, "output.snapshot_seconds", low=0, fix="use seconds >= 0")
     _number(output.log_seconds, "output.log_seconds", low=0, fix="use seconds >= 0")
-    cache = Cache(_absolute(cfg.cache.dir) if cfg.cache.dir else None, enabled=bool(cfg.cache.enabled))
 
     resume = None
     if cfg.resume is not None:

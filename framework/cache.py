@@ -104,10 +104,28 @@ class Cache:
                 return found
             self.misses += 1
             arrays = compute()
-            with atomic_path(path) as tmp:
-                with open(tmp, "wb") as fh:
-                    np.savez(fh, **arrays)
+            self._write(path, arrays)
             return arrays
+
+    def store(self, kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
+        """Replace the entry (kind, key) with ``arrays`` (nothing when disabled or unwritable)."""
+        if not self.enabled:
+            return
+        from filelock import FileLock
+
+        path = self.path(kind, key)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with FileLock(str(path) + ".lock"):
+                self._write(path, arrays)
+        except OSError as err:
+            warnings.warn(f"cache entry {path.name} could not be written ({err}); it is computed again next time")
+
+    @staticmethod
+    def _write(path: Path, arrays: dict[str, np.ndarray]) -> None:
+        with atomic_path(path) as tmp:
+            with open(tmp, "wb") as fh:
+                np.savez(fh, **arrays)
 
     @staticmethod
     def _read(path: Path) -> dict[str, np.ndarray] | None:

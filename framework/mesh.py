@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import dataclasses
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -33,6 +34,9 @@ from .mesh_formats import SUPPORTED_SUFFIXES, decode_text, parse_medit, read_sur
 from .mesh_repair import InputMesh, surface_mesh, volume_mesh
 from .outline import is_obj_outline, read_obj_outline, triangulate_outline
 from .shapes import builtin_shape
+
+if TYPE_CHECKING:
+    from .cache import Cache
 
 __all__ = ["InputMesh", "load_mesh", "parse_builtin_spec", "SUPPORTED_SUFFIXES", "BUILTIN_PREFIX", "BUILTIN_2D_SUFFIX"]
 
@@ -59,8 +63,8 @@ def parse_builtin_spec(spec: str | Path) -> tuple[str, int] | None:
     return name, 3
 
 
-def load_mesh(path_or_spec: str | Path, *, dim: int | None = None) -> InputMesh:
-    """Read, validate and repair a mesh.
+def load_mesh(path_or_spec: str | Path, *, dim: int | None = None, cache: "Cache | None" = None) -> InputMesh:
+    """Read, validate and repair a mesh (a file from ``cache`` when it has seen its bytes).
 
     Parameters
     ----------
@@ -71,6 +75,9 @@ def load_mesh(path_or_spec: str | Path, *, dim: int | None = None) -> InputMesh:
     dim : {None, 2, 3}
         None detects it (planar in z: 2D). 2 requires a planar mesh, 3 a
         solid one.
+    cache : framework.cache.Cache or None
+        Where the parsed and repaired arrays of a file are kept, keyed by its
+        bytes (:mod:`.mesh_cache`); None parses every time.
 
     Returns
     -------
@@ -112,6 +119,15 @@ def load_mesh(path_or_spec: str | Path, *, dim: int | None = None) -> InputMesh:
         raise MeshError(f"cannot read mesh file {path}: {err.strerror or err}", "check its permissions") from None
     if not data.strip():
         raise MeshError(f"mesh file {label} is empty", "export the mesh again")
+    if cache is None:
+        return _parse(data, suffix, label, dim)
+    from .mesh_cache import load_cached
+
+    return load_cached(cache, data, suffix, label, dim, lambda: _parse(data, suffix, label, dim))
+
+
+def _parse(data: bytes, suffix: str, label: str, dim: int | None) -> InputMesh:
+    """The validated, repaired mesh of a file's (non-empty) bytes."""
     if suffix == ".ply":
         data = textio.ascii_ply(data)  # a byte-order mark or CRLF lines would break trimesh's header parser
 

@@ -68,9 +68,9 @@ class Prepared:
     notices: tuple[str, ...]
 
 
-def load_input(spec: str):
+def load_input(spec: str, cache: Cache | None = None):
     """(InputMesh, default Handles or None, built-in shape name or None) for a
-    path or ``builtin:NAME[2d]``."""
+    path or ``builtin:NAME[2d]``; a file's parsed arrays come from ``cache`` when it has them."""
     from .mesh import load_mesh, parse_builtin_spec
 
     builtin = parse_builtin_spec(spec)
@@ -81,7 +81,7 @@ def load_input(spec: str):
         shape = builtin_shape(name, dim=dim)
         defaults = Handles(np.asarray(shape.handle_starts, float), np.asarray(shape.handle_ends, float))
         return shape.mesh, defaults, name
-    return load_mesh(spec), None, None
+    return load_mesh(spec, cache=cache), None, None
 
 
 def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | None = None) -> tuple[Solid, str]:
@@ -150,9 +150,9 @@ def prepare(
     volume: VolumeOptions = VolumeOptions(),
     cache: Cache | None = None,
 ) -> Prepared:
-    """Load, mesh, place handles and solve weights (cached)."""
+    """Load, mesh, place handles and solve weights (each cached)."""
     cache = cache if cache is not None else Cache()
-    mesh, defaults, builtin = load_input(mesh_spec)
+    mesh, defaults, builtin = load_input(mesh_spec, cache)
     notices = list(getattr(mesh, "repairs", ()))
     if mesh.dim == 3 and mesh.tets is None and len(mesh.faces) > volume.max_input_facets:
         notices.append(

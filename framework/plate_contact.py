@@ -47,19 +47,31 @@ def contact_area(vertices: np.ndarray, faces: np.ndarray, direction, tolerance: 
     """
     vertices = np.asarray(vertices, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
-    d = np.asarray(direction, dtype=float)
-    d = d / np.linalg.norm(d)
-    height = vertices @ d
-    used = np.unique(faces)
-    diagonal = float(np.linalg.norm(np.ptp(vertices[used], axis=0)))
-    on_plate = np.all(height[faces] <= height[used].min() + tolerance * diagonal, axis=1)
-    corners = vertices[faces[on_plate]]
-    cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    double_area = np.linalg.norm(cross, axis=1)
-    facing = cross @ d <= -np.cos(np.radians(FACING_DOWN_DEGREES)) * double_area
-    return float(0.5 * double_area[facing & (double_area > 0)].sum())
+    return _contact_areas(vertices, faces, [direction], tolerance)[0]
 
 
 def axis_contact_areas(vertices: np.ndarray, faces: np.ndarray) -> dict[str, float]:
     """:func:`contact_area` for each of the six axis directions, keyed ``+x`` .. ``-z``."""
-    return {name: contact_area(vertices, faces, axis) for name, axis in AXES.items()}
+    vertices = np.asarray(vertices, dtype=float)
+    faces = np.asarray(faces, dtype=np.int64)
+    return dict(zip(AXES, _contact_areas(vertices, faces, list(AXES.values()), CONTACT_TOLERANCE)))
+
+
+def _contact_areas(vertices: np.ndarray, faces: np.ndarray, directions, tolerance: float) -> list[float]:
+    """:func:`contact_area` for several directions, the used vertices and the diagonal found once
+    (on a 124k-facet scan that search dominates each direction's cost)."""
+    used = np.zeros(len(vertices), dtype=bool)
+    used[faces.ravel()] = True
+    diagonal = float(np.linalg.norm(np.ptp(vertices[used], axis=0)))
+    areas = []
+    for direction in directions:
+        d = np.asarray(direction, dtype=float)
+        d = d / np.linalg.norm(d)
+        height = vertices @ d
+        on_plate = np.all(height[faces] <= height[used].min() + tolerance * diagonal, axis=1)
+        corners = vertices[faces[on_plate]]
+        cross = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+        double_area = np.linalg.norm(cross, axis=1)
+        facing = cross @ d <= -np.cos(np.radians(FACING_DOWN_DEGREES)) * double_area
+        areas.append(float(0.5 * double_area[facing & (double_area > 0)].sum()))
+    return areas
