@@ -43,10 +43,10 @@ def test_second_prepare_hits_the_cache(tmp_path):
     path = save_mesh(tmp_path / "cantilever.stl", shape.vertices, shape.faces)  # a file: meshed by fTetWild
     cache = Cache(tmp_path / "cache")
     prepare(str(path), handles=HandleSpec("auto", 4), volume=VolumeOptions(edge_length=0.1), cache=cache)
-    assert cache.hits == 0 and cache.misses == 2  # volume mesh and weights
+    assert cache.hits == 0 and cache.misses == 3  # the parsed mesh, volume mesh and weights
     again = Cache(tmp_path / "cache")
     prepare(str(path), handles=HandleSpec("auto", 4), volume=VolumeOptions(edge_length=0.1), cache=again)
-    assert again.hits == 2 and again.misses == 0
+    assert again.hits == 3 and again.misses == 0
 
 
 def test_a_recomputed_volume_mesh_gets_its_own_weights(tmp_path, monkeypatch):
