@@ -217,8 +217,9 @@ def interpolate_weights(
     Barycentric interpolation in the containing element; a point outside the
     volume mesh (the proxy is coarser than the input surface) takes, among
     the 16 elements with the nearest centroids, the one it is least outside
-    (largest smallest barycentric coordinate), with its barycentric
-    coordinates clamped to the element and renormalised.
+    (largest smallest barycentric coordinate; of tied ones, the lowest
+    index), with its barycentric coordinates clamped to the element and
+    renormalised.
 
     Parameters
     ----------
@@ -230,17 +231,39 @@ def interpolate_weights(
     -------
     (q, m) array, rows summing to 1 when the rows of ``weights`` do.
     """
-    V, T = solid.vertices, solid.elements
+    T = solid.elements
     points = np.ascontiguousarray(points, dtype=float)
     element = containing_element(solid, points)
     outside = element < 0
+    local = _LocalCoordinates(solid)
     if outside.any():
-        element[outside] = _least_outside_element(solid, points[outside])
-    bary = barycentric(V[T[element]], points)
+        element[outside] = _least_outside_element(solid, points[outside], local)
+    bary = local(element, points)
     if outside.any():
         clamped = np.clip(bary[outside], 0.0, None)
         bary[outside] = clamped / clamped.sum(axis=1, keepdims=True)
     return np.einsum("qc,qcm->qm", bary, weights[T[element]])
+
+
+class _LocalCoordinates:
+    """Barycentric coordinates in a solid's elements, each element's edge matrix inverted once.
+
+    A dense scan's surface has tens of thousands of vertices outside the coarse
+    proxy, each tried in 16 elements: one small matrix product per (point,
+    element) instead of a batched solve of the same 3 x 3 system again and again
+    (the same coordinates as :func:`barycentric` to rounding).
+    """
+
+    def __init__(self, solid: Solid):
+        V, T = solid.vertices, solid.elements
+        self.origin = V[T[:, 0]]
+        edges = np.swapaxes(V[T[:, 1:]] - V[T[:, :1]], 1, 2)  # (m, d, d), the edges as columns
+        self.inverse = np.linalg.inv(edges)
+
+    def __call__(self, elements: np.ndarray, points: np.ndarray) -> np.ndarray:
+        """(q, d+1) coordinates of ``points[i]`` in element ``elements[i]``."""
+        rest = np.einsum("qij,qj->qi", self.inverse[elements], points - self.origin[elements])
+        return np.concatenate([1.0 - rest.sum(axis=1, keepdims=True), rest], axis=1)
 
 
 def containing_element(solid: Solid, points: np.ndarray) -> np.ndarray:
@@ -284,16 +307,30 @@ def barycentric(corners: np.ndarray, points: np.ndarray) -> np.ndarray:
     return np.concatenate([1.0 - rest.sum(axis=1, keepdims=True), rest], axis=1)
 
 
-def _least_outside_element(solid: Solid, points: np.ndarray, candidates: int = 16) -> np.ndarray:
+#: Smallest barycentric coordinates closer than this are a tie (:func:`_least_outside_element`).
+TIE = 1e-12
+#: Points handled at once by :func:`_least_outside_element`: bounds its temporary
+#: arrays (16 candidates x this many points x a 3 x 3 inverse) to about 20 MB.
+OUTSIDE_CHUNK = 16_384
+
+
+def _least_outside_element(solid: Solid, points: np.ndarray, local: "_LocalCoordinates | None" = None, candidates: int = 16) -> np.ndarray:
     """For points outside the mesh: among the elements with the nearest
     centroids, the one whose smallest barycentric coordinate is largest."""
     from scipy.spatial import cKDTree
 
     T, V = solid.elements, solid.vertices
+    local = local if local is not None else _LocalCoordinates(solid)
     k = min(candidates, len(T))
     _, near = cKDTree(V[T].mean(axis=1)).query(points, k=k)
     near = np.asarray(near).reshape(len(points), k)
-    corners = V[T[near.ravel()]]
-    bary = barycentric(corners, np.repeat(points, k, axis=0)).reshape(len(points), k, -1)
-    best = bary.min(axis=2).argmax(axis=1)
-    return near[np.arange(len(points)), best]
+    best = np.empty(len(points), dtype=np.int64)
+    for start in range(0, len(points), OUTSIDE_CHUNK):
+        rows = slice(start, start + OUTSIDE_CHUNK)
+        block = near[rows]
+        least = local(block.ravel(), np.repeat(points[rows], k, axis=0)).reshape(len(block), k, -1).min(axis=2)
+        # Elements sharing the facet a point is beyond tie to rounding: the lowest index
+        # of those within TIE of the best is taken, so the pick does not hang on rounding.
+        tied = least >= least.max(axis=1, keepdims=True) - TIE
+        best[rows] = np.where(tied, block, np.iinfo(np.int64).max).min(axis=1)
+    return best

@@ -126,6 +126,44 @@ def test_interpolation_outside_uses_nearby_element(grid_box):
     assert np.abs(w[0] - W[nearest]).max() < 0.2
 
 
+@pytest.mark.parametrize("which", ["grid_box", "square_solid"])
+def test_interpolation_of_many_outside_points_follows_the_rule_point_by_point(which, request, monkeypatch):
+    """Many points outside (a scan's surface around a coarse proxy), in small chunks:
+    each takes, of the 16 elements with the nearest centroids, the least-outside one
+    (ties to 1e-12: the lowest index), checked one point at a time with a linear solve."""
+    import supportless.framework.volume as volume
+    from scipy.spatial import cKDTree
+
+    solid = request.getfixturevalue(which)
+    V, T = solid.vertices, solid.elements
+    rng = np.random.default_rng(3)
+    low, high = V.min(axis=0), V.max(axis=0)
+    points = rng.uniform(low - 0.1 * (high - low), high + 0.1 * (high - low), size=(400, solid.dim))
+    # Also points straight out from boundary facets' midpoints, where neighbours tie exactly.
+    facets = solid.boundary[:: max(1, len(solid.boundary) // 40)]
+    centre = V.mean(axis=0)
+    mids = V[facets].mean(axis=1)
+    points = np.vstack([points, mids + 0.02 * (mids - centre)])
+    W = rng.dirichlet(np.ones(4), size=len(V))
+    monkeypatch.setattr(volume, "OUTSIDE_CHUNK", 7)  # several chunks, one ragged
+    got = interpolate_weights(solid, W, points)
+    outside = volume.containing_element(solid, points) < 0
+    assert outside.sum() > 50
+    _, near = cKDTree(V[T].mean(axis=1)).query(points, k=16)
+    for i in np.flatnonzero(outside):
+        least = []
+        for e in near[i]:
+            corners = V[T[e]]
+            rest = np.linalg.solve((corners[1:] - corners[0]).T, points[i] - corners[0])
+            least.append(min(1.0 - rest.sum(), rest.min()))
+        least = np.array(least)
+        e = min(near[i][least >= least.max() - 1e-12])
+        corners = V[T[e]]
+        rest = np.linalg.solve((corners[1:] - corners[0]).T, points[i] - corners[0])
+        clamped = np.clip(np.concatenate([[1.0 - rest.sum()], rest]), 0.0, None)
+        np.testing.assert_allclose(got[i], (clamped / clamped.sum()) @ W[T[e]], atol=1e-12)
+
+
 def test_handle_outside_solid_is_an_error(box_solid):
     with pytest.raises(HandleError, match="handle 1 .* lies outside the solid"):
         handle_vertices(box_solid, Handles.from_points([[0, 0, 0], [9.0, 0, 0]]))
