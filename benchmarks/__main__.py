@@ -25,6 +25,8 @@ from .common import ROOT, machine
 # name -> the commands (argument lists after ``python -m``) that produce its figures.
 SUITE = {
     "preprocessing": [["benchmarks.bench_preprocessing"]],
+    # The ogre (124k facets) and bunny per preparation stage, cold and warm, and a default run's peak memory (issue 11).
+    "large": [["benchmarks.bench_large"]],
     "energies": [["benchmarks.bench_energies"]],
     "optimizers": [["benchmarks.bench_optimizers", "--only", "overhead"]],
     "reference": [["benchmarks.bench_reference"]],

@@ -7,6 +7,7 @@ app, the benchmarks and the tests all build problems through it.
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import asdict, dataclass, field
 from typing import Any, Mapping
 
@@ -66,6 +67,9 @@ class Prepared:
     rig: Rig
     output: OutputSurface
     notices: tuple[str, ...]
+    #: Wall seconds of each stage of :func:`prepare` (load, volume mesh, small parts,
+    #: handles, weights), cache reads included: what the benchmarks report.
+    seconds: Mapping[str, float] = field(default_factory=dict)
 
 
 def load_input(spec: str, cache: Cache | None = None):
@@ -152,7 +156,9 @@ def prepare(
 ) -> Prepared:
     """Load, mesh, place handles and solve weights (each cached)."""
     cache = cache if cache is not None else Cache()
+    lap = _Laps()
     mesh, defaults, builtin = load_input(mesh_spec, cache)
+    lap("load")
     notices = list(getattr(mesh, "repairs", ()))
     if mesh.dim == 3 and mesh.tets is None and len(mesh.faces) > volume.max_input_facets:
         notices.append(
@@ -160,6 +166,7 @@ def prepare(
             "facets (VolumeOptions.max_input_facets); the result keeps the full resolution"
         )
     solid, solid_key = build_solid(mesh, volume, cache, builtin=builtin)
+    lap("volume mesh")
     carried = None
     if mesh.dim == 3 and mesh.tets is None:
         # Parts too small for the volume mesh move as one piece (framework/small_parts.py).
@@ -168,7 +175,9 @@ def prepare(
         if carried.removed_elements:
             solid, solid_key = carried.solid, digest(solid_key, "without-small-parts", carried.removed_elements)
         notices.extend([carried.notice] if carried.notice else [])
+    lap("small parts")
     chosen = choose_handles(handles, solid, defaults)
+    lap("handles")
     if chosen.dim != solid.dim:
         raise HandleError(f"handles are {chosen.dim}D but the shape is {solid.dim}D", f"give {solid.dim}D handles")
     output_vertices = mesh.vertices if mesh.tets is None else solid.vertices
@@ -192,7 +201,21 @@ def prepare(
     parts = connected_parts(solid)[1]
     if parts > 1:
         notices.append(f"the solid has {parts} separate parts; each moves with its own handles only")
-    return Prepared(getattr(mesh, "name", str(mesh_spec)), rig, output, tuple(notices))
+    lap("weights")
+    return Prepared(getattr(mesh, "name", str(mesh_spec)), rig, output, tuple(notices), lap.seconds)
+
+
+class _Laps:
+    """Wall seconds since the previous lap, by name."""
+
+    def __init__(self):
+        self.seconds: dict[str, float] = {}
+        self._last = time.perf_counter()
+
+    def __call__(self, name: str) -> None:
+        now = time.perf_counter()
+        self.seconds[name] = now - self._last
+        self._last = now
 
 
 def make_energy(context: EnergyContext, terms: tuple[TermSpec, ...] | list[TermSpec]) -> WeightedSum:

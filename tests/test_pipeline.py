@@ -1,5 +1,7 @@
 """mesh -> solid -> handles -> weights -> problem, end to end, in 2D and 3D."""
 
+import time
+
 import numpy as np
 import pytest
 
@@ -42,8 +44,14 @@ def test_second_prepare_hits_the_cache(tmp_path):
     shape = builtin_shape("cantilever").mesh
     path = save_mesh(tmp_path / "cantilever.stl", shape.vertices, shape.faces)  # a file: meshed by fTetWild
     cache = Cache(tmp_path / "cache")
-    prepare(str(path), handles=HandleSpec("auto", 4), volume=VolumeOptions(edge_length=0.1), cache=cache)
+    started = time.perf_counter()
+    cold = prepare(str(path), handles=HandleSpec("auto", 4), volume=VolumeOptions(edge_length=0.1), cache=cache)
+    wall = time.perf_counter() - started
     assert cache.hits == 0 and cache.misses == 3  # the parsed mesh, volume mesh and weights
+    # Each stage is timed, in order, and the laps add up to no more than the call.
+    assert list(cold.seconds) == ["load", "volume mesh", "small parts", "handles", "weights"]
+    assert all(v >= 0 for v in cold.seconds.values()) and sum(cold.seconds.values()) <= wall
+    assert cold.seconds["volume mesh"] == max(cold.seconds.values())  # fTetWild, cold
     again = Cache(tmp_path / "cache")
     prepare(str(path), handles=HandleSpec("auto", 4), volume=VolumeOptions(edge_length=0.1), cache=again)
     assert again.hits == 3 and again.misses == 0
