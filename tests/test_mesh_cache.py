@@ -196,3 +196,22 @@ def test_a_warm_prepare_parses_nothing_and_equals_the_cold_one(tmp_path, monkeyp
         (warm.output.weights, cold.output.weights),
     ]:
         np.testing.assert_array_equal(a, b)
+
+
+def test_the_app_parses_a_file_once_when_validation_reads_its_dimension(tmp_path, monkeypatch):
+    """With a print direction, validation reads the file for its dimension: through the
+    run's cache, so that prepare loads those arrays instead of parsing the file again."""
+    from test_configs import compose_app
+
+    from supportless.experiments.validate import validate
+
+    path = repaired_obj(tmp_path / "part.obj")
+    parsed = []
+    real = mesh_module._parse
+    monkeypatch.setattr(mesh_module, "_parse", lambda *a, **k: parsed.append(1) or real(*a, **k))
+    cfg = compose_app(["mesh=file", f"mesh.path={path}", "printer=y_up", f"cache.dir={tmp_path / 'cache'}", "handles=auto", "handles.count=3"])
+    settings = validate(cfg)
+    assert len(parsed) == 1
+    prepared = prepare(settings.mesh_spec, handles=settings.handles, volume=VolumeOptions(edge_length=0.1), cache=settings.cache)
+    assert len(parsed) == 1 and settings.cache.hits >= 1
+    assert prepared.notices[: len(load_mesh(path).repairs)] == load_mesh(path).repairs
