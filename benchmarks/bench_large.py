@@ -9,8 +9,9 @@
    + fTetWild), small parts, handles, weights (bounded biharmonic weights and
    their interpolation to the full-resolution surface), then what the app adds
    before optimising: the print-direction notice, the problem (the default
-   energies' and limits' precomputation), the output LBS matrix and a first
-   evaluation. Imports are timed apart (they are the same for every mesh).
+   energies' and limits' precomputation, after numba's set-up on the first
+   compiled call of the process, timed apart), the output LBS matrix and a
+   first evaluation. Imports are timed apart (the same for every mesh).
 2. ``supportless run mesh=file mesh.path=<ogre> printer=y_up`` (the command a
    user types; the ogre is +y up) with the default final judge (PrusaSlicer,
    a separate process) and with ``select.slicer_top_k=0``, cold and warm: wall
@@ -33,13 +34,16 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+from numba import njit
+
 from .common import ROOT, SHARED_MESHES, machine, table
 
 MESHES = {"ogre": "ogre.obj", "bunny": "stanford-bunny.obj"}
 #: Both meshes are modelled +y up (../shared/meshes/README.md).
 UP = (0.0, 1.0, 0.0)
 PREPARE_STAGES = ("load", "volume mesh", "small parts", "handles", "weights")
-APP_STAGES = ("direction notice", "problem (energies + limits)", "output LBS", "first evaluation")
+APP_STAGES = ("direction notice", "numba start", "problem (energies + limits)", "output LBS", "first evaluation")
 
 
 def _mesh_path(name: str) -> Path:
@@ -77,6 +81,11 @@ def stages(mesh: str, cache_dir: str) -> dict[str, float]:
 
     prepared = with_direction_notice(prepared, mesh, UP, label=Path(mesh).name)
     mark("direction notice")
+    # The first call of any compiled kernel in a process sets up numba's typing
+    # context (a fixed cost of every run, whatever the mesh): timed on its own so
+    # that the next column is the energies' and limits' own precomputation.
+    _first_compiled_call(np.ones(3))
+    mark("numba start")
     problem = build_problem(prepared, printer=Printer(UP), limits=Limits())
     mark("problem (energies + limits)")
     problem.output.lbs
@@ -88,6 +97,11 @@ def stages(mesh: str, cache_dir: str) -> dict[str, float]:
     seconds["facets"] = len(prepared.output.faces)
     seconds["tets"] = len(prepared.rig.solid.elements)
     return seconds
+
+
+@njit(cache=True)
+def _first_compiled_call(values):
+    return values.sum()
 
 
 def _child_stages(mesh: str, cache_dir: str) -> dict[str, float]:
