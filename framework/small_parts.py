@@ -102,10 +102,14 @@ def plan(vertices: np.ndarray, faces: np.ndarray, solid: Solid, edge_length: flo
     vertices = np.asarray(vertices, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
     labels, _ = simplex_components(len(vertices), faces)
-    used = np.unique(faces)
+    # The used vertices and their parts, sorted, by marking (np.unique's sort or hash of
+    # 370k indices was the costliest step on a 124k-facet scan).
+    is_used = np.zeros(len(vertices), dtype=bool)
+    is_used[faces.ravel()] = True
+    used = np.flatnonzero(is_used)
     # A cavity's shell (negative enclosed volume) bounds no material of its own.
     enclosed = np.bincount(labels[faces[:, 0]], weights=facet_signed_volumes(vertices, faces), minlength=labels.max() + 1)
-    parts = [p for p in np.unique(labels[used]) if enclosed[p] >= 0]
+    parts = [p for p in np.flatnonzero(np.bincount(labels[used], minlength=labels.max() + 1)) if enclosed[p] >= 0]
     nothing = CarriedParts((), np.zeros((0, 3)), solid)
     if len(parts) <= 1:
         return nothing

@@ -50,6 +50,9 @@ def test_second_prepare_hits_the_cache(tmp_path):
     assert cache.hits == 0 and cache.misses == 3  # the parsed mesh, volume mesh and weights
     # Each stage is timed, in order, and the laps add up to no more than the call.
     assert list(cold.seconds) == ["load", "volume mesh", "small parts", "handles", "weights"]
+    from benchmarks.bench_large import PREPARE_STAGES
+
+    assert tuple(cold.seconds) == PREPARE_STAGES  # the benchmark's columns are prepare's stages
     assert all(v >= 0 for v in cold.seconds.values()) and sum(cold.seconds.values()) <= wall
     assert cold.seconds["volume mesh"] == max(cold.seconds.values())  # fTetWild, cold
     again = Cache(tmp_path / "cache")
