@@ -20,7 +20,9 @@
    wrapper: the largest of the app and the slicers it starts, like
    ``/usr/bin/time -v``).
 
-``--meshes ogre`` limits part 1; ``--no-runs`` skips part 2.
+``--meshes ogre`` limits part 1; ``--no-runs`` skips part 2; ``--before COMMIT``
+adds that commit's rows to part 1 (a checkout by ``git archive``, first on
+PYTHONPATH), each before this tree's, so that both are measured in one sitting.
 """
 
 from __future__ import annotations
@@ -61,16 +63,24 @@ def stages(mesh: str, cache_dir: str) -> dict[str, float]:
     import scipy.spatial  # noqa: F401
     import trimesh  # noqa: F401
 
-    from supportless.experiments.print_direction import with_direction_notice
     from supportless.framework.cache import Cache
-    from supportless.framework.energy import Printer
-    from supportless.framework.limits import Limits
-    from supportless.framework.pipeline import build_problem, prepare
+    from supportless.framework.pipeline import prepare
 
     seconds = {"imports": time.perf_counter() - started}
     cache = Cache(cache_dir)
     prepared = prepare(mesh, cache=cache)
     seconds.update(prepared.seconds)
+    return app_stages(prepared, mesh, cache, seconds)
+
+
+def app_stages(prepared, mesh: str, cache, seconds: dict) -> dict:
+    """``seconds`` with what the app does after ``prepare``, timed, and the run's sizes
+    (also called by a checkout's ``--before`` child: the imports are that checkout's)."""
+    from supportless.experiments.print_direction import with_direction_notice
+    from supportless.framework.energy import Printer
+    from supportless.framework.limits import Limits
+    from supportless.framework.pipeline import build_problem
+
     lap = time.perf_counter()
 
     def mark(name: str) -> None:
@@ -104,29 +114,80 @@ def _first_compiled_call(values):
     return values.sum()
 
 
-def _child_stages(mesh: str, cache_dir: str) -> dict[str, float]:
-    proc = subprocess.run(
-        [sys.executable, "-m", "benchmarks.bench_large", "--stages-of", mesh, cache_dir],
-        cwd=ROOT, capture_output=True, text=True, check=False,
-    )
+#: ``--before COMMIT``: the same stages in a checkout whose ``prepare`` has no
+#: ``Prepared.seconds``, by wrapping the pipeline's own calls in timers.
+_BEFORE_STAGES = """
+import json, sys, time
+started = time.perf_counter()
+import igl, pytetwild, scipy.spatial, trimesh
+from supportless.framework.cache import Cache
+import supportless.framework.pipeline as pipeline
+from benchmarks.bench_large import app_stages
+seconds = {"imports": time.perf_counter() - started}
+def timed(name, fn):
+    def wrapped(*a, **k):
+        t = time.perf_counter()
+        try:
+            return fn(*a, **k)
+        finally:
+            seconds[name] = seconds.get(name, 0.0) + time.perf_counter() - t
+    return wrapped
+pipeline.load_input = timed("load", pipeline.load_input)
+pipeline.build_solid = timed("volume mesh", pipeline.build_solid)
+pipeline.small_parts.plan = timed("small parts", pipeline.small_parts.plan)
+pipeline.choose_handles = timed("handles", pipeline.choose_handles)
+mesh, cache = sys.argv[1], Cache(sys.argv[2])
+t = time.perf_counter()
+prepared = pipeline.prepare(mesh, cache=cache)
+total = time.perf_counter() - t
+seconds["weights"] = total - sum(seconds.get(k, 0.0) for k in ("load", "volume mesh", "small parts", "handles"))
+print(json.dumps(app_stages(prepared, mesh, cache, seconds)))
+"""
+
+
+def checkout(commit: str, folder: Path) -> Path:
+    """The folder to put first on PYTHONPATH so that ``supportless`` imports ``commit``'s tree."""
+    source, path = folder / "source", folder / "path"
+    source.mkdir(parents=True)
+    archive = subprocess.run(["git", "archive", commit], cwd=ROOT, capture_output=True, check=True).stdout
+    subprocess.run(["tar", "-x", "-C", str(source)], input=archive, check=True)
+    (path / "supportless").mkdir(parents=True)
+    for package in ("framework", "energies", "optimizers", "experiments"):
+        (path / "supportless" / package).symlink_to(source / package)
+    return path
+
+
+def _child_stages(mesh: str, cache_dir: str, tree: Path | None = None) -> dict[str, float]:
+    if tree is None:
+        command, env = [sys.executable, "-m", "benchmarks.bench_large", "--stages-of", mesh, cache_dir], dict(os.environ)
+    else:
+        command, env = [sys.executable, "-c", _BEFORE_STAGES, mesh, cache_dir], {**os.environ, "PYTHONPATH": str(tree)}
+    proc = subprocess.run(command, cwd=ROOT, env=env, capture_output=True, text=True, check=False)
     if proc.returncode != 0:
         raise SystemExit(f"stage timing of {mesh} failed:\n{proc.stderr[-2000:]}")
     return json.loads(proc.stdout.strip().splitlines()[-1])
 
 
-def stage_table(names: list[str]) -> str:
-    header = ["mesh", "cache", *PREPARE_STAGES, *APP_STAGES, "preparation total (s)", "imports (s)", "cache hits / misses"]
+def stage_table(names: list[str], before: str | None = None) -> str:
+    """Part 1; with ``before`` (a commit), that checkout's row before this tree's, interleaved."""
+    header = ["mesh", "cache", *(["version"] if before else []), *PREPARE_STAGES, *APP_STAGES, "preparation total (s)", "imports (s)", "cache hits / misses"]
     rows = []
-    for name in names:
-        with tempfile.TemporaryDirectory(prefix="bench-large-") as tmp:
+    with tempfile.TemporaryDirectory(prefix="bench-large-") as scratch:
+        versions: dict[str, Path | None] = {"this tree": None}
+        if before:
+            versions = {before: checkout(before, Path(scratch) / "before"), "this tree": None}
+        for tree in versions.values():  # compile each tree's numba kernels outside the timings
+            _child_stages("builtin:mushroom", str(Path(scratch) / f"warm-up-{tree is None}"), tree)
+        for name in names:
             for label in ("cold", "warm"):
-                s = _child_stages(str(_mesh_path(name)), tmp)
-                total = sum(s[k] for k in (*PREPARE_STAGES, *APP_STAGES))
-                rows.append(
-                    [f"{name} ({s['facets']:,} facets, {s['tets']:,} tets)", label]
-                    + [s[k] for k in (*PREPARE_STAGES, *APP_STAGES)]
-                    + [total, s["imports"], f"{s['hits']} / {s['misses']}"]
-                )
+                for version, tree in versions.items():
+                    s = _child_stages(str(_mesh_path(name)), str(Path(scratch) / f"cache-{name}-{tree is None}"), tree)
+                    total = sum(s[k] for k in (*PREPARE_STAGES, *APP_STAGES))
+                    rows.append(
+                        [f"{name} ({s['facets']:,} facets, {s['tets']:,} tets)", label, *([version] if before else [])]
+                        + [s[k] for k in (*PREPARE_STAGES, *APP_STAGES)]
+                        + [total, s["imports"], f"{s['hits']} / {s['misses']}"]
+                    )
     return table(header, rows)
 
 
@@ -168,6 +229,7 @@ def _parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--meshes", nargs="+", choices=sorted(MESHES), default=["ogre", "bunny"])
     parser.add_argument("--no-runs", action="store_true", help="skip the supportless runs (part 2)")
+    parser.add_argument("--before", metavar="COMMIT", help="part 1 for that commit too, interleaved with this tree (one sitting)")
     parser.add_argument("--stages-of", nargs=2, metavar=("MESH", "CACHE_DIR"), help=argparse.SUPPRESS)
     return parser
 
@@ -179,7 +241,7 @@ def main(argv: list[str] | None = None) -> None:
         return
     load = os.getloadavg()
     parts = [f"Machine: {machine()}; load average {load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1 / 5 / 15 min) at the start"]
-    parts.append("Preparation per stage, seconds (each row a fresh interpreter; warm reads the cold row's cache):\n\n" + stage_table(args.meshes))
+    parts.append("Preparation per stage, seconds (each row a fresh interpreter; warm reads the cold row's cache):\n\n" + stage_table(args.meshes, args.before))
     if not args.no_runs:
         parts.append(run_table())
     print("\n\n".join(parts))
