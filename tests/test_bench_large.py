@@ -6,6 +6,8 @@ import os
 import subprocess
 import sys
 
+import pytest
+
 from conftest import ROOT
 
 from benchmarks import bench_large
@@ -23,6 +25,9 @@ def test_stages_time_every_column_and_read_the_cache_warm(tmp_path):
 
 
 def test_checkout_puts_the_commit_first_on_the_path(tmp_path):
+    inside = subprocess.run(["git", "rev-parse", "--verify", "HEAD"], cwd=ROOT, capture_output=True, check=False)
+    if inside.returncode != 0:
+        pytest.skip("not a git checkout: --before needs the repository's history")
     path = bench_large.checkout("HEAD", tmp_path)
     env = {**os.environ, "PYTHONPATH": str(path)}
     found = subprocess.run(
