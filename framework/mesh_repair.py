@@ -328,33 +328,26 @@ def _nesting_depths(vertices: np.ndarray, faces: np.ndarray, piece: np.ndarray, 
     One vertex of each piece is tested against every other closed piece by its
     generalised winding number (the solid angle of the piece's facets seen
     from the point, over 4 pi: +-1 inside, 0 outside, whatever the piece's
-    orientation), which needs no ray and no watertight arithmetic.
+    orientation; libigl's ``winding_number``), which needs no ray and no
+    watertight arithmetic. A probe outside a piece's bounding box is outside
+    the piece (winding number 0) and is not tested.
     """
-    is_closed = np.zeros(piece.max() + 1, dtype=bool)
-    is_closed[closed] = True
-    on_closed = is_closed[piece]
-    tri = vertices[faces[on_closed]]
-    owner = piece[on_closed]
-    # A probe on each piece: the first corner of its first facet.
+    import igl
+
     labels, first_facet = np.unique(piece, return_index=True)
-    probes = vertices[faces[first_facet[np.searchsorted(labels, closed)], 0]]
+    # A probe on each piece: the first corner of its first facet.
+    probes = np.ascontiguousarray(vertices[faces[first_facet[np.searchsorted(labels, closed)], 0]], dtype=np.float64)
+    points = np.ascontiguousarray(vertices, dtype=np.float64)
+    order = np.argsort(piece, kind="stable")
+    bounds = np.searchsorted(piece[order], np.stack([closed, closed + 1]))
     depths = np.zeros(len(closed), dtype=np.int64)
-    chunk = max(1, 500_000 // max(len(tri), 1))  # bounded memory: points x facets per block
-    for start in range(0, len(closed), chunk):
-        points = probes[start:start + chunk]
-        a = tri[None, :, 0] - points[:, None]
-        b = tri[None, :, 1] - points[:, None]
-        c = tri[None, :, 2] - points[:, None]
-        la, lb, lc = (np.linalg.norm(x, axis=2) for x in (a, b, c))
-        numerator = np.einsum("pfk,pfk->pf", a, np.cross(b, c))
-        denominator = (
-            la * lb * lc + np.einsum("pfk,pfk->pf", a, b) * lc + np.einsum("pfk,pfk->pf", a, c) * lb
-            + np.einsum("pfk,pfk->pf", b, c) * la
-        )
-        angles = 2.0 * np.arctan2(numerator, denominator)
-        for row in range(len(points)):
-            # Winding number of the point about each closed piece (its own is skipped).
-            winding = np.bincount(owner, weights=angles[row], minlength=len(is_closed))[closed] / (4.0 * np.pi)
-            winding[start + row] = 0.0
-            depths[start + row] = int((np.abs(winding) > 0.5).sum())
+    for j in range(len(closed)):
+        own = np.ascontiguousarray(faces[order[bounds[0, j]:bounds[1, j]]], dtype=np.int64)
+        corners = points[own].reshape(-1, 3)
+        low, high = corners.min(axis=0), corners.max(axis=0)
+        tested = np.flatnonzero(np.all((probes >= low) & (probes <= high), axis=1))
+        tested = tested[tested != j]  # a piece does not enclose itself
+        if len(tested):
+            winding = np.asarray(igl.winding_number(points, own, probes[tested])).ravel()
+            depths[tested[np.abs(winding) > 0.5]] += 1
     return depths

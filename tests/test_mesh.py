@@ -384,6 +384,34 @@ def test_a_cavity_stays_a_cavity(levels, expected_volume):
         assert np.sign(signed_volume(vertices, oriented[12 * k: 12 * (k + 1)])) == sign
 
 
+def test_nesting_depths_of_many_boxes_equal_box_containment():
+    """Closed axis-aligned boxes, nested, disjoint and with overlapping bounding boxes
+    that do not contain each other's probe: a piece's depth is the number of other boxes
+    around its probe (the first corner of its first facet), by a box test."""
+    from supportless.framework.mesh_repair import _nesting_depths
+
+    rng = np.random.default_rng(7)
+    lows, sides = [], []
+    for _ in range(25):
+        low = rng.uniform(0.0, 10.0, size=3)
+        lows.append(low)
+        sides.append(rng.uniform(0.5, 6.0, size=3))
+    lows.append(np.array([-1.0, -1.0, -1.0]))  # one box around everything
+    sides.append(np.array([20.0, 20.0, 20.0]))
+    vertices = np.vstack([low + CUBE_VERTICES * side for low, side in zip(lows, sides)])
+    faces = np.vstack([CUBE_FACES + 8 * k for k in range(len(lows))])
+    piece = np.repeat(np.arange(len(lows)), 12)
+    closed = np.arange(len(lows))
+    depths = _nesting_depths(vertices, faces, piece, closed)
+    probes = vertices[faces[12 * closed, 0]]
+    expected = [
+        sum(1 for k in closed if k != j and np.all(probes[j] > lows[k]) and np.all(probes[j] < lows[k] + sides[k]))
+        for j in closed
+    ]
+    assert expected[-1] == 0 and max(expected) >= 2  # the outer box, and some nesting
+    np.testing.assert_array_equal(depths, expected)
+
+
 def test_open_surface_is_kept_and_oriented(tmp_path):
     # The cube without its top: open, not planar, allowed (the tetrahedralizer closes it later).
     faces = CUBE_FACES[[0, 1, 4, 5, 6, 7, 8, 9, 10, 11]][:, ::-1]
