@@ -309,7 +309,8 @@ def test_the_app_slices_with_ninety_minus_its_alpha_max(tmp_path):
 @pytest.mark.slow
 @pytest.mark.xfail(
     strict=True, raises=AssertionError,
-    reason="within the limits the default energy finds no deformation of the T the slicer prefers (the judge returns the rest shape) until a slicer-faithful support energy is the default (issue 15)",
+    reason="within the default limits the default energy finds no deformation of the T (the mushroom) that PrusaSlicer prefers, "
+    "so the judge returns the rest shape; the layer-based support energy finds none either (measured in issue 15: +33 %)",
 )
 def test_end_to_end_with_the_app_defaults_needs_less_support_within_the_distortion_limits(tmp_path):
     """``supportless run`` with nothing but its defaults (the built-in T, the default
@@ -318,7 +319,7 @@ def test_end_to_end_with_the_app_defaults_needs_less_support_within_the_distorti
     1 %. The limits hold now (issue 12); but every candidate the default energy finds
     needs more support by the slicer than the T as given (its bridged cap), so the
     final judge returns the rest shape and the support does not fall: xfail, strict,
-    until a slicer-faithful support energy is the default."""
+    until an energy finds such a deformation (docs/bench/support_model.md)."""
     import json
     import subprocess
 
