@@ -4,7 +4,7 @@ VENV := .venv
 BIN := $(VENV)/bin
 STAMP := $(VENV)/.installed
 
-.PHONY: run test bench bench-all clean
+.PHONY: run test bench bench-all clean clean-kernels
 
 $(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
@@ -29,5 +29,11 @@ bench: $(STAMP)
 bench-all: $(STAMP)
 	$(BIN)/python -m benchmarks all
 
-clean:
+clean: clean-kernels
 	rm -rf $(VENV) outputs multirun
+
+# numba's on-disk cache (cache=True) is keyed by each kernel's own file: a kernel
+# that calls one in another module (support -> support_bridges, raygrid) keeps its
+# old compiled code after that module is edited. Drop the caches after such edits.
+clean-kernels:
+	find framework energies optimizers experiments -name '*.nbi' -delete -o -name '*.nbc' -delete
