@@ -43,10 +43,16 @@ def run(args: list[str], cwd: Path, env: dict[str, str] | None = None, timeout: 
     )
 
 
+def _default_signals() -> None:
+    # A harness started in the background (nohup, `cmd &`) ignores SIGINT and a child
+    # inherits that: the run must see Ctrl-C as a user's terminal sends it.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def start(args: list[str], cwd: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
     return subprocess.Popen(
         [*supportless_command(), "run", *args], env=env or app_environment(), cwd=cwd,
-        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals,
     )
 
 
