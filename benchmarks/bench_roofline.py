@@ -35,7 +35,7 @@ import time
 import numpy as np
 from numba import get_num_threads, njit, prange
 
-from .common import machine, table
+from .common import best_of, machine, table
 
 LANES = 512  # doubles per thread: 4 KiB, L1-resident
 
@@ -66,13 +66,9 @@ def _triad(a, b, c, s):
 
 
 def _best(fn, repeat):
+    """Best of ``repeat`` timed calls after one untimed (compiling, warming) call."""
     fn()
-    times = []
-    for _ in range(repeat):
-        start = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - start)
-    return min(times)
+    return best_of(fn, repeat)
 
 
 def peaks(repeat: int = 5) -> dict[str, float]:

@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .raygrid import _grid_setup, _rasterise
+from .raygrid import _grid_setup, _rasterise, sort_ray
 
 
 @njit(cache=True)
@@ -65,16 +65,7 @@ def _overlap_of_hits(rays, heights, facets, n, ray_count, entering):
         if per_ray[r] < 4:
             continue
         stop = start + per_ray[r]
-        for j in range(start + 1, stop):
-            hj = sorted_heights[j]
-            fj = sorted_facets[j]
-            i = j - 1
-            while i >= start and sorted_heights[i] > hj:
-                sorted_heights[i + 1] = sorted_heights[i]
-                sorted_facets[i + 1] = sorted_facets[i]
-                i -= 1
-            sorted_heights[i + 1] = hj
-            sorted_facets[i + 1] = fj
+        sort_ray(sorted_heights, sorted_facets, start, stop)
         depth = 0
         previous = 0.0
         for k in range(start, stop):

@@ -344,6 +344,22 @@ def _rasterise(g, h, faces, nu, nv):
     return rays, heights, facets, n, entering
 
 
+@njit(cache=True, inline="always")
+def sort_ray(sorted_heights, sorted_facets, start, stop):
+    """Sort one ray's hits [start, stop) by height, their facets with them, in place.
+    Rays cross a closed surface a handful of times: insertion sort wins."""
+    for j in range(start + 1, stop):
+        hj = sorted_heights[j]
+        fj = sorted_facets[j]
+        i = j - 1
+        while i >= start and sorted_heights[i] > hj:
+            sorted_heights[i + 1] = sorted_heights[i]
+            sorted_facets[i + 1] = sorted_facets[i]
+            i -= 1
+        sorted_heights[i + 1] = hj
+        sorted_facets[i + 1] = fj
+
+
 @njit(cache=True)
 def _sort_by_ray(rays, heights, facets, n, ray_count, min_sorted):
     """Counting sort by ray, then insertion sort by height within each ray
@@ -367,17 +383,7 @@ def _sort_by_ray(rays, heights, facets, n, ray_count, min_sorted):
         stop = offsets[r + 1]
         if stop - start < min_sorted:
             continue
-        # Rays cross a closed surface a handful of times: insertion sort wins.
-        for j in range(start + 1, stop):
-            hj = sorted_heights[j]
-            fj = sorted_facets[j]
-            i = j - 1
-            while i >= start and sorted_heights[i] > hj:
-                sorted_heights[i + 1] = sorted_heights[i]
-                sorted_facets[i + 1] = sorted_facets[i]
-                i -= 1
-            sorted_heights[i + 1] = hj
-            sorted_facets[i + 1] = fj
+        sort_ray(sorted_heights, sorted_facets, start, stop)
     return offsets, sorted_heights, sorted_facets
 
 

@@ -20,6 +20,18 @@ import numpy as np
 from numba import njit, prange
 
 
+@njit(cache=True, inline="always")
+def _cross(V, p, a, b, c):
+    """(b - a) x (c - a) of shape p's vertices a, b, c: twice the area times the outward normal."""
+    ux = V[p, b, 0] - V[p, a, 0]
+    uy = V[p, b, 1] - V[p, a, 1]
+    uz = V[p, b, 2] - V[p, a, 2]
+    wx = V[p, c, 0] - V[p, a, 0]
+    wy = V[p, c, 1] - V[p, a, 1]
+    wz = V[p, c, 2] - V[p, a, 2]
+    return uy * wz - uz * wy, uz * wx - ux * wz, ux * wy - uy * wx
+
+
 @njit(parallel=True, cache=True)
 def surface_geometry_3d(V, s, F, up):
     """Per-batch facet geometry of triangle surfaces (what every default term reads).
@@ -61,15 +73,7 @@ def surface_geometry_3d(V, s, F, up):
         nz_ = np.empty(nf)
         for f in range(nf):
             a, b, c = F[f, 0], F[f, 1], F[f, 2]
-            ux = V[p, b, 0] - V[p, a, 0]
-            uy = V[p, b, 1] - V[p, a, 1]
-            uz = V[p, b, 2] - V[p, a, 2]
-            wx = V[p, c, 0] - V[p, a, 0]
-            wy = V[p, c, 1] - V[p, a, 1]
-            wz = V[p, c, 2] - V[p, a, 2]
-            nx_[f] = uy * wz - uz * wy
-            ny_[f] = uz * wx - ux * wz
-            nz_[f] = ux * wy - uy * wx
+            nx_[f], ny_[f], nz_[f] = _cross(V, p, a, b, c)
             facet_heights[p, f] = (vertex_heights[p, a] + vertex_heights[p, b] + vertex_heights[p, c]) / 3.0
         for f in range(nf):
             nx, ny, nz = nx_[f], ny_[f], nz_[f]
@@ -90,16 +94,7 @@ def facet_normals_3d(V, F):
     normals = np.empty((P, nf, 3))
     for p in prange(P):
         for f in range(nf):
-            a, b, c = F[f, 0], F[f, 1], F[f, 2]
-            ux = V[p, b, 0] - V[p, a, 0]
-            uy = V[p, b, 1] - V[p, a, 1]
-            uz = V[p, b, 2] - V[p, a, 2]
-            wx = V[p, c, 0] - V[p, a, 0]
-            wy = V[p, c, 1] - V[p, a, 1]
-            wz = V[p, c, 2] - V[p, a, 2]
-            nx = uy * wz - uz * wy
-            ny = uz * wx - ux * wz
-            nz = ux * wy - uy * wx
+            nx, ny, nz = _cross(V, p, F[f, 0], F[f, 1], F[f, 2])
             length = np.sqrt(nx * nx + ny * ny + nz * nz)
             inv = 1.0 / length if length > 0.0 else 0.0
             normals[p, f, 0] = nx * inv
