@@ -48,6 +48,14 @@ class MeshConf:
     path: Optional[str] = None
 
 
+class Pivot(str, enum.Enum):
+    """Where the handles turn (framework.pivots.PIVOTS): each handle's centroid,
+    or each bone's joint, the end nearer its skeleton's root."""
+
+    centroid = "centroid"
+    joint = "joint"
+
+
 @dataclass
 class HandlesConf:
     """Where the skinning handles come from.
@@ -56,11 +64,14 @@ class HandlesConf:
         ``auto`` (farthest-point sampling inside the solid) or a .json/.tgf path.
     count : number of automatic handles.
     path : only for ``handles=file``; ``source`` interpolates it.
+    pivot : where each handle turns: ``centroid`` (its point or midpoint) or
+        ``joint`` (a bone's end nearer its skeleton's root; framework/pivots.py).
     """
 
     source: Optional[str] = "default"
     count: int = 10
     path: Optional[str] = None
+    pivot: Pivot = Pivot.centroid
 
 
 @dataclass

@@ -65,6 +65,7 @@ class ProblemSpec:
     max_angle_deg: float
     max_translation: float
     limits: Limits | None = None
+    pivot: str = "centroid"  # handles.pivot: where the handles turn (framework.pivots)
 
     def build(self, prepared: Prepared) -> Problem:
         return build_problem(
@@ -74,6 +75,7 @@ class ProblemSpec:
             max_angle_deg=self.max_angle_deg,
             max_translation=self.max_translation,
             limits=self.limits,
+            pivot=self.pivot,
         )
 
 

@@ -18,7 +18,7 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from supportless.experiments import schema
-from supportless.experiments.schema import Mode
+from supportless.experiments.schema import Mode, Pivot
 from supportless.experiments.outputs import CHECKPOINT_PKL
 from supportless.framework.errors import ConfigError, HandleError, MeshError, SupportlessError
 
@@ -49,6 +49,7 @@ class Settings:
     slicer_top_k: int = 0  # the final judge's candidates (0: the optimum is returned)
     archive_size: int = 16
     size_mm: float = 50.0  # printer.size_mm: the support model's and the judge's print scale
+    pivot: str = "centroid"  # handles.pivot: where the handles turn (framework.pivots)
 
     def problem_spec(self, dim: int):
         """The experiments.solve.ProblemSpec of these settings for a shape of dimension ``dim``."""
@@ -60,7 +61,7 @@ class Settings:
             if self.direction is not None
             else Printer.default(dim, self.alpha_max, self.size_mm)
         )
-        return ProblemSpec(printer, tuple(self.terms), self.max_angle_deg, self.max_translation, self.limits)
+        return ProblemSpec(printer, tuple(self.terms), self.max_angle_deg, self.max_translation, self.limits, self.pivot)
 
 
 def _number(value: Any, name: str, *, low: float | None = None, high: float | None = None, open_low=False, open_high=False, fix: str) -> float:
@@ -367,6 +368,7 @@ def validate(cfg: DictConfig) -> Settings:
         slicer_top_k=top_k,
         archive_size=archive_size,
         size_mm=size_mm,
+        pivot=Pivot(cfg.handles.pivot).value,
     )
 
 

@@ -119,14 +119,32 @@ class Printer:
 
 @dataclass(frozen=True)
 class EnergyContext:
-    """What an energy may precompute from: the rig and the printer."""
+    """What an energy may precompute from: the rig, the printer, and where the
+    handles turn (``pivot``: ``centroid`` or ``joint``, :mod:`framework.pivots`)."""
 
     rig: "Rig"
     printer: Printer
+    pivot: str = "centroid"
+
+    def __post_init__(self):
+        from .pivots import PIVOTS
+
+        if self.pivot not in PIVOTS:
+            from .errors import ConfigError
+
+            raise ConfigError(f"handles.pivot = {self.pivot!r} is not a pivot choice", f"use one of {', '.join(PIVOTS)}")
 
     @property
     def dim(self) -> int:
         return self.rig.dim
+
+    @cached_property
+    def rotation_centres(self) -> np.ndarray:
+        """(m, d) each handle's centre of rotation, once per context (the joints
+        depend on the print direction, so an oriented rig gets its own)."""
+        from .pivots import rotation_centres
+
+        return rotation_centres(self.rig.handles, self.printer.up, self.pivot)
 
 
 class DeformationBatch:
@@ -162,7 +180,7 @@ class DeformationBatch:
     @cached_property
     def transforms(self) -> np.ndarray:
         """(P, (d+1) m, d) stacked transposed handle transforms."""
-        return skinning.transforms(self.X, self.rig.handles.centroids)
+        return skinning.transforms(self.X, self.context.rotation_centres)
 
     @cached_property
     def surface_first_vertices(self) -> np.ndarray:

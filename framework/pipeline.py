@@ -241,12 +241,14 @@ def build_problem(
     max_angle_deg: float = 15.0,
     max_translation: float = 0.05,
     limits: Limits | None = None,
+    pivot: str = "centroid",
 ) -> Problem:
     """A Problem over the prepared rig with box bounds for x, and the distortion
-    ``limits`` as its constraints (None: unconstrained)."""
+    ``limits`` as its constraints (None: unconstrained); the handles turn about
+    ``pivot`` (``centroid`` or ``joint``, :mod:`framework.pivots`)."""
     rig = prepared.rig
     printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
-    context = EnergyContext(rig, printer)
+    context = EnergyContext(rig, printer, pivot)
     energy = make_energy(context, terms)
     lower, upper = skinning.parameter_bounds(
         len(rig.handles),

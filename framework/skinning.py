@@ -9,7 +9,8 @@ Euler convention (3D): extrinsic rotations about the fixed world axes x, then
 y, then z, i.e. ``R = Rz(gamma) @ Ry(beta) @ Rx(alpha)`` for angles
 ``(alpha, beta, gamma)``; the same as scipy's ``Rotation.from_euler("xyz", ...)``.
 
-Each handle rotates about its own centroid c_j (METHOD section 3):
+Each handle rotates about its own pivot c_j (METHOD section 3: its centroid;
+or, for a bone, the joint it hangs from, :mod:`framework.pivots`):
 ``A_j(v) = R_j (v - c_j) + c_j + t_j``, so ``T_j = [R_j | c_j + t_j - R_j c_j]``.
 """
 
@@ -86,20 +87,20 @@ def rotation_matrices(angles: np.ndarray, dim: int) -> np.ndarray:
     return R
 
 
-def transforms(X: np.ndarray, centroids: np.ndarray) -> np.ndarray:
+def transforms(X: np.ndarray, pivots: np.ndarray) -> np.ndarray:
     """Stacked transposed handle transforms for a batch of parameter vectors.
 
     Parameters
     ----------
     X : (P, m (d + r)) or (m (d + r),) array of parameters
-    centroids : (m, d) array, the handles' centres of rotation
+    pivots : (m, d) array, the handles' centres of rotation (``EnergyContext.rotation_centres``)
 
     Returns
     -------
     T : (P, (d+1) m, d) array with ``T[p, j*(d+1):(j+1)*(d+1)] = T_j^T``
     """
-    centroids = np.asarray(centroids, dtype=float)
-    m, dim = centroids.shape
+    pivots = np.asarray(pivots, dtype=float)
+    m, dim = pivots.shape
     per = dofs_per_handle(dim)
     X = np.atleast_2d(np.asarray(X, dtype=float))
     if X.shape[1] != m * per:
@@ -108,7 +109,7 @@ def transforms(X: np.ndarray, centroids: np.ndarray) -> np.ndarray:
     params = X.reshape(P, m, per)
     translation = params[:, :, :dim]
     R = rotation_matrices(params[:, :, dim:], dim)  # (P, m, d, d)
-    offset = centroids[None] + translation - np.einsum("pjab,jb->pja", R, centroids)
+    offset = pivots[None] + translation - np.einsum("pjab,jb->pja", R, pivots)
     T = np.empty((P, m, dim + 1, dim))
     T[:, :, :dim, :] = np.swapaxes(R, -1, -2)
     T[:, :, dim, :] = offset

@@ -197,6 +197,7 @@ BAD_CONFIGS = [
     (["printer.direction=[0,1]"], "has 2 components but builtin:mushroom is 3D"),
     (["mesh=cantilever2d", "printer=y_up"], "has 3 components but builtin:cantilever2d is 2D"),
     (["handles=auto", "handles.count=0"], "handles.count = 0"),
+    (["handles.pivot=elbow"], "use one of centroid, joint"),
     (["seed=-1"], "seed = -1"),
     (["bounds.max_angle_deg=-3"], "bounds.max_angle_deg = -3"),
     (["volume.edge_length=2"], "edge_length"),
@@ -427,3 +428,15 @@ def test_the_front_preset_sweeps_the_hausdorff_limit_with_the_stretch_limit_off(
     # The box is widened past the default so that the Hausdorff limit is what binds.
     default = compose_app([])
     assert cfg.bounds.max_angle_deg > default.bounds.max_angle_deg and cfg.bounds.max_translation > default.bounds.max_translation
+
+
+def test_the_pivot_choice_has_one_home_and_centroid_is_every_handles_default():
+    from supportless.experiments.schema import HandlesConf, Pivot
+    from supportless.framework.pivots import PIVOTS
+
+    assert tuple(p.value for p in Pivot) == PIVOTS and HandlesConf.pivot.value == PIVOTS[0] == "centroid"
+    for option in ("default", "auto"):
+        cfg = compose_app([f"handles={option}"])
+        assert cfg.handles.pivot == "centroid" and validate(cfg).pivot == "centroid"
+    settings = validate(compose_app(["handles.pivot=joint"]))
+    assert settings.pivot == "joint" and settings.problem_spec(3).pivot == "joint"

@@ -1,0 +1,185 @@
+"""Centres of rotation of the handles: each bone's joint, or each handle's centroid.
+
+The skinning transform of handle j rotates about its pivot c_j
+(:func:`framework.skinning.transforms`). Two choices (``handles.pivot``):
+
+``centroid``
+    The point, or the bone's midpoint (:attr:`Handles.centroids`): the seed's
+    choice, and the default.
+``joint``
+    A bone turns about the joint it hangs from, as a limb turns at its
+    shoulder. The bones form a skeleton graph: joints are bone ends, and two
+    bones are connected where they share an end (within
+    ``JOINT_TOLERANCE`` times the handles' bounding-box diagonal; a skeleton
+    written by the skeleton builder or read from one ``.tgf`` vertex shares
+    the exact coordinates). Each connected component (there may be several
+    skeletons) has a root: the bone nearest the plate, i.e. the bone whose
+    lower end is lowest along the print direction (ties: the first such bone).
+    Its root joint is that lower end (ties: the bone's start). Every bone of
+    the component pivots about its end nearer the root joint, counted in
+    bones along the skeleton (breadth-first search); the root bone itself
+    therefore pivots about the root joint, the end nearest the plate, so
+    turning it keeps its contact with the plate. Where both ends are equally
+    far (a skeleton with a loop) the lower end is the pivot (ties: the
+    start). Point handles are their own pivot.
+
+The pivots depend on the handles and the print direction only, so they are
+computed once per problem (:class:`framework.energy.EnergyContext`), never
+per evaluation.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from .handles import Handles
+
+__all__ = ["PIVOTS", "JOINT_TOLERANCE", "Skeleton", "skeleton_graph", "joint_pivots", "rotation_centres"]
+
+#: The pivot choices (``handles.pivot``), the default first.
+PIVOTS = ("centroid", "joint")
+
+#: Bone ends closer than this fraction of the handles' bounding-box diagonal are one joint.
+JOINT_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True, eq=False)
+class Skeleton:
+    """The joint graph of the bone handles.
+
+    Attributes
+    ----------
+    bones : (b,) handle indices of the bones (point handles are not in the graph)
+    joints : (k, d) joint positions (the first end seen of each cluster)
+    bone_joints : (b, 2) joint index of each bone's start and end
+    component : (b,) connected component of each bone, numbered from 0 in bone order
+    roots : (c,) per component, the position in ``bones`` of its root bone
+    root_joints : (c,) per component, its root joint
+    """
+
+    bones: np.ndarray
+    joints: np.ndarray
+    bone_joints: np.ndarray
+    component: np.ndarray
+    roots: np.ndarray
+    root_joints: np.ndarray
+
+
+def skeleton_graph(handles: Handles, up: np.ndarray) -> Skeleton:
+    """The skeleton graph of ``handles``' bones with its roots for print direction ``up`` (module docstring)."""
+    up = _unit(up, handles.dim)
+    bones = np.flatnonzero(handles.is_bone)
+    b = len(bones)
+    if b == 0:
+        empty = np.zeros(0, dtype=np.int64)
+        return Skeleton(bones, np.zeros((0, handles.dim)), np.zeros((0, 2), dtype=np.int64), empty, empty, empty)
+    ends = np.concatenate([handles.starts[bones], handles.ends[bones]])  # (2b, d): starts, then ends
+    joint_of = _cluster(ends, np.concatenate([handles.starts, handles.ends]))
+    bone_joints = np.stack([joint_of[:b], joint_of[b:]], axis=1)
+    first = np.full(int(joint_of.max()) + 1, len(ends))
+    np.minimum.at(first, joint_of, np.arange(len(ends)))
+    joints = ends[first]
+    # Components: the joints linked by bones.
+    component = _in_order_of_appearance(_components(len(joints), bone_joints)[bone_joints[:, 0]])
+    heights = joints @ up
+    lowest = heights[bone_joints].min(axis=1)
+    roots, root_joints = [], []
+    for c in range(int(component.max()) + 1):
+        members = np.flatnonzero(component == c)
+        root = int(members[np.argmin(lowest[members])])  # argmin: the first of equals
+        s, e = bone_joints[root]
+        roots.append(root)
+        root_joints.append(int(e if heights[e] < heights[s] else s))
+    return Skeleton(bones, joints, bone_joints, component, np.array(roots, dtype=np.int64), np.array(root_joints, dtype=np.int64))
+
+
+def joint_pivots(handles: Handles, up: np.ndarray) -> np.ndarray:
+    """(m, d) each bone's joint (the end nearer its skeleton's root) and each point handle's point."""
+    skeleton = skeleton_graph(handles, up)
+    up = _unit(up, handles.dim)
+    pivots = np.array(handles.starts, dtype=float, copy=True)  # point handles: their point
+    if not len(skeleton.bones):
+        return pivots
+    hops = _hops_from_roots(skeleton)
+    heights = skeleton.joints @ up
+    for k, handle in enumerate(skeleton.bones):
+        s, e = skeleton.bone_joints[k]
+        nearer_end = hops[e] < hops[s] or (hops[e] == hops[s] and heights[e] < heights[s])
+        pivots[handle] = handles.ends[handle] if nearer_end else handles.starts[handle]
+    return pivots
+
+
+def rotation_centres(handles: Handles, up: np.ndarray, pivot: str = "centroid") -> np.ndarray:
+    """(m, d) the centre of rotation of each handle for the ``pivot`` choice (module docstring)."""
+    if pivot == "centroid":
+        return np.asarray(handles.centroids, dtype=float)
+    if pivot == "joint":
+        return joint_pivots(handles, up)
+    from .errors import ConfigError
+
+    raise ConfigError(f"handles.pivot = {pivot!r} is not a pivot choice", f"use one of {', '.join(PIVOTS)}")
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def _unit(up: np.ndarray, dim: int) -> np.ndarray:
+    up = np.asarray(up, dtype=float)
+    norm = float(np.linalg.norm(up))
+    if up.shape != (dim,) or not norm > 0:
+        raise ValueError(f"the print direction must be a non-zero {dim}-vector, got {up.tolist()}")
+    return up / norm
+
+
+def _cluster(points: np.ndarray, everything: np.ndarray) -> np.ndarray:
+    """(len(points),) a cluster label per point: points within the joint tolerance
+    (of the diagonal of ``everything``'s bounding box) share one, numbered from 0
+    in order of first appearance."""
+    if not len(points):
+        return np.zeros(0, dtype=np.int64)
+    from scipy.spatial import cKDTree
+
+    diagonal = float(np.linalg.norm(np.ptp(everything, axis=0)))
+    tolerance = JOINT_TOLERANCE * max(diagonal, np.finfo(float).tiny)
+    pairs = cKDTree(points).query_pairs(tolerance, output_type="ndarray")
+    return _in_order_of_appearance(_components(len(points), pairs))
+
+
+def _components(count: int, links: np.ndarray) -> np.ndarray:
+    """(count,) connected-component label of each of ``count`` nodes joined by ``links`` (l, 2)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    links = np.asarray(links, dtype=np.int64).reshape(-1, 2)
+    graph = coo_matrix((np.ones(len(links)), (links[:, 0], links[:, 1])), shape=(count, count))
+    return connected_components(graph, directed=False)[1]
+
+
+def _in_order_of_appearance(labels: np.ndarray) -> np.ndarray:
+    """The same partition as ``labels``, renumbered 0, 1, ... in order of first appearance."""
+    if not len(labels):
+        return np.zeros(0, dtype=np.int64)
+    _, first_seen, inverse = np.unique(labels, return_index=True, return_inverse=True)
+    return np.argsort(np.argsort(first_seen))[inverse].astype(np.int64)
+
+
+def _hops_from_roots(skeleton: Skeleton) -> np.ndarray:
+    """(k,) bones between each joint and its component's root joint (breadth-first search)."""
+    neighbours: list[list[int]] = [[] for _ in range(len(skeleton.joints))]
+    for s, e in skeleton.bone_joints:
+        neighbours[s].append(int(e))
+        neighbours[e].append(int(s))
+    hops = np.full(len(skeleton.joints), -1, dtype=np.int64)
+    for root in skeleton.root_joints:
+        hops[root] = 0
+        queue = deque([int(root)])
+        while queue:
+            joint = queue.popleft()
+            for other in neighbours[joint]:
+                if hops[other] < 0:
+                    hops[other] = hops[joint] + 1
+                    queue.append(other)
+    return hops
