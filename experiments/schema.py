@@ -129,11 +129,15 @@ class LimitsConf:
     """The largest distortion a result may have (null switches a limit off); the
     defaults are framework.limits.Limits's: Hausdorff after the best rigid
     alignment as a fraction of the diagonal, |volume change| as a fraction,
-    the largest edge strain, no inverted element, overlap as a fraction of the volume."""
+    the largest edge strain of the volume mesh, the ``strain_quantile``
+    quantile of the surface's area-weighted edge strain, no inverted element,
+    overlap as a fraction of the volume."""
 
     hausdorff: Optional[float] = _LIMIT_DEFAULTS.hausdorff
     volume: Optional[float] = _LIMIT_DEFAULTS.volume
     stretch: Optional[float] = _LIMIT_DEFAULTS.stretch
+    strain: Optional[float] = _LIMIT_DEFAULTS.strain
+    strain_quantile: float = _LIMIT_DEFAULTS.strain_quantile
     inverted: bool = _LIMIT_DEFAULTS.inverted
     overlap: Optional[float] = _LIMIT_DEFAULTS.overlap
 

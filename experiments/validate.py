@@ -377,14 +377,18 @@ def _limits(node: Any):
     from supportless.framework.limits import Limits
 
     values = {}
-    for name in ("hausdorff", "volume", "stretch", "overlap"):
+    for name in ("hausdorff", "volume", "stretch", "strain", "overlap"):
         value = node[name]
         if value is not None:
             value = _number(value, f"limits.{name}", low=0, open_low=True, fix=f"give limits.{name} a positive value, or limits.{name}=null to switch it off")
         values[name] = value
+    quantile = _number(
+        node.strain_quantile, "limits.strain_quantile", low=0, high=1, open_low=True,
+        fix="give limits.strain_quantile in (0, 1], e.g. 0.99 (1: the largest surface strain)",
+    )
     if not isinstance(node.inverted, bool):
         raise ConfigError(f"limits.inverted = {node.inverted!r} is not true or false", "set limits.inverted=true (forbid inverted elements) or false")
-    return Limits(**values, inverted=bool(node.inverted))
+    return Limits(**values, strain_quantile=quantile, inverted=bool(node.inverted))
 
 
 def _read_checkpoint(path: Path, optimizer) -> Any:

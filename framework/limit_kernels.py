@@ -346,3 +346,131 @@ def _element_limits_any(V, edges, inverse_squared_lengths, elements, inverse_vol
         flattest[p] = least
         volume[p] = total
     return strain, flattest, volume
+
+
+# --------------------------------------------------------------------------- surface strain quantile
+
+
+#: Bins of the strain histogram that narrows the selection of :func:`_surface_strain_quantiles`.
+STRAIN_BINS = 256
+
+
+@njit(parallel=True, cache=True)
+def _surface_strain_quantiles(V, edges, inverse_lengths, weights, target):
+    """(P,) the weighted quantile of the edge strains |l'/l - 1| of each shape.
+
+    V is (P, n >= s, d) (the edges index its first rows); ``inverse_lengths``
+    (e,) are 1 / rest length; ``target`` is q times the total weight. The
+    quantile is the smallest strain s with weight(strain <= s) >= target.
+
+    Per shape: one pass for the strains and their maximum; one pass that bins
+    the weights in STRAIN_BINS equal bins over [0, max] (the bin of a strain
+    grows with it, so every strain of a lower bin is smaller than every one of
+    a higher bin); the bin where the cumulative weight reaches ``target`` holds
+    the answer, which :func:`_weighted_select` finds among that bin's strains
+    alone. No sort; the selection sees a few edges, not all of them (on the
+    figure's surface at P = 200 this is twice as fast as selecting among all).
+    Not ``fastmath``: the comparisons must be exact so that the value returned
+    is one of the strains.
+    """
+    P, d = V.shape[0], V.shape[2]
+    E = edges.shape[0]
+    out = np.empty(P)
+    for p in prange(P):
+        strain = np.empty(E)
+        W = V[p]
+        largest = 0.0
+        if d == 3:
+            for e in range(E):
+                i, j = edges[e, 0], edges[e, 1]
+                gx, gy, gz = W[i, 0] - W[j, 0], W[i, 1] - W[j, 1], W[i, 2] - W[j, 2]
+                s = abs(np.sqrt(gx * gx + gy * gy + gz * gz) * inverse_lengths[e] - 1.0)
+                strain[e] = s
+                largest = max(largest, s)
+        else:
+            for e in range(E):
+                i, j = edges[e, 0], edges[e, 1]
+                s = 0.0
+                for k in range(d):
+                    g = W[i, k] - W[j, k]
+                    s += g * g
+                s = abs(np.sqrt(s) * inverse_lengths[e] - 1.0)
+                strain[e] = s
+                largest = max(largest, s)
+        if not largest > 0.0:  # all zero (the rest pose), or NaN
+            out[p] = largest
+            continue
+        scale = STRAIN_BINS / largest
+        mass = np.zeros(STRAIN_BINS)
+        count = np.zeros(STRAIN_BINS, dtype=np.int64)
+        for e in range(E):
+            b = min(int(strain[e] * scale), STRAIN_BINS - 1)
+            mass[b] += weights[e]
+            count[b] += 1
+        below = 0.0
+        chosen = STRAIN_BINS - 1  # where rounding leaves the total short of target (q = 1): the top bin
+        for b in range(STRAIN_BINS):
+            if below + mass[b] >= target:
+                chosen = b
+                break
+            below += mass[b]
+        if chosen == STRAIN_BINS - 1 and below + mass[chosen] < target:
+            below = 0.0
+            for b in range(STRAIN_BINS - 1):
+                below += mass[b]
+        values = np.empty(count[chosen])
+        share = np.empty(count[chosen])
+        k = 0
+        for e in range(E):
+            if min(int(strain[e] * scale), STRAIN_BINS - 1) == chosen:
+                values[k] = strain[e]
+                share[k] = weights[e]
+                k += 1
+        out[p] = _weighted_select(values, share, target - below)
+    return out
+
+
+@njit(cache=True)
+def _weighted_select(values, weights, target):
+    """The smallest v of ``values`` with sum(weights[values <= v]) >= target (0 < target
+    <= sum(weights), weights > 0): quickselect with a three-way partition
+    (median-of-three pivot), reordering both arrays in place.
+
+    Invariant: the answer lies in values[lo:hi+1], and ``below`` (the weight of
+    everything left of lo, all smaller) is < target.
+    """
+    lo, hi = 0, len(values) - 1
+    below = 0.0
+    pivot = values[0] if len(values) else np.nan
+    while lo < hi:
+        a, b, c = values[lo], values[(lo + hi) >> 1], values[hi]
+        pivot = max(min(a, b), min(max(a, b), c))
+        lt, i, gt = lo, lo, hi
+        less = 0.0
+        equal = 0.0
+        while i <= gt:
+            v = values[i]
+            if v < pivot:
+                values[i], values[lt] = values[lt], v
+                weights[i], weights[lt] = weights[lt], weights[i]
+                less += weights[lt]
+                lt += 1
+                i += 1
+            elif v > pivot:
+                values[i], values[gt] = values[gt], v
+                weights[i], weights[gt] = weights[gt], weights[i]
+                gt -= 1
+            else:
+                equal += weights[i]
+                i += 1
+        # values[lo:lt] < pivot, values[lt:gt+1] == pivot, values[gt+1:hi+1] > pivot
+        if below + less >= target:
+            hi = lt - 1
+        elif below + less + equal >= target:
+            return pivot
+        else:
+            below += less + equal
+            lo = gt + 1
+    if lo == hi:
+        return values[lo]
+    return pivot  # rounding left nothing above the last pivot: it is the largest value

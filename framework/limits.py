@@ -21,6 +21,21 @@ is inside it and positive breaks it (``value / limit - 1``):
     |l' / l - 1|: an edge along any direction of an element sees a stretch
     between that element's smallest and largest singular value, so this is
     the local stretch along the mesh's own edges.
+``strain``
+    A high quantile (``strain_quantile``, default 0.99) of the surface's edge
+    strain |l' / l - 1|, area-weighted: what a person sees, where ``stretch``
+    is one edge's maximum (and linear blend skinning always concentrates
+    strain at a joint). Each edge of the surface weighs a share of its
+    adjacent facets' rest areas: a triangle gives a third of its area to each
+    of its three edges (in 2D a boundary segment is its own edge and gives it
+    its length), so the weights sum to the surface area. The weighted
+    q-quantile is the smallest edge strain s such that the edges with strain
+    <= s weigh at least q of the total (q = 1: the largest strain), to within
+    ``TIE_TOLERANCE`` of the total (on a grid the cumulative weight can meet q
+    exactly, and the order of summation must not decide). Measured
+    on the proxy surface in the optimizer's loop (a compiled selection per
+    particle, :func:`framework.limit_kernels._surface_strain_quantiles`) and
+    on the written full-resolution surface after the run.
 ``inverted``
     No element turned inside out: the constraint is -min_e(vol'_e / vol_e),
     0 when the flattest element is flat.
@@ -41,11 +56,11 @@ from typing import Callable, Mapping
 
 import numpy as np
 from .errors import ConfigError
-from .limit_kernels import TET_EDGES, _aligned_deviations, _element_limits, _tet_limits
-from .solid import simplex_volumes
+from .limit_kernels import TET_EDGES, _aligned_deviations, _element_limits, _surface_strain_quantiles, _tet_limits
+from .solid import boundary_facets, simplex_volumes
 
 #: Constraint names in the order of the columns of ``LimitSet.__call__``.
-NAMES = ("hausdorff", "volume", "stretch", "inverted", "overlap")
+NAMES = ("hausdorff", "volume", "stretch", "strain", "inverted", "overlap")
 
 
 @dataclass(frozen=True)
@@ -57,6 +72,9 @@ class Limits:
     hausdorff : fraction of the rest bounding-box diagonal (aligned deviation)
     volume : |volume change| / rest volume
     stretch : largest edge strain |l'/l - 1| of the volume mesh
+    strain : bound on the ``strain_quantile`` quantile of the surface's
+        area-weighted edge strain (module docstring); off by default
+    strain_quantile : q in (0, 1] of ``strain``
     inverted : forbid inverted elements
     overlap : doubly covered volume / rest volume
     """
@@ -64,11 +82,17 @@ class Limits:
     hausdorff: float | None = 0.05
     volume: float | None = 0.01
     stretch: float | None = 0.10
+    strain: float | None = None
+    strain_quantile: float = 0.99
     inverted: bool = True
     overlap: float | None = 1e-6
 
     def __post_init__(self):
-        for name in ("hausdorff", "volume", "stretch", "overlap"):
+        q = self.strain_quantile
+        if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 < q <= 1.0:
+            raise ConfigError(f"limit strain_quantile = {q!r} is outside (0, 1]", "give strain_quantile in (0, 1], e.g. 0.99 (1: the largest strain)")
+        object.__setattr__(self, "strain_quantile", float(q))
+        for name in ("hausdorff", "volume", "stretch", "strain", "overlap"):
             value = getattr(self, name)
             if value is None:
                 continue
@@ -81,7 +105,7 @@ class Limits:
     @classmethod
     def none(cls) -> "Limits":
         """Every limit switched off."""
-        return cls(hausdorff=None, volume=None, stretch=None, inverted=False, overlap=None)
+        return cls(hausdorff=None, volume=None, stretch=None, strain=None, inverted=False, overlap=None)
 
     @property
     def active(self) -> tuple[str, ...]:
@@ -200,6 +224,64 @@ class ElementGauge:
         return _element_limits(V, self.edges, self._inverse_squared_lengths, self.elements, self._inverse_volumes)
 
 
+#: The strain quantile's cumulative weight may fall short of q by this fraction of the total (rounding).
+TIE_TOLERANCE = 1e-12
+
+
+class SurfaceStrainGauge:
+    """Area-weighted edge strain of a surface, precomputed once (module docstring, ``strain``).
+
+    Parameters
+    ----------
+    vertices : (s, d) rest positions
+    facets : (f, d) surface facets: triangles in 3D, boundary segments in 2D
+    """
+
+    def __init__(self, vertices: np.ndarray, facets: np.ndarray):
+        vertices = np.asarray(vertices, dtype=float)
+        facets = np.asarray(facets, dtype=np.int64)
+        k = facets.shape[1]
+        # Every facet's edges (3 per triangle, 1 per segment), each with its share of the facet's area.
+        pairs = np.concatenate([facets[:, [i, j]] for i in range(k) for j in range(i + 1, k)])
+        corners = vertices[facets]
+        if k == 3:  # a triangle's area
+            measure = 0.5 * np.linalg.norm(np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0]), axis=1)
+        else:  # a segment's length
+            measure = np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1)
+        shares = np.tile(measure / (k * (k - 1) // 2), k * (k - 1) // 2)
+        edges, inverse = np.unique(np.sort(pairs, axis=1), axis=0, return_inverse=True)
+        weights = np.bincount(inverse.ravel(), weights=shares, minlength=len(edges))
+        lengths = np.linalg.norm(vertices[edges[:, 0]] - vertices[edges[:, 1]], axis=1)
+        # Zero-length edges have no strain, and edges of zero weight (of flat facets only) count for nothing.
+        keep = (lengths > 1e-12 * max(lengths.max(initial=0.0), 1e-300)) & (weights > 0)
+        self.edges = np.ascontiguousarray(edges[keep])
+        self.weights = np.ascontiguousarray(weights[keep])
+        self.rest_lengths = lengths[keep]
+        self._inverse_lengths = np.ascontiguousarray(1.0 / self.rest_lengths)
+        self.total_weight = float(self.weights.sum())
+
+    def strains(self, deformed: np.ndarray) -> np.ndarray:
+        """(P, e) edge strains |l'/l - 1| of deformed positions (P, n >= s, d)."""
+        V = np.asarray(deformed, dtype=float)
+        return np.abs(np.linalg.norm(V[:, self.edges[:, 0]] - V[:, self.edges[:, 1]], axis=2) * self._inverse_lengths - 1.0)
+
+    def quantile(self, deformed: np.ndarray, q: float) -> np.ndarray:
+        """(P,) the weighted q-quantile of the edge strains of deformed positions (P, n >= s, d)."""
+        V = np.ascontiguousarray(deformed, dtype=np.float64)
+        if not len(self.edges):
+            return np.zeros(len(V))
+        # TIE_TOLERANCE: on a grid the weights are exact multiples of each other and the
+        # cumulative weight can meet q exactly; the order of summation must not decide then.
+        target = (float(q) - TIE_TOLERANCE) * self.total_weight
+        return _surface_strain_quantiles(V, self.edges, self._inverse_lengths, self.weights, target)
+
+
+def surface_facets(faces: np.ndarray, dim: int) -> np.ndarray:
+    """The surface of a written mesh: its triangles in 3D, the boundary segments of its planar triangles in 2D."""
+    faces = np.asarray(faces, dtype=np.int64)
+    return faces if dim == 3 else boundary_facets(faces)
+
+
 # --------------------------------------------------------------------------- batched constraints
 
 
@@ -243,6 +325,9 @@ class LimitSet:
         if "overlap" in self.names and overlap is None:
             raise ValueError("the overlap limit needs an overlap measure")
         self.overlap = overlap
+        # The proxy surface's edge strain, for the strain quantile.
+        self.surface_strain = SurfaceStrainGauge(self.rest_surface, self.surface_faces) if "strain" in self.names else None
+        self._written_strain: tuple | None = None
         # An input that already overlaps itself keeps its rest pose feasible: the
         # limit bounds the overlap the deformation adds.
         self.rest_overlap = 0.0
@@ -267,6 +352,8 @@ class LimitSet:
                 out["stretch"] = strain
             if "inverted" in self.names:
                 out["inverted"] = -flattest
+        if self.surface_strain is not None:
+            out["strain"] = self.surface_strain.quantile(batch.surface_rows, self.limits.strain_quantile)
         if "overlap" in self.names:
             out["overlap"] = np.asarray(self.overlap(batch), dtype=float)
         return {n: out[n] for n in self.names}
@@ -290,13 +377,22 @@ class LimitSet:
         values = self.normalise(self.measure(batch))
         return values.reshape(len(batch), len(self.names))
 
+    def written_strain_gauge(self, output) -> SurfaceStrainGauge:
+        """The :class:`SurfaceStrainGauge` of the written surface ``output`` (an
+        OutputSurface), made once: step_back measures it some twenty times."""
+        if self._written_strain is None or self._written_strain[0] is not output:
+            facets = surface_facets(output.faces, output.vertices.shape[1])
+            self._written_strain = (output, SurfaceStrainGauge(output.vertices, facets))
+        return self._written_strain[1]
+
 
 # --------------------------------------------------------------------------- the written result
 
 
 def measure_result(problem, x: np.ndarray) -> dict[str, float]:
     """Every active limit measured on what is written: the full-resolution surface
-    (aligned deviation, volume) and the volume mesh (stretch, inversion, overlap).
+    (aligned deviation, volume, strain quantile) and the volume mesh (stretch,
+    inversion, overlap).
 
     The deviation is the largest corresponding-vertex distance after Kabsch over
     all output vertices, an upper bound of the point-to-surface Hausdorff
@@ -328,6 +424,9 @@ def measure_result(problem, x: np.ndarray) -> dict[str, float]:
             out["stretch"] = float(strain[0])
         if "inverted" in names:
             out["inverted"] = float(-flattest[0])
+    if "strain" in names:
+        gauge = limit_set.written_strain_gauge(problem.output)
+        out["strain"] = float(gauge.quantile(deformed_V[None], limit_set.limits.strain_quantile)[0])
     if "overlap" in names:
         out["overlap"] = float(np.asarray(limit_set.overlap(problem.batch(x[None])))[0])
     return out

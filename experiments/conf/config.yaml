@@ -25,6 +25,8 @@ limits:
   hausdorff: 0.05        # deviation after the best rigid alignment / bounding-box diagonal
   volume: 0.01           # |volume change| / rest volume
   stretch: 0.1           # largest edge strain |l'/l - 1| of the volume mesh
+  strain: null           # bound on a high quantile of the surface's area-weighted edge strain |l'/l - 1| (what a person sees); null: off
+  strain_quantile: 0.99  # the quantile q in (0, 1] that limits.strain bounds (1: the largest surface strain)
   inverted: true         # no element turned inside out
   overlap: 1.0e-06       # added doubly covered volume / rest volume
 

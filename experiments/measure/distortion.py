@@ -1,4 +1,5 @@
-"""Distortion of a result against its rest shape: Hausdorff distance after the best rigid alignment, volumes, inverted elements."""
+"""Distortion of a result against its rest shape: Hausdorff distance after the best rigid alignment, volumes,
+inverted elements, and the area-weighted quantiles of the surface's edge strain."""
 
 from __future__ import annotations
 
@@ -6,9 +7,14 @@ import numpy as np
 
 from supportless.framework.solid import simplex_volumes
 
-from .support import _check_surface
+from .support import _check_surface, facet_normals_and_areas
 
-__all__ = ["enclosed_volume", "hausdorff_after_alignment", "inverted_elements", "kabsch", "point_surface_distances"]
+__all__ = [
+    "enclosed_volume", "hausdorff_after_alignment", "inverted_elements", "kabsch", "point_surface_distances", "surface_strain_quantiles",
+]
+
+#: The quantiles of the surface strain every run records (result.json metrics.after.strain_p50 ...), and their keys.
+STRAIN_QUANTILES = {"strain_p50": 0.5, "strain_p90": 0.9, "strain_p99": 0.99, "strain_max": 1.0}
 
 
 # --------------------------------------------------------------------------- distortion
@@ -143,3 +149,44 @@ def inverted_elements(deformed_volume_vertices: np.ndarray, elements: np.ndarray
     """
     volumes = simplex_volumes(np.asarray(deformed_volume_vertices, dtype=float), np.asarray(elements))
     return int(np.count_nonzero(volumes <= 0.0))
+
+
+def surface_strain_quantiles(rest: np.ndarray, deformed: np.ndarray, faces: np.ndarray, quantiles) -> np.ndarray:
+    """Area-weighted quantiles of the surface's edge strain |l'/l - 1|.
+
+    The same definition as the ``strain`` limit (framework/limits.py), computed
+    here by a sort, independently of its compiled selection: each edge of the
+    surface weighs a third of the rest area of each triangle it borders (a 2D
+    boundary segment weighs its length); the q-quantile is the smallest strain
+    s whose edges with strain <= s weigh at least q of the total (to 1e-12 of
+    the total: on a grid the cumulative weight can meet q exactly). q = 1 is
+    the largest strain.
+
+    Parameters
+    ----------
+    rest, deformed : (n, d) vertices sharing ``faces``; faces : (f, d) triangles (3D) or edges (2D)
+    quantiles : sequence of q in (0, 1]
+
+    Returns
+    -------
+    (len(quantiles),) array (NaN without edges)
+    """
+    rest, faces = _check_surface(rest, faces)
+    deformed = np.asarray(deformed, dtype=float)
+    k = faces.shape[1]
+    per_facet = k * (k - 1) // 2
+    pairs = np.concatenate([faces[:, [i, j]] for i in range(k) for j in range(i + 1, k)])
+    _, areas = facet_normals_and_areas(rest, faces)
+    edges, which = np.unique(np.sort(pairs, axis=1), axis=0, return_inverse=True)
+    weights = np.bincount(which.ravel(), weights=np.tile(areas / per_facet, per_facet), minlength=len(edges))
+    length = np.linalg.norm(rest[edges[:, 0]] - rest[edges[:, 1]], axis=1)
+    keep = (length > 1e-12 * length.max(initial=0.0)) & (weights > 0)
+    if not keep.any():
+        return np.full(len(quantiles), np.nan)
+    edges, weights, length = edges[keep], weights[keep], length[keep]
+    strain = np.abs(np.linalg.norm(deformed[edges[:, 0]] - deformed[edges[:, 1]], axis=1) / length - 1.0)
+    order = np.argsort(strain, kind="stable")
+    cumulative = np.cumsum(weights[order])
+    total = cumulative[-1]
+    at = np.searchsorted(cumulative, (np.asarray(quantiles, dtype=float) - 1e-12) * total, side="left")
+    return strain[order][np.minimum(at, len(order) - 1)]

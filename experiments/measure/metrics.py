@@ -9,7 +9,7 @@ measurement:
   rasteriser) and risky facets, not counting facets on the build plate;
 * :mod:`.distortion` -- Hausdorff distance to the rest surface after the
   best rigid (Kabsch) alignment, point-to-surface both ways; enclosed volume,
-  inverted elements;
+  inverted elements; the area-weighted quantiles of the surface edge strain;
 * :func:`outcome_metrics` -- all of them in one JSON-able dict.
 
 :mod:`experiments.measure.outcome` applies them to a Problem's result;
@@ -33,7 +33,7 @@ import numpy as np
 
 from supportless.framework.solid import simplex_volumes
 
-from .distortion import enclosed_volume, hausdorff_after_alignment, inverted_elements
+from .distortion import STRAIN_QUANTILES, enclosed_volume, hausdorff_after_alignment, inverted_elements, surface_strain_quantiles
 from .support import _check_surface, _unit, facet_normals_and_areas, risky_facets, support_volume
 
 __all__ = ["outcome_metrics"]
@@ -79,6 +79,8 @@ def outcome_metrics(
         rest_support_volume, support_volume, support_reduction (1 - deformed/rest),
         rest_risky_area, risky_area, rest_risky_facets, risky_facets,
         hausdorff, hausdorff_rel (to the rest bounding-box diagonal),
+        strain_p50, strain_p90, strain_p99, strain_max (the surface's
+        area-weighted edge strain |l'/l - 1|, :func:`.distortion.surface_strain_quantiles`),
         rest_volume, volume, volume_change_rel, inverted_elements,
         self_intersection_volume (and rest_self_intersection_volume when
         given), diagonal
@@ -99,6 +101,8 @@ def outcome_metrics(
     )
     distance, relative = hausdorff_after_alignment(rest, deformed, faces)
     out["hausdorff"], out["hausdorff_rel"] = distance, relative
+    strains = surface_strain_quantiles(rest, deformed, faces, list(STRAIN_QUANTILES.values()))
+    out.update({key: float(value) for key, value in zip(STRAIN_QUANTILES, strains)})
     if elements is not None and rest_volume_vertices is not None and deformed_volume_vertices is not None:
         rest_volume = float(simplex_volumes(np.asarray(rest_volume_vertices, float), np.asarray(elements)).sum())
         volume = float(simplex_volumes(np.asarray(deformed_volume_vertices, float), np.asarray(elements)).sum())

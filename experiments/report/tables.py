@@ -39,6 +39,10 @@ METRIC_COLUMNS = (
     ("risky_area_before", ("metrics", "before", "risky_area"), "risky area, rest"),
     ("risky_area_after", ("metrics", "after", "risky_area"), "risky area, result"),
     ("hausdorff_rel", ("metrics", "after", "hausdorff_rel"), "Hausdorff distance after rigid alignment / diagonal"),
+    ("strain_p50", ("metrics", "after", "strain_p50"), "median surface edge strain |l'/l - 1|, area-weighted"),
+    ("strain_p90", ("metrics", "after", "strain_p90"), "90th percentile of the surface edge strain, area-weighted"),
+    ("strain_p99", ("metrics", "after", "strain_p99"), "99th percentile of the surface edge strain, area-weighted"),
+    ("strain_max", ("metrics", "after", "strain_max"), "largest surface edge strain"),
     ("volume_change_rel", ("metrics", "after", "volume_change_rel"), "relative volume change"),
     ("inverted_elements", ("metrics", "after", "inverted_elements"), "inverted volume elements"),
     ("self_intersection", ("metrics", "after", "self_intersection_volume"), "self-intersection volume"),
@@ -48,6 +52,7 @@ METRIC_COLUMNS = (
     ("limit_hausdorff", ("limits", "values", "hausdorff", "value"), "aligned deviation bound / diagonal, as the limit measures it"),
     ("limit_volume", ("limits", "values", "volume", "value"), "|volume change| as the limit measures it"),
     ("limit_stretch", ("limits", "values", "stretch", "value"), "largest edge strain of the volume mesh"),
+    ("limit_strain", ("limits", "values", "strain", "value"), "the strain limit's quantile of the surface edge strain, as it measures it"),
     ("step_back", ("limits", "step_back"), "scale t of the optimizer's point kept (1: as found)"),
 )
 #: The summary leads with the slicer's figure (where a run measured it), then the column-cast proxy.
