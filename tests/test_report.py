@@ -275,3 +275,16 @@ def test_report_command_takes_points(sweep, tmp_path, capsys):
 
     assert main([str(sweep), "--out", str(tmp_path / "cli"), "--point", "prototype=41.5,22,0.04"]) == 0
     assert (tmp_path / "cli" / "report_pareto.png").is_file()
+
+
+def test_the_strain_percentiles_and_the_strain_limit_are_columns(sweep, tmp_path):
+    data = json.loads((sweep / "0" / "result.json").read_text())
+    data["metrics"]["after"].update({"strain_p50": 0.001, "strain_p90": 0.05, "strain_p99": 0.19, "strain_max": 0.81})
+    data["limits"] = {"values": {"strain": {"limit": 0.2, "value": 0.19, "margin": 0.05}}, "binding": "strain", "step_back": 1.0}
+    (sweep / "0" / "result.json").write_text(json.dumps(data))
+    rows = read_csv(report.write_report([sweep], tmp_path / "out").files["csv"])
+    assert [rows[0][k] for k in ("strain_p50", "strain_p90", "strain_p99", "strain_max", "limit_strain")] == [
+        "0.001", "0.05", "0.19", "0.81", "0.19",
+    ]
+    assert rows[1]["strain_p99"] == ""  # not measured: empty, not zero
+    assert "strain_p99" in (tmp_path / "out" / "report.md").read_text()
