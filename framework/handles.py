@@ -167,16 +167,42 @@ def _checked(starts, ends, dim: int, origin: str) -> Handles:
 
 
 def write_handles(path, handles: Handles) -> None:
-    """Write handles as JSON (the format :func:`read_handles` reads), atomically."""
+    """Write handles in the format :func:`read_handles` reads back to the same
+    arrays, atomically: JSON, or a libigl ``.tgf`` when ``path`` ends in .tgf.
+
+    In a .tgf, bones that meet at a joint (ends with the exact same
+    coordinates) use one vertex line, so the file is a skeleton.
+    """
     import json
+    from pathlib import Path
 
     from .atomic import atomic_write_text
 
+    if Path(path).suffix.lower() == ".tgf":
+        atomic_write_text(path, _tgf_text(handles))
+        return
     items = [
         {"bone": [s.tolist(), e.tolist()]} if bone else {"point": s.tolist()}
         for s, e, bone in zip(handles.starts, handles.ends, handles.is_bone)
     ]
     atomic_write_text(path, json.dumps({"handles": items}, indent=2))
+
+
+def _tgf_text(handles: Handles) -> str:
+    # read_handles puts a .tgf's bones first and its lone vertices (point handles)
+    # after them, so only handles in that order come back in the same order.
+    is_bone = handles.is_bone
+    if is_bone.any() and not is_bone[: int(is_bone.sum())].all():
+        from .errors import HandleError
+
+        raise HandleError("a .tgf file lists bones before point handles", "write the handles as .json, or put the bones first")
+    index: dict[tuple[float, ...], int] = {}
+    for p in list(handles.starts[is_bone]) + list(handles.ends[is_bone]) + list(handles.starts[~is_bone]):
+        index.setdefault(tuple(float(c) for c in p), len(index) + 1)
+    # repr of a float reads back to the same float.
+    lines = [f"{i} " + " ".join(repr(c) for c in p) for p, i in index.items()] + ["#"]
+    lines += [f"{index[tuple(map(float, s))]} {index[tuple(map(float, e))]}" for s, e in zip(handles.starts[is_bone], handles.ends[is_bone])]
+    return "\n".join(lines + ["#"]) + "\n"
 
 
 # ---------------------------------------------------------------- placement

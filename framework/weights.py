@@ -13,53 +13,133 @@ def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
     """The volume-mesh vertices each handle constrains.
 
     A point handle takes its nearest vertex; a bone takes the nearest vertex
-    of each of a dense row of samples along its segment. Handles must lie
-    inside the solid and must not share vertices, except bones of one
-    skeleton near the joint they share (their common vertices are split
-    between them by :func:`boundary_conditions`).
+    of each of a dense row of samples along its segment. A vertex that several
+    bones claim (near the joint they share, or where two bones of a narrow V
+    run side by side) goes to the bone whose segment is nearest; a vertex
+    equally near several bones (the joint itself) is kept by each of them and
+    split 1 / k by :func:`boundary_conditions`, as libigl's
+    ``boundary_conditions`` does.
+
+    Refused (:class:`HandleError`): a handle outside the solid; a point handle
+    whose vertex another handle also claims; two identical bones; bones that
+    cross away from a shared end; a handle left without a vertex of its own
+    after the split (its weight would be undefined).
     """
     from scipy.spatial import cKDTree
 
     check_inside(solid, handles)
-    tree = cKDTree(solid.vertices)
     spacing = _mean_edge_length(solid)
-    constrained: list[np.ndarray] = []
+    check_bones_are_apart(handles, spacing)
+    tree = cKDTree(solid.vertices)
+    claimed: list[np.ndarray] = []
     for start, end in zip(handles.starts, handles.ends):
         samples = max(2, int(np.ceil(np.linalg.norm(end - start) / (0.5 * spacing))) + 1)
         points = start + np.linspace(0.0, 1.0, samples)[:, None] * (end - start)
-        constrained.append(np.unique(tree.query(points)[1]))
-    check_every_part_has_a_handle(solid, constrained)
-    owner: dict[int, int] = {}
-    for j, ids in enumerate(constrained):
-        for v in ids.tolist():
-            if v in owner and not _at_a_shared_joint(handles, owner[v], j, solid.vertices[v], spacing):
+        claimed.append(np.unique(tree.query(points)[1]))
+    check_every_part_has_a_handle(solid, claimed)
+    return _split_shared_vertices(solid.vertices, handles, claimed, spacing)
+
+
+def point_segment_distance(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
+    """(p,) distance from ``points[k]`` to the segment ``starts[k]``-``ends[k]`` (a point when they are equal)."""
+    direction = ends - starts
+    length2 = np.einsum("pd,pd->p", direction, direction)
+    t = np.einsum("pd,pd->p", points - starts, direction) / np.where(length2 > 0, length2, 1.0)
+    nearest = starts + np.clip(t, 0.0, 1.0)[:, None] * direction
+    return np.linalg.norm(points - nearest, axis=1)
+
+
+def _split_shared_vertices(vertices: np.ndarray, handles: Handles, claimed: list[np.ndarray], spacing: float) -> list[np.ndarray]:
+    """Each claimed vertex to the handle(s) nearest it; see :func:`handle_vertices`."""
+    m = len(handles)
+    pairs_vertex = np.concatenate(claimed)
+    pairs_handle = np.concatenate([np.full(len(ids), j) for j, ids in enumerate(claimed)])
+    claims = np.bincount(pairs_vertex, minlength=len(vertices))
+    contested = claims[pairs_vertex] > 1
+    is_bone = handles.is_bone
+    point_pairs = contested & ~is_bone[pairs_handle]
+    if point_pairs.any():
+        v = pairs_vertex[np.flatnonzero(point_pairs)[0]]
+        i, j = sorted(pairs_handle[pairs_vertex == v].tolist())[:2]
+        raise HandleError(
+            f"handles {i} and {j} are closer than the volume mesh resolution ({spacing:.3g}): both hold the vertex at "
+            f"{np.round(vertices[v], 4).tolist()}",
+            f"remove one of them, move them apart (at least {spacing:.3g}), or use a finer volume mesh (smaller volume.edge_length)",
+        )
+    keep = np.ones(len(pairs_vertex), dtype=bool)
+    if contested.any():
+        rows = np.flatnonzero(contested)
+        distance = point_segment_distance(vertices[pairs_vertex[rows]], handles.starts[pairs_handle[rows]], handles.ends[pairs_handle[rows]])
+        # The nearest distance among the claimers of each contested vertex.
+        nearest = np.full(len(vertices), np.inf)
+        np.minimum.at(nearest, pairs_vertex[rows], distance)
+        # Exact ties (to rounding) are shared, 1 / k each: the joint itself, or
+        # a vertex on the bisector of a symmetric V.
+        keep[rows] = distance <= nearest[pairs_vertex[rows]] + 1e-9 * spacing
+    owned = [pairs_vertex[keep & (pairs_handle == j)] for j in range(m)]
+    holders = np.bincount(pairs_vertex[keep], minlength=len(vertices))
+    for j in range(m):
+        if not (holders[owned[j]] == 1).any():
+            rivals = sorted(set(pairs_handle[np.isin(pairs_vertex, claimed[j]) & keep & (pairs_handle != j)].tolist()))
+            raise HandleError(
+                f"handle {j} keeps no volume-mesh vertex of its own: handle(s) {', '.join(map(str, rivals))} lie as near "
+                f"or nearer to every vertex it holds (closer than the volume mesh resolution, {spacing:.3g})",
+                f"remove handle {j} or move it apart from handle {rivals[0]}, or use a finer volume mesh (smaller volume.edge_length)",
+            )
+    return owned
+
+
+def check_bones_are_apart(handles: Handles, spacing: float) -> None:
+    """Raise HandleError for two identical bones, or two bones that cross away from a shared end.
+
+    Bones of one skeleton meet only at joints, where they share the exact same
+    end coordinates (as a .tgf file gives them).
+    """
+    bones = np.flatnonzero(handles.is_bone)
+    a, b = handles.starts, handles.ends
+    tolerance = 1e-9 * max(1.0, spacing)
+    for x, i in enumerate(bones):
+        for j in bones[x + 1 :]:
+            same = np.abs(a[i] - a[j]).max() <= tolerance and np.abs(b[i] - b[j]).max() <= tolerance
+            flipped = np.abs(a[i] - b[j]).max() <= tolerance and np.abs(b[i] - a[j]).max() <= tolerance
+            if same or flipped:
+                raise HandleError(f"handles {i} and {j} are the same bone", f"remove one of them (handle {j})")
+            shares_an_end = min(np.abs(p - q).max() for p in (a[i], b[i]) for q in (a[j], b[j])) <= tolerance
+            if shares_an_end:
+                continue  # a joint: a narrow V is fine, and an overlap is caught by the split
+            gap, where = segment_segment_distance(a[i], b[i], a[j], b[j])
+            if gap <= tolerance:
                 raise HandleError(
-                    f"handles {owner[v]} and {j} are closer than the volume mesh resolution ({spacing:.3g})",
-                    "remove one of them, move them apart, or use a finer volume mesh (smaller volume.edge_length)",
+                    f"bones {i} and {j} cross at {np.round(where, 4).tolist()} without sharing an end",
+                    "move one of them, or end both at one joint with the exact same coordinates",
                 )
-            owner.setdefault(v, j)
-    return constrained
 
 
-def _at_a_shared_joint(handles: Handles, i: int, j: int, point: np.ndarray, spacing: float) -> bool:
-    """Whether bones i and j share an end (a skeleton's joint) and ``point`` is next to it."""
-    ends = []
-    for k in (i, j):
-        if np.array_equal(handles.starts[k], handles.ends[k]):
-            return False  # a point handle: never shared
-        ends.append((handles.starts[k], handles.ends[k]))
-    for a in ends[0]:
-        for b in ends[1]:
-            if np.linalg.norm(a - b) <= 1e-9 * max(1.0, spacing) and np.linalg.norm(point - a) <= 2.0 * spacing:
-                return True
-    return False
+def segment_segment_distance(p0: np.ndarray, p1: np.ndarray, q0: np.ndarray, q1: np.ndarray) -> tuple[float, np.ndarray]:
+    """The distance between segments p0-p1 and q0-q1, and the point of the first nearest the second.
+
+    The closest pair of points by the clamped closed form (Ericson, Real-Time
+    Collision Detection, 5.1.9), both segments of non-zero length.
+    """
+    d1, d2, r = p1 - p0, q1 - q0, p0 - q0
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    c, b = float(d1 @ r), float(d1 @ d2)
+    denominator = a * e - b * b
+    s = float(np.clip((b * f - c * e) / denominator, 0.0, 1.0)) if denominator > 1e-15 * a * e else 0.0
+    t = (b * s + f) / e
+    if t < 0.0:
+        t, s = 0.0, float(np.clip(-c / a, 0.0, 1.0))
+    elif t > 1.0:
+        t, s = 1.0, float(np.clip((b - c) / a, 0.0, 1.0))
+    on_p, on_q = p0 + s * d1, q0 + t * d2
+    return float(np.linalg.norm(on_p - on_q)), on_p
 
 
 def boundary_conditions(constrained: list[np.ndarray], m: int) -> tuple[np.ndarray, np.ndarray]:
     """The constrained vertices ``b`` and their weights ``bc`` (rows sum to 1).
 
-    A vertex constrained by k bones (at their shared joint) gets 1 / k from
-    each, as libigl's ``boundary_conditions`` does.
+    A vertex constrained by k bones (equally near all of them: their shared
+    joint) gets 1 / k from each, as libigl's ``boundary_conditions`` does.
     """
     b = np.unique(np.concatenate(constrained)).astype(np.int64)
     counts = np.zeros((len(b), m))

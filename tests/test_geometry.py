@@ -89,9 +89,9 @@ def test_bones_of_one_skeleton_share_their_joint(grid_box):
     np.testing.assert_array_equal(W[shared], 0.5)  # split between the two bones, as libigl does
     np.testing.assert_array_equal(W[np.setdiff1d(first, shared), 0], 1.0)
     np.testing.assert_array_equal(W[np.setdiff1d(second, shared), 1], 1.0)
-    # Bones that cross without sharing an end still collide.
+    # Bones that cross without sharing an end are refused.
     crossing = Handles(np.array([[-1.5, 0.0, 0.0], [0.0, -0.75, 0.0]]), np.array([[1.5, 0.0, 0.0], [0.0, 0.75, 0.0]]))
-    with pytest.raises(HandleError, match="closer than the volume mesh resolution"):
+    with pytest.raises(HandleError, match=r"bones 0 and 1 cross at \[0.0, 0.0, 0.0\] without sharing an end"):
         handle_vertices(grid_box, crossing)
 
 
