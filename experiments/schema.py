@@ -53,8 +53,9 @@ class HandlesConf:
     """Where the skinning handles come from.
 
     source : ``default`` (the built-in shape's own handles; ``auto`` for files),
-        ``auto`` (farthest-point sampling inside the solid) or a .json/.tgf path.
-    count : number of automatic handles.
+        ``auto`` (farthest-point sampling inside the solid), ``skeleton`` (bones
+        along the solid's curve skeleton) or a .json/.tgf path.
+    count : number of automatic handles (of bones for ``skeleton``).
     path : only for ``handles=file``; ``source`` interpolates it.
     """
 

@@ -244,7 +244,7 @@ def validate(cfg: DictConfig) -> Settings:
     if cfg.handles.source is None:
         raise HandleError("no handles file is given (handles.path is not set)", "add handles.path=/path/to/rig.tgf, or use handles=auto")
     source = str(cfg.handles.source)
-    if source not in ("default", "auto"):
+    if source not in ("default", "auto", "skeleton"):
         path = _absolute(source)
         if path.is_dir():
             raise HandleError(f"handles path {path} is a directory, not a handles file", "give the .tgf or .json file inside it")

@@ -33,9 +33,11 @@ log = logging.getLogger(__name__)
 class HandleSpec:
     """Where handles come from.
 
-    source : "auto" (farthest-point sampling inside the solid), "default"
-        (the built-in shape's own set; "auto" for files), or a .json/.tgf path.
-    count : number of automatic handles.
+    source : "auto" (farthest-point sampling inside the solid), "skeleton"
+        (about ``count`` bones along the solid's curve skeleton,
+        framework/skeleton.py), "default" (the built-in shape's own set; "auto"
+        for files), or a .json/.tgf path.
+    count : number of automatic handles (bones for "skeleton").
     """
 
     source: str = "default"
@@ -133,10 +135,17 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | Non
     return solid_from_elements(arrays["vertices"], arrays["elements"]), digest("tetwild-mesh", arrays["vertices"], arrays["elements"])
 
 
-def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> Handles:
-    """Handles as the spec says, validated against the solid's dimension."""
+#: Handle sources placed by the code (not read from a file or a built-in's own set).
+AUTOMATIC_SOURCES = ("auto", "skeleton")
+
+
+def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None, cache: Cache | None = None, solid_key: str = "") -> Handles:
+    """Handles as the spec says, validated against the solid's dimension; a
+    skeleton is cached under ``solid_key`` (the volume mesh it was made for)."""
     if spec.source == "default" and defaults is not None:
         return defaults
+    if spec.source == "skeleton":
+        return _cached_skeleton(solid, spec.count, cache if cache is not None else Cache(enabled=False), solid_key)
     if spec.source in ("auto", "default"):
         if spec.count < 1:
             raise HandleError(f"HandleSpec.count = {spec.count} is below 1", "ask for at least one handle")
@@ -145,6 +154,24 @@ def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None) -> 
         parts, count = connected_parts(solid)
         return farthest_point_handles(solid.vertices, spec.count, prefer=interior, parts=parts if count > 1 else None)
     return read_handles(spec.source, solid.dim)
+
+
+def _cached_skeleton(solid: Solid, count: int, cache: Cache, solid_key: str) -> Handles:
+    from importlib.metadata import version
+
+    from .skeleton import SKELETON_VERSION, skeleton_handles
+
+    if count < 1:
+        raise HandleError(f"HandleSpec.count = {count} is below 1", "ask for at least one bone")
+    key = digest("skeleton", solid_key or digest(solid.vertices, solid.elements), int(count), SKELETON_VERSION, version("pygel3d"))
+
+    def compute():
+        log.info("computing the curve skeleton of %d boundary facets (cached afterwards)", len(solid.boundary))
+        handles = skeleton_handles(solid, count)
+        return {"starts": handles.starts, "ends": handles.ends}
+
+    arrays = cache.get_or_compute("skeleton", key, compute)
+    return Handles(np.asarray(arrays["starts"], dtype=float), np.asarray(arrays["ends"], dtype=float))
 
 
 def prepare(
@@ -170,13 +197,13 @@ def prepare(
     carried = None
     if mesh.dim == 3 and mesh.tets is None:
         # Parts too small for the volume mesh move as one piece (framework/small_parts.py).
-        automatic = handles.source == "auto" or (handles.source == "default" and defaults is None)
+        automatic = handles.source in AUTOMATIC_SOURCES or (handles.source == "default" and defaults is None)
         carried = small_parts.plan(mesh.vertices, mesh.faces, solid, volume.edge_length, automatic_handles=automatic)
         if carried.removed_elements:
             solid, solid_key = carried.solid, digest(solid_key, "without-small-parts", carried.removed_elements)
         notices.extend([carried.notice] if carried.notice else [])
     lap("small parts")
-    chosen = choose_handles(handles, solid, defaults)
+    chosen = choose_handles(handles, solid, defaults, cache, solid_key)
     lap("handles")
     if chosen.dim != solid.dim:
         raise HandleError(f"handles are {chosen.dim}D but the shape is {solid.dim}D", f"give {solid.dim}D handles")

@@ -25,19 +25,40 @@ def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
     cross away from a shared end; a handle left without a vertex of its own
     after the split (its weight would be undefined).
     """
-    from scipy.spatial import cKDTree
-
     check_inside(solid, handles)
     spacing = _mean_edge_length(solid)
     check_bones_are_apart(handles, spacing)
+    claimed = claimed_vertices(solid, handles, spacing)
+    check_every_part_has_a_handle(solid, claimed)
+    owned, orphans = _split_shared_vertices(solid.vertices, handles, claimed, spacing)
+    if orphans:
+        j, rivals = orphans[0]
+        raise HandleError(
+            f"handle {j} keeps no volume-mesh vertex of its own: handle(s) {', '.join(map(str, rivals))} lie as near "
+            f"or nearer to every vertex it holds (closer than the volume mesh resolution, {spacing:.3g})",
+            f"remove handle {j} or move it apart from handle {rivals[0]}, or use a finer volume mesh (smaller volume.edge_length)",
+        )
+    return owned
+
+
+def claimed_vertices(solid: Solid, handles: Handles, spacing: float) -> list[np.ndarray]:
+    """For each handle, the nearest vertex of each of its samples (every half ``spacing``)."""
+    from scipy.spatial import cKDTree
+
     tree = cKDTree(solid.vertices)
     claimed: list[np.ndarray] = []
     for start, end in zip(handles.starts, handles.ends):
         samples = max(2, int(np.ceil(np.linalg.norm(end - start) / (0.5 * spacing))) + 1)
         points = start + np.linspace(0.0, 1.0, samples)[:, None] * (end - start)
         claimed.append(np.unique(tree.query(points)[1]))
-    check_every_part_has_a_handle(solid, claimed)
-    return _split_shared_vertices(solid.vertices, handles, claimed, spacing)
+    return claimed
+
+
+def handles_without_vertices(solid: Solid, handles: Handles) -> list[int]:
+    """The handles that the split of shared vertices leaves with no vertex of their own."""
+    spacing = _mean_edge_length(solid)
+    _, orphans = _split_shared_vertices(solid.vertices, handles, claimed_vertices(solid, handles, spacing), spacing)
+    return [j for j, _ in orphans]
 
 
 def point_segment_distance(points: np.ndarray, starts: np.ndarray, ends: np.ndarray) -> np.ndarray:
@@ -49,8 +70,12 @@ def point_segment_distance(points: np.ndarray, starts: np.ndarray, ends: np.ndar
     return np.linalg.norm(points - nearest, axis=1)
 
 
-def _split_shared_vertices(vertices: np.ndarray, handles: Handles, claimed: list[np.ndarray], spacing: float) -> list[np.ndarray]:
-    """Each claimed vertex to the handle(s) nearest it; see :func:`handle_vertices`."""
+def _split_shared_vertices(vertices: np.ndarray, handles: Handles, claimed: list[np.ndarray], spacing: float):
+    """Each claimed vertex to the handle(s) nearest it; see :func:`handle_vertices`.
+
+    Returns the vertices each handle keeps, and (handle, [rivals]) for each
+    handle left without a vertex of its own.
+    """
     m = len(handles)
     pairs_vertex = np.concatenate(claimed)
     pairs_handle = np.concatenate([np.full(len(ids), j) for j, ids in enumerate(claimed)])
@@ -78,15 +103,12 @@ def _split_shared_vertices(vertices: np.ndarray, handles: Handles, claimed: list
         keep[rows] = distance <= nearest[pairs_vertex[rows]] + 1e-9 * spacing
     owned = [pairs_vertex[keep & (pairs_handle == j)] for j in range(m)]
     holders = np.bincount(pairs_vertex[keep], minlength=len(vertices))
+    orphans = []
     for j in range(m):
         if not (holders[owned[j]] == 1).any():
             rivals = sorted(set(pairs_handle[np.isin(pairs_vertex, claimed[j]) & keep & (pairs_handle != j)].tolist()))
-            raise HandleError(
-                f"handle {j} keeps no volume-mesh vertex of its own: handle(s) {', '.join(map(str, rivals))} lie as near "
-                f"or nearer to every vertex it holds (closer than the volume mesh resolution, {spacing:.3g})",
-                f"remove handle {j} or move it apart from handle {rivals[0]}, or use a finer volume mesh (smaller volume.edge_length)",
-            )
-    return owned
+            orphans.append((j, rivals))
+    return owned, orphans
 
 
 def check_bones_are_apart(handles: Handles, spacing: float) -> None:

@@ -1,0 +1,5 @@
+# Bones along the solid's curve skeleton (pygel3d's local separators, cut down to
+# about `count` bones, joints at its branch points; framework/skeleton.py). The run
+# writes them to handles.json: edit it and rerun with handles=file handles.path=...
+source: skeleton
+count: 12   # about this many bones (more where a curved limb needs them to stay inside)
