@@ -61,8 +61,9 @@ class HandlesConf:
     """Where the skinning handles come from.
 
     source : ``default`` (the built-in shape's own handles; ``auto`` for files),
-        ``auto`` (farthest-point sampling inside the solid) or a .json/.tgf path.
-    count : number of automatic handles.
+        ``auto`` (farthest-point sampling inside the solid), ``skeleton`` (bones
+        along the solid's curve skeleton) or a .json/.tgf path.
+    count : number of automatic handles (of bones for ``skeleton``).
     path : only for ``handles=file``; ``source`` interpolates it.
     pivot : where each handle turns: ``centroid`` (its point or midpoint) or
         ``joint`` (a bone's end nearer its skeleton's root; framework/pivots.py).
