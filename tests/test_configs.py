@@ -114,7 +114,11 @@ def sweep_values(key: str, value: str) -> list[str]:
     return list(override.sweep_string_iterator()) if override.is_sweep_override() else [str(override.value())]
 
 
-@pytest.mark.parametrize("preset", options("experiment"))
+#: Presets for one run (``supportless run +experiment=NAME``), not sweeps.
+SINGLE_RUN_PRESETS = ("pose",)
+
+
+@pytest.mark.parametrize("preset", [p for p in options("experiment") if p not in SINGLE_RUN_PRESETS])
 def test_every_preset_composes_and_each_sweep_value_validates(preset):
     cfg = compose_app([f"+experiment={preset}"], hydra=True)
     params = cfg.hydra.sweeper.params
@@ -125,6 +129,28 @@ def test_every_preset_composes_and_each_sweep_value_validates(preset):
         assert len(values) >= 2, f"{preset}: {key} takes a single value"
         for v in values:
             validate(compose_app([f"+experiment={preset}", f"{key}={v}"]))
+
+
+def test_single_run_presets_compose_validate_and_sweep_nothing():
+    for preset in SINGLE_RUN_PRESETS:
+        cfg = compose_app([f"+experiment={preset}"], hydra=True)
+        assert not cfg.hydra.sweeper.params, f"{preset} is a single-run preset"
+        validate(compose_app([f"+experiment={preset}"]))
+
+
+def test_pose_preset_bounds_what_a_person_sees_and_keeps_the_defaults_elsewhere():
+    pose = compose_app(["+experiment=pose"])
+    default = compose_app([])
+    assert pose.handles.source == "skeleton" and pose.handles.pivot == "joint"
+    assert (pose.bounds.max_angle_deg, pose.bounds.max_translation) == (45.0, 0.2)
+    assert pose.limits.hausdorff is None and pose.limits.stretch is None
+    assert pose.limits.strain == 0.2 and pose.limits.strain_quantile == 0.99
+    assert pose.limits.volume == 0.01 and pose.limits.inverted is True and pose.limits.overlap == 1e-6
+    # Keeping the shape stays the default: the preset changes nothing unless asked for.
+    assert default.handles.source == "default" and default.handles.pivot == "centroid"
+    assert default.limits.hausdorff == 0.05 and default.limits.stretch == 0.1 and default.limits.strain is None
+    # The preset works on any mesh: a file given first keeps it.
+    assert compose_app(["mesh=arch", "+experiment=pose"]).mesh.spec == "builtin:arch"
 
 
 def test_ablation_drops_every_default_term_in_turn():
