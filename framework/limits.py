@@ -276,6 +276,46 @@ class SurfaceStrainGauge:
         return _surface_strain_quantiles(V, self.edges, self._inverse_lengths, self.weights, target)
 
 
+#: Facets of the written surface whose strain the optimiser's loop measures: all of
+#: them up to this many, else this many drawn at random once (a fixed seed).
+LOOP_STRAIN_FACETS = 4000
+
+
+class WrittenStrainSample:
+    """The strain quantile of the written surface, measured in the optimiser's loop.
+
+    The limit is on the written surface, so the loop measures that surface: its
+    facets (or, past ``max_facets``, a fixed random sample of them, each with its
+    own area) skinned from their own rows of the written surface's LBS matrix. The
+    proxy surface's edges are longer and average a joint's strain over their
+    length, so its quantile understates the written one: on the built-in figure
+    re-posed through a skeleton the proxy's p99 was 0.199 where the written
+    surface's was 0.273, and the step back then undid a third of the pose.
+
+    Parameters
+    ----------
+    output : OutputSurface (``vertices``, ``faces``, ``lbs``)
+    max_facets : the sample's size
+    seed : of the sample
+    """
+
+    def __init__(self, output, max_facets: int = LOOP_STRAIN_FACETS, seed: int = 0):
+        facets = surface_facets(output.faces, output.vertices.shape[1])
+        self.exact = len(facets) <= max_facets
+        if not self.exact:
+            pick = np.random.default_rng(seed).choice(len(facets), size=max_facets, replace=False)
+            facets = facets[np.sort(pick)]
+        used, local = np.unique(facets, return_inverse=True)
+        self.gauge = SurfaceStrainGauge(output.vertices[used], local.reshape(facets.shape))
+        self.lbs = np.ascontiguousarray(output.lbs[used])
+
+    def quantile(self, batch, q: float) -> np.ndarray:
+        """(P,) the q-quantile of the sampled written facets' edge strain for a DeformationBatch."""
+        from . import skinning
+
+        return self.gauge.quantile(skinning.deform(self.lbs, batch.transforms), q)
+
+
 def surface_facets(faces: np.ndarray, dim: int) -> np.ndarray:
     """The surface of a written mesh: its triangles in 3D, the boundary segments of its planar triangles in 2D."""
     faces = np.asarray(faces, dtype=np.int64)
@@ -300,7 +340,7 @@ class LimitSet:
     (0 on the limit, > 0 breaks it), one column per ``names`` entry.
     """
 
-    def __init__(self, context, limits: Limits, overlap: Callable | None = None):
+    def __init__(self, context, limits: Limits, overlap: Callable | None = None, output=None):
         self.limits = limits
         self.names = limits.active
         rig = context.rig
@@ -325,8 +365,15 @@ class LimitSet:
         if "overlap" in self.names and overlap is None:
             raise ValueError("the overlap limit needs an overlap measure")
         self.overlap = overlap
-        # The proxy surface's edge strain, for the strain quantile.
-        self.surface_strain = SurfaceStrainGauge(self.rest_surface, self.surface_faces) if "strain" in self.names else None
+        # The strain quantile: of the written surface (``output``, an OutputSurface) when
+        # given, as measure_result measures it; else of the proxy surface.
+        self.surface_strain = None
+        self.written_strain_sample = None
+        if "strain" in self.names:
+            if output is not None:
+                self.written_strain_sample = WrittenStrainSample(output)
+            else:
+                self.surface_strain = SurfaceStrainGauge(self.rest_surface, self.surface_faces)
         self._written_strain: tuple | None = None
         # An input that already overlaps itself keeps its rest pose feasible: the
         # limit bounds the overlap the deformation adds.
@@ -352,7 +399,9 @@ class LimitSet:
                 out["stretch"] = strain
             if "inverted" in self.names:
                 out["inverted"] = -flattest
-        if self.surface_strain is not None:
+        if self.written_strain_sample is not None:
+            out["strain"] = self.written_strain_sample.quantile(batch, self.limits.strain_quantile)
+        elif self.surface_strain is not None:
             out["strain"] = self.surface_strain.quantile(batch.surface_rows, self.limits.strain_quantile)
         if "overlap" in self.names:
             out["overlap"] = np.asarray(self.overlap(batch), dtype=float)

@@ -289,6 +289,6 @@ def build_problem(
         # The overlap limit measures what the intersection term measures; both read
         # one ray cast per batch (DeformationBatch.shared).
         overlap = ENERGIES.create("intersection", context) if limits.overlap is not None else None
-        limit_set = LimitSet(context, limits, overlap=overlap)
+        limit_set = LimitSet(context, limits, overlap=overlap, output=prepared.output)
     return Problem(context, energy, lower, upper, prepared.output, limits=limit_set)
 

@@ -125,6 +125,27 @@ def test_the_written_surface_is_measured_and_stepped_back_into_the_strain_limit(
     assert surface_strain_quantiles(rest_V, problem.deform(stepped.x)[0], faces, [0.9])[0] <= 0.01
 
 
+def test_the_loop_measures_the_written_surface_which_the_proxy_understates(mushroom):
+    """The optimiser's strain column is the written surface's quantile (measure_result's),
+    exactly while the written surface has at most LOOP_STRAIN_FACETS facets; a random
+    sample of its facets estimates it past that."""
+    from supportless.framework.limits import WrittenStrainSample
+
+    problem = build_problem(mushroom, limits=Limits(hausdorff=None, volume=None, stretch=None, strain=0.5, strain_quantile=0.95))
+    sample = problem.limits.written_strain_sample
+    assert sample is not None and sample.exact
+    X = 0.5 * np.random.default_rng(1).uniform(problem.lower, problem.upper, size=(6, len(problem.lower)))
+    loop = problem.limits.measure(problem.batch(X))["strain"]
+    rest_V, faces = problem.rest()
+    written = [surface_strain_quantiles(rest_V, problem.deform(x)[0], faces, [0.95])[0] for x in X]
+    np.testing.assert_allclose(loop, written, rtol=1e-9)
+    # A sample of a quarter of the facets, with their own areas, lands near the whole.
+    quarter = WrittenStrainSample(problem.output, max_facets=len(faces) // 4, seed=0)
+    assert not quarter.exact
+    estimate = quarter.quantile(problem.batch(X), 0.95)
+    np.testing.assert_allclose(estimate, written, rtol=0.25)
+
+
 @pytest.mark.parametrize(
     "kwargs, message",
     [
