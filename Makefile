@@ -14,8 +14,10 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
+# The default job: the built-in figure (arms held out) re-posed through its own
+# automatic skeleton under the pose preset, judged by the slicer when installed.
 run: $(STAMP)
-	$(BIN)/supportless run
+	$(BIN)/supportless run mesh=figure +experiment=pose
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q
