@@ -38,7 +38,7 @@ from supportless.optimizers.optimizer import interrupt_inside
 from supportless.optimizers.orientation import OrientationOptions, distinct_orientations, orientation_at, search_orientation
 
 from .schema import Mode
-from .select import Selection, SliceFunction, candidate_points, select
+from .select import DEFAULT_FINALISTS, Selection, SliceFunction, candidate_points, judge_by_slicer, select
 
 __all__ = ["Budget", "Judge", "Oriented", "Plan", "ProblemSpec", "Solution", "orient", "orientation_term", "plan", "solve"]
 
@@ -169,12 +169,16 @@ class Judge:
     top_k : candidates the slicer judges besides the rest pose (0: the optimum,
         stepped back into the limits, is returned)
     archive : distinct candidates the optimizer keeps for it
-    slice_fn : support filament of meshes at one scale (None: no slicer)
+    slice_fn : support filament of meshes at one scale and given turns (None: no slicer)
+    turns : S, the turns about the print direction each compared figure is the mean of
+    finalists : candidates sliced at every turn after the one-turn first pass
     """
 
     top_k: int = 0
     archive: int = 16
     slice_fn: SliceFunction | None = None
+    turns: int = 1
+    finalists: int = DEFAULT_FINALISTS
 
 
 @dataclass(eq=False)
@@ -248,7 +252,7 @@ class Plan:
         top_k = 0 if result.status in (Status.INTERRUPTED, Status.ERROR) else judge.top_k
         candidates = candidate_points(result, problem)
         try:
-            selection = select(problem, candidates, top_k=top_k, slice_fn=judge.slice_fn)
+            selection = select(problem, candidates, top_k=top_k, slice_fn=judge.slice_fn, turns=judge.turns, finalists=judge.finalists)
         except (KeyboardInterrupt, SystemError) as error:
             if isinstance(error, SystemError) and not interrupt_inside(error):
                 raise
@@ -347,10 +351,14 @@ def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | No
 
     The orientation search minimises a proxy. With a slicer (``judge.top_k``
     > 0) the ``top_k`` best distinct orientations it found
-    (:func:`optimizers.orientation.distinct_orientations`, best first) and the
-    shape as given are sliced, and the least support wins (ties: the shape as
-    given, then the better proxy value), so orienting never makes a part
-    worse. Every sliced orientation is recorded in ``Oriented.judged``.
+    (:func:`optimizers.orientation.distinct_orientations`, best first) are
+    judged against the shape as given by :func:`experiments.select.judge_by_slicer`:
+    a one-turn first pass, then the shape as given and the finalists at every
+    turn, and an orientation replaces the shape as given only when its
+    turn-averaged support is lower by more than the two spreads allow (ties:
+    the better proxy value), so orienting never makes a part worse by a gain
+    that is the slicer's noise. Every sliced orientation is recorded in
+    ``Oriented.judged``.
     """
     if judge is None or judge.top_k <= 0 or judge.slice_fn is None or prepared.rig.dim != 3:
         return oriented
@@ -362,25 +370,24 @@ def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | No
     ] or [found]
     faces = prepared.output.faces
     given = prepared.output.vertices
-    supports = [float(mm) for mm in judge.slice_fn([(given, faces)] + [(o.apply(given), faces) for o in choices])]
+    verdict = judge_by_slicer([(given, faces)] + [(o.apply(given), faces) for o in choices], judge.slice_fn, judge.turns, judge.finalists, "orientation")
+    plain = lambda v: float(v) if math.isfinite(v) else None  # noqa: E731
     judged = tuple(
         {"orientation": "as given" if i == 0 else f"found {i}", "angles": (np.zeros_like(found.angles) if i == 0 else o.angles).tolist(),
-         "energy": found.energy_before if i == 0 else o.energy_after, "slicer_support_mm": mm if math.isfinite(mm) else None}
-        for i, (o, mm) in enumerate(zip([None] + choices, supports))
+         "energy": found.energy_before if i == 0 else o.energy_after, "slicer_support_mm": plain(verdict.mean(i)),
+         "slicer_turns_mm": [plain(v) for v in verdict.supports[i]], "turns_deg": list(verdict.turns_deg)}
+        for i, o in enumerate([None] + choices)
     )
-    measured = [i for i, mm in enumerate(supports) if math.isfinite(mm)]
-    if not measured:
+    if verdict.chosen is None:
         return dataclasses.replace(oriented, judged=judged)
-    best = min(measured, key=lambda i: (supports[i], i))
+    best = verdict.chosen
+    given_mm = verdict.mean(0)
     if best == 0:
         identity = dataclasses.replace(
             found, rotation=np.eye(len(found.center)), angles=np.zeros_like(found.angles),
             energy_after=found.energy_before, parameters=np.zeros_like(found.parameters),
         )
-        notice = (
-            f"orientation judged by the slicer: the shape as given needs {supports[0]:.0f} mm of support filament, "
-            f"the {len(choices)} best orientations found {min(supports[1:]):.0f} mm or more; the shape is kept as given"
-        )
+        notice = f"orientation judged by the slicer: {verdict.note}; the shape is kept as given ({given_mm:.0f} mm of support filament over {len(verdict.turns_deg)} turns)"
         kept = Prepared(prepared.name, prepared.rig, prepared.output, oriented.prepared.notices + (notice,))
         return Oriented(kept, identity, oriented.search, oriented.seconds, judged)
     chosen = choices[best - 1]
@@ -388,7 +395,8 @@ def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | No
         return dataclasses.replace(oriented, judged=judged)
     notice = (
         f"orientation judged by the slicer: found {best} of {len(choices)} needs the least support "
-        f"({supports[best]:.0f} mm of filament; as given {supports[0]:.0f} mm, the proxy's best {supports[1]:.0f} mm)"
+        f"({verdict.mean(best):.0f} mm of filament over {len(verdict.turns_deg)} turns; as given {given_mm:.0f} mm, "
+        f"noise allowance {verdict.allowances[best]:.0f} mm)"
     )
     turned = Prepared(
         prepared.name, rotate_rig(prepared.rig, chosen),

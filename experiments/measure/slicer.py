@@ -8,6 +8,16 @@ the overhang threshold theta = 90 - alpha_max (METHOD 6); the G-code is parsed
 for the filament extruded under ``;TYPE:Support material`` and
 ``;TYPE:Support material interface``.
 
+PrusaSlicer's support pattern is axis-aligned, so the same part turned a few
+degrees about the print direction gets 3-20 % more or less support
+(``docs/bench/judge.md``). Every mesh is therefore sliced at S turns
+k * 90 / S degrees about the print direction, k = 0 .. S-1 (the pattern
+repeats every 90 degrees), and its support is the mean of those slices, with
+the smallest and largest beside it (:class:`SliceResult`). The slices of one
+call run in parallel, one PrusaSlicer process per core, each in a fresh
+temporary directory with a fresh ``--datadir``: nothing is reused between
+calls.
+
 Without PrusaSlicer (Debian package ``prusa-slicer``) nothing fails:
 :func:`slicer_available` says so, :func:`slicer_metrics` returns NaN values
 and a message telling how to install it, and the command
@@ -24,6 +34,7 @@ Entry points
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import re
@@ -46,6 +57,8 @@ __all__ = [
     "FilamentUse",
     "SlicerSettings",
     "SliceResult",
+    "DEFAULT_TURNS",
+    "turn_angles",
     "parse_gcode_filament",
     "slicer_executable",
     "slicer_available",
@@ -62,6 +75,26 @@ INSTALL_HINT = (
     "Fix: install it with `apt-get install prusa-slicer` (Debian/Ubuntu) or put "
     "`prusa-slicer` on PATH (or set SUPPORTLESS_PRUSA_SLICER to its path)"
 )
+
+
+#: Turns per slice figure: the noise table in docs/bench/judge.md.
+DEFAULT_TURNS = 4
+
+
+def turn_angles(turns: int) -> tuple[float, ...]:
+    """The S turns about the print direction every figure is averaged over:
+    k * 90 / S degrees, k = 0 .. S-1 (PrusaSlicer's support grid repeats every 90)."""
+    if isinstance(turns, bool) or not isinstance(turns, (int, np.integer)) or turns < 1:
+        raise ConfigError(f"turns = {turns!r} is not a whole number >= 1", "slice at 1 or more turns, e.g. 4")
+    return tuple(90.0 * k / int(turns) for k in range(int(turns)))
+
+
+def _turned_about_z(vertices: np.ndarray, degrees: float) -> np.ndarray:
+    if degrees == 0.0:
+        return vertices
+    a = math.radians(degrees)
+    c, s = math.cos(a), math.sin(a)
+    return vertices @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
 
 
 # --------------------------------------------------------------------------- G-code
@@ -193,10 +226,14 @@ class SlicerSettings:
     ----------
     size_mm : the largest extent over all compared meshes is scaled to this
     bed_mm : square bed side; meshes are centred on it
-    filament_diameter : mm, for the cm3 figures
+    filament_diameter : mm, for the cm3 and gram figures
     layer_height : mm
     timeout_s : per slicer call
     extra : further ``--key=value`` options passed to PrusaSlicer as given
+    config : a user's PrusaSlicer profile (.ini) loaded with ``--load``
+        (:mod:`.slicer_profile`); its layer height and filament are then the
+        profile's, and ``filament_diameter`` should be the profile's too
+    filament_density : g/cm3, for the gram figures (PLA's 1.24 by default)
     """
 
     size_mm: float = 120.0
@@ -205,9 +242,11 @@ class SlicerSettings:
     layer_height: float = 0.2
     timeout_s: float = 300.0
     extra: tuple[str, ...] = field(default_factory=tuple)
+    config: str | None = None
+    filament_density: float = 1.24
 
     def __post_init__(self):
-        for name in ("size_mm", "bed_mm", "filament_diameter", "layer_height", "timeout_s"):
+        for name in ("size_mm", "bed_mm", "filament_diameter", "layer_height", "timeout_s", "filament_density"):
             value = getattr(self, name)
             if not (np.isfinite(value) and value > 0):
                 raise ConfigError(f"slicer setting {name} = {value} is not positive", f"give {name} > 0")
@@ -220,10 +259,19 @@ class SlicerSettings:
     def filament_cm3(self, millimetres: float) -> float:
         return millimetres * math.pi * (0.5 * self.filament_diameter) ** 2 / 1000.0
 
+    def filament_g(self, millimetres: float) -> float:
+        return self.filament_cm3(millimetres) * self.filament_density
+
 
 @dataclass(frozen=True)
 class SliceResult:
-    """Support measured by the slicer on one mesh (NaN values and a message when unavailable)."""
+    """Support measured by the slicer on one mesh (NaN values and a message when unavailable).
+
+    ``support_mm``, ``support_cm3``, ``total_mm``, ``total_cm3`` and
+    ``support_share`` are means over the turns ``turns_deg``;
+    ``support_min_mm`` / ``support_max_mm`` are the least and most support of
+    one turn and ``support_turns_mm`` every turn's, in the order of ``turns_deg``.
+    """
 
     name: str
     support_mm: float
@@ -233,11 +281,37 @@ class SliceResult:
     support_share: float
     scale: float
     message: str | None = None
+    support_min_mm: float = float("nan")
+    support_max_mm: float = float("nan")
+    support_g: float = float("nan")
+    turns_deg: tuple[float, ...] = (0.0,)
+    support_turns_mm: tuple[float, ...] = ()
 
     @classmethod
-    def unavailable(cls, name: str, message: str, scale: float = float("nan")) -> "SliceResult":
+    def unavailable(cls, name: str, message: str, scale: float = float("nan"), turns_deg: Sequence[float] = (0.0,)) -> "SliceResult":
         nan = float("nan")
-        return cls(name, nan, nan, nan, nan, nan, scale, message)
+        return cls(name, nan, nan, nan, nan, nan, scale, message, turns_deg=tuple(turns_deg), support_turns_mm=(nan,) * len(turns_deg))
+
+    @classmethod
+    def over_turns(cls, name: str, turns: Sequence["SliceResult"], turns_deg: Sequence[float], scale: float) -> "SliceResult":
+        """One mesh's result from its slices at ``turns_deg`` (one each): the means
+        and the spread; unavailable with the first failure's message when a turn failed."""
+        failed = [t for t in turns if not t.ok]
+        if failed:
+            return cls.unavailable(name, failed[0].message or "a turn failed", scale, turns_deg)
+        support = np.array([t.support_mm for t in turns])
+        mean = lambda attr: float(np.mean([getattr(t, attr) for t in turns]))  # noqa: E731
+        return cls(
+            name=name, support_mm=float(support.mean()), support_cm3=mean("support_cm3"), support_g=mean("support_g"),
+            total_mm=mean("total_mm"), total_cm3=mean("total_cm3"), support_share=mean("support_share"),
+            scale=scale, support_min_mm=float(support.min()), support_max_mm=float(support.max()),
+            turns_deg=tuple(float(a) for a in turns_deg), support_turns_mm=tuple(float(v) for v in support),
+        )
+
+    @property
+    def support_spread_mm(self) -> float:
+        """Largest minus least support over the turns."""
+        return self.support_max_mm - self.support_min_mm
 
     @property
     def ok(self) -> bool:
@@ -261,33 +335,52 @@ def common_scale(meshes: Sequence[np.ndarray], up: np.ndarray, size_mm: float) -
     return size_mm / extent
 
 
-def _slice_one(
-    executable: str, vertices: np.ndarray, faces: np.ndarray, alpha_max: float, settings: SlicerSettings, workdir: Path, name: str
-) -> SliceResult:
-    stl = workdir / f"{name}.stl"
-    gcode = workdir / f"{name}.gcode"
-    write_stl(stl, vertices, faces)
+def _slicer_command(executable: str, alpha_max: float | None, settings: SlicerSettings, workdir: Path, stl: Path, gcode: Path) -> list[str]:
+    """PrusaSlicer's command line for one slice.
+
+    With a user profile (``settings.config``) it is loaded first and only what
+    the measurement needs is set after it: the bed and the centre (so the part
+    fits), supports on and automatic (so there is support to measure), no skirt
+    or brim (they are not support), and the overhang threshold only when
+    ``alpha_max`` is given. Its layer height, filament, support pattern and
+    spacing, "support on build plate only" and bridge settings are the
+    profile's own.
+    """
     centre = 0.5 * settings.bed_mm
     command = [
         executable,
         "--datadir", str(workdir / "datadir"),  # never read or write the user's profiles
         "--loglevel", "1",
         "--export-gcode",
+    ]
+    if settings.config is not None:
+        command += ["--load", str(settings.config)]
+    command += [
         f"--bed-shape=0x0,{settings.bed_mm:g}x0,{settings.bed_mm:g}x{settings.bed_mm:g},0x{settings.bed_mm:g}",
         f"--center={centre:g},{centre:g}",
         "--support-material",
         "--support-material-auto",
-        f"--support-material-threshold={slicer_threshold(alpha_max)}",
-        f"--filament-diameter={settings.filament_diameter:g}",
-        f"--layer-height={settings.layer_height:g}",
-        f"--first-layer-height={settings.layer_height:g}",
-        # No skirt or brim: the share is of the part and its support.
-        "--skirts=0",
-        "--brim-width=0",
-        *settings.extra,
-        "--output", str(gcode),
-        str(stl),
     ]
+    if alpha_max is not None:
+        command.append(f"--support-material-threshold={slicer_threshold(alpha_max)}")
+    if settings.config is None:
+        command += [
+            f"--filament-diameter={settings.filament_diameter:g}",
+            f"--layer-height={settings.layer_height:g}",
+            f"--first-layer-height={settings.layer_height:g}",
+        ]
+    # No skirt or brim: the share is of the part and its support.
+    command += ["--skirts=0", "--brim-width=0", *settings.extra, "--output", str(gcode), str(stl)]
+    return command
+
+
+def _slice_one(
+    executable: str, vertices: np.ndarray, faces: np.ndarray, alpha_max: float | None, settings: SlicerSettings, workdir: Path, name: str
+) -> SliceResult:
+    stl = workdir / f"{name}.stl"
+    gcode = workdir / f"{name}.gcode"
+    write_stl(stl, vertices, faces)
+    command = _slicer_command(executable, alpha_max, settings, workdir, stl, gcode)
     try:
         run = subprocess.run(command, capture_output=True, text=True, timeout=settings.timeout_s)
     except subprocess.TimeoutExpired:
@@ -303,6 +396,7 @@ def _slice_one(
         name=name,
         support_mm=use.support,
         support_cm3=settings.filament_cm3(use.support),
+        support_g=settings.filament_g(use.support),
         total_mm=use.total,
         total_cm3=settings.filament_cm3(use.total),
         support_share=use.support_share,
@@ -313,49 +407,64 @@ def _slice_one(
 def slice_meshes(
     meshes: Sequence[tuple[np.ndarray, np.ndarray]],
     up: Sequence[float] = (0.0, 0.0, 1.0),
-    alpha_max: float = 45.0,
+    alpha_max: float | None = 45.0,
     *,
     names: Sequence[str] | None = None,
     settings: SlicerSettings | None = None,
     keep_dir: str | os.PathLike | None = None,
     reference: int | None = None,
+    turns: int | None = None,
+    angles: Sequence[float] | None = None,
 ) -> list[SliceResult]:
-    """Slice several meshes at one common scale and measure their support.
+    """Slice several meshes at one common scale, each at several turns about the
+    print direction, and measure their support.
 
     Parameters
     ----------
     meshes : (vertices (n, 3), faces (f, 3)) pairs, outward triangle surfaces in
         one length unit (2D meshes are not sliceable and come back unavailable)
     up : print direction (mapped to the slicer's +z)
-    alpha_max : degrees; the slicer threshold is 90 - alpha_max
+    alpha_max : degrees; the slicer threshold is 90 - alpha_max; None: the
+        profile's own (``settings.config``), or PrusaSlicer's default without one
     names : one label per mesh (default mesh0, mesh1, ...)
     settings : :class:`SlicerSettings`
     keep_dir : if given, the STL and G-code files are written there and kept
     reference : index of the mesh whose largest extent is printed at
         ``settings.size_mm`` (the rest shape: every other mesh at its scale,
         as the outcome judge does); None: the largest extent of all
+    turns : S, the number of turns k * 90 / S degrees about the print
+        direction each mesh is sliced at (default 1: as given)
+    angles : the turns in degrees instead (each mesh at each of them); not with ``turns``
 
     Returns
     -------
-    one :class:`SliceResult` per mesh, in order; never raises because the
-    slicer is missing, fails or times out (the result carries the message)
+    one :class:`SliceResult` per mesh, in order, the mean over the turns with
+    its spread; never raises because the slicer is missing, fails or times out
+    (the result carries the message)
     """
+    if turns is not None and angles is not None:
+        raise ValueError("give turns or angles, not both")
+    angles = tuple(float(a) for a in angles) if angles is not None else turn_angles(1 if turns is None else turns)
+    if not angles:
+        raise ValueError("give at least one turn")
     settings = settings or SlicerSettings()
     names = list(names) if names is not None else [f"mesh{i}" for i in range(len(meshes))]
     if len(names) != len(meshes):
         raise ValueError("give one name per mesh")
+    not_3d = "2D shapes cannot be sliced (the slicer needs a 3D solid)"
     executable = slicer_executable()
     if executable is None:
-        return [SliceResult.unavailable(n, INSTALL_HINT) for n in names]
+        return [SliceResult.unavailable(n, INSTALL_HINT, turns_deg=angles) for n in names]
     up = np.asarray(up, dtype=float)
     if len(up) != 3:
-        return [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
+        return [SliceResult.unavailable(n, not_3d, turns_deg=angles) for n in names]
     sliceable = [np.asarray(V).ndim == 2 and np.asarray(V).shape[1] == 3 for V, _ in meshes]
     frames = [to_z_up(np.asarray(V, float), up) for (V, _), ok in zip(meshes, sliceable) if ok]
     if not frames:
-        return [SliceResult.unavailable(n, "2D shapes cannot be sliced (the slicer needs a 3D solid)") for n in names]
+        return [SliceResult.unavailable(n, not_3d, turns_deg=angles) for n in names]
     if reference is not None and not (0 <= reference < len(meshes) and sliceable[reference]):
         raise ValueError(f"reference {reference} is not a sliceable mesh of the {len(meshes)} given")
+    # The scale of the meshes as given, the same at every turn.
     scaled_by = frames if reference is None else [frames[sum(sliceable[:reference])]]
     scale = common_scale(scaled_by, (0.0, 0.0, 1.0), settings.size_mm)
     from concurrent.futures import ThreadPoolExecutor
@@ -364,31 +473,36 @@ def slice_meshes(
         workdir = Path(keep_dir) if keep_dir is not None else Path(tmp)
         workdir.mkdir(parents=True, exist_ok=True)
         frames_iter = iter(frames)
-        jobs = []
+        jobs = []  # (mesh index, vertices, faces, file stem), one per mesh and turn
+        stems: set[str] = set()
         for index, ((V, F), ok, name) in enumerate(zip(meshes, sliceable, names)):
             if not ok:
-                jobs.append(None)
                 continue
             placed = next(frames_iter) * scale
-            placed -= [0.0, 0.0, placed[:, 2].min()]  # on the bed
             safe = re.sub(r"[^A-Za-z0-9_.-]", "_", name) or "mesh"
-            if safe in {job[3] for job in jobs if job is not None}:
+            if safe in stems:
                 safe = f"{safe}-{index}"  # each slice its own files
-            jobs.append((placed, np.asarray(F, dtype=np.int64), name, safe))
+            stems.add(safe)
+            for k, degrees in enumerate(angles):
+                turned = _turned_about_z(placed, degrees)
+                turned = turned - [0.0, 0.0, turned[:, 2].min()]  # on the bed
+                stem = safe if len(angles) == 1 else f"{safe}-turn{k}"
+                jobs.append((index, turned, np.asarray(F, dtype=np.int64), stem))
 
         def run(job):
-            if job is None:
-                return None
-            placed, F, name, safe = job
-            result = _slice_one(executable, placed, F, alpha_max, settings, workdir, safe)
-            return SliceResult(**{**result.as_dict(), "name": name, "scale": scale})
+            _, placed, F, stem = job
+            return _slice_one(executable, placed, F, alpha_max, settings, workdir, stem)
 
-        # PrusaSlicer runs as its own process: one per core at a time (the threads only wait).
+        # PrusaSlicer runs as its own process (spawned, never a fork of this
+        # one): one per core at a time, the threads here only wait for them.
         with ThreadPoolExecutor(max_workers=max(1, min(len(jobs), os.cpu_count() or 1))) as pool:
             done = list(pool.map(run, jobs))
+    by_mesh: dict[int, list[SliceResult]] = {}
+    for job, result in zip(jobs, done):
+        by_mesh.setdefault(job[0], []).append(result)
     return [
-        result if result is not None else SliceResult.unavailable(name, "2D shapes cannot be sliced (the slicer needs a 3D solid)")
-        for result, name in zip(done, names)
+        SliceResult.over_turns(name, by_mesh[i], angles, scale) if i in by_mesh else SliceResult.unavailable(name, not_3d, turns_deg=angles)
+        for i, name in enumerate(names)
     ]
 
 
@@ -443,14 +557,21 @@ def slicer_metrics(
     return out
 
 
-def support_judge(up: Sequence[float], alpha_max: float, size_mm: float):
-    """The final judge's slice function (experiments.select.SliceFunction):
-    support filament in mm of each mesh, the first (the rest shape) printed at
-    ``size_mm`` and the others at its scale; NaN where a slice failed."""
+def support_judge(up: Sequence[float], alpha_max: float | None, size_mm: float, settings: SlicerSettings | None = None):
+    """The final judge's slice function (experiments.select.SliceFunction).
 
-    settings = SlicerSettings(size_mm=size_mm)
+    ``support_mm(meshes, angles)`` slices each mesh at each turn in ``angles``
+    (degrees about the print direction), the first mesh (the rest shape)
+    printed at ``size_mm`` and the others at its scale, and returns their
+    support filament in mm, shape (len(meshes), len(angles)); NaN where a
+    slice failed. ``alpha_max`` None slices at the profile's own threshold
+    (``settings.config``); ``settings``' size is replaced by ``size_mm``.
+    """
 
-    def support_mm(meshes):
-        return [r.support_mm for r in slice_meshes(meshes, up, alpha_max, settings=settings, reference=0)]
+    settings = dataclasses.replace(settings or SlicerSettings(), size_mm=size_mm)
+
+    def support_mm(meshes, angles=(0.0,)):
+        results = slice_meshes(meshes, up, alpha_max, settings=settings, reference=0, angles=angles)
+        return np.array([r.support_turns_mm for r in results], dtype=float).reshape(len(meshes), len(angles))
 
     return support_mm
