@@ -121,7 +121,10 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
                 "volume_elements": len(rig.solid.elements),
                 "handles": len(rig.handles),
             },
-            printer={"direction": list(printer.direction), "alpha_max": printer.alpha_max},
+            printer={
+                "direction": list(printer.direction), "alpha_max": printer.alpha_max,
+                "slicer_config": None if settings.slicer_profile is None else settings.slicer_profile.record(),
+            },
             optimizer={"name": settings.optimizer_name, "label": settings.optimizer_label, "description": settings.optimizer.describe()},
             energy={"label": settings.energy_label, "weights": weights},
             seed=settings.seed,
@@ -179,6 +182,7 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
     """Evaluate, measure, draw and write everything about the solution."""
     from supportless.experiments import render
     from supportless.experiments.measure.outcome import measure, slicer_outcome
+    from supportless.experiments.measure.slicer import SlicerSettings
 
     problem, result = solution.problem, solution.result
     # The point returned: the judge's pick, within every limit on the written surface.
@@ -209,11 +213,14 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
     slicer = None
     selection = solution.selection
     if cfg.output.slicer:
-        slicer = attempt("slicer", lambda: slicer_outcome(problem, x, settings.alpha_max, rest_V))
+        slicer = attempt("slicer", lambda: slicer_outcome(
+            # output.slicer keeps its own print size (SlicerSettings'), as before the judge had one.
+            problem, x, settings.slicer_alpha_max, rest_V, settings=settings.slicer_settings(SlicerSettings.size_mm), turns=settings.slicer_turns,
+        ))
         if slicer and slicer.get("message"):
             log.warning("slicer: %s", slicer["message"])
     elif selection is not None and selection.judged_by == "slicer" and not settings.mode.orients:
-        slicer = selection_slicer_outcome(selection, settings.size_mm)
+        slicer = selection_slicer_outcome(selection, settings.size_mm, settings.slicer_settings())
     if cfg.output.renders:
         up = problem.printer.up
         title = f"{settings.mesh_name}"
@@ -259,34 +266,52 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
 
 
 def _judge(settings, printer, dim: int):
-    """The final judge of the run's orientation and candidates: PrusaSlicer at the app's settings, when asked for."""
+    """The final judge of the run's orientation and candidates: PrusaSlicer at the app's
+    settings (and the user's profile, printer.slicer_config), when asked for."""
     from supportless.experiments.measure.slicer import support_judge
     from supportless.experiments.solve import Judge
 
     if settings.slicer_top_k <= 0 or dim != 3:
         return Judge(0, settings.archive_size, None)
-    up, alpha_max = printer.up, settings.alpha_max
+    measure_support = support_judge(printer.up, settings.slicer_alpha_max, settings.size_mm, settings.slicer_settings())
 
-    measure_support = support_judge(up, alpha_max, settings.size_mm)
+    def slice_fn(meshes, angles):
+        log.info(
+            "slicing %d shapes at %d turn(s) with PrusaSlicer (select.slicer_top_k=%d, select.turns=%d)",
+            len(meshes), len(angles), settings.slicer_top_k, settings.slicer_turns,
+        )
+        return measure_support(meshes, angles)
 
-    def slice_fn(meshes):
-        log.info("slicing %d candidates with PrusaSlicer (select.slicer_top_k=%d)", len(meshes), settings.slicer_top_k)
-        return measure_support(meshes)
-
-    return Judge(settings.slicer_top_k, settings.archive_size, slice_fn)
+    return Judge(settings.slicer_top_k, settings.archive_size, slice_fn, settings.slicer_turns, settings.slicer_finalists)
 
 
-def selection_slicer_outcome(selection, size_mm: float) -> dict[str, Any]:
-    """result.json's slicer section from the judge's own slices (rest and pick at one scale)."""
-    rest = selection.candidates[-1].slicer_support_mm
-    chosen = selection.chosen.slicer_support_mm
-    reduction = 1.0 - chosen / rest if rest > 0 else float("nan")
+def selection_slicer_outcome(selection, size_mm: float, slicer_settings=None) -> dict[str, Any]:
+    """result.json's slicer section from the judge's own slices: the rest and the pick at
+    one scale, each the mean over the same turns with its least and most (and grams)."""
+    from supportless.experiments.measure.slicer import SlicerSettings
+
+    slicer_settings = slicer_settings or SlicerSettings(size_mm=size_mm)
+    rest, chosen = selection.candidates[-1], selection.chosen
+
+    def figures(c) -> dict[str, Any]:
+        return {
+            "slicer_support_mm": c.slicer_support_mm,
+            "slicer_support_min_mm": c.slicer_support_min_mm,
+            "slicer_support_max_mm": c.slicer_support_max_mm,
+            "slicer_support_g": slicer_settings.filament_g(c.slicer_support_mm),
+        }
+
+    reduction = 1.0 - chosen.slicer_support_mm / rest.slicer_support_mm if rest.slicer_support_mm > 0 else float("nan")
+    # The reduction's noise: the judge's allowance (half of both spreads) relative to the rest.
+    noise = selection.allowance_mm if selection.chosen is not rest else 0.5 * (rest.slicer_support_max_mm - rest.slicer_support_min_mm)
     return {
-        BEFORE: {"slicer_support_mm": rest},
-        AFTER: {"slicer_support_mm": chosen, "slicer_support_reduction": reduction},
-        "message": None,
+        BEFORE: figures(rest),
+        AFTER: {**figures(chosen), "slicer_support_reduction": reduction,
+                "slicer_support_reduction_noise": noise / rest.slicer_support_mm if rest.slicer_support_mm > 0 else float("nan")},
+        "message": selection.note,
         "source": "select",
         "size_mm": size_mm,
+        "turns_deg": list(selection.turns_deg),
     }
 
 
@@ -316,8 +341,13 @@ def _summary_line(settings, before: float, after: float, metrics, result, slicer
         change = -100 * slicer[AFTER]["slicer_support_reduction"] + 0.0  # + 0.0: never "-0.0%"
         if np.isfinite(change):
             text += f"; slicer support {change:+.1f}%"
+    if slicer and slicer.get(AFTER, {}).get("slicer_support_reduction_noise") is not None:
+        noise = 100 * slicer[AFTER]["slicer_support_reduction_noise"]
+        if np.isfinite(noise):
+            text += f" (noise +-{noise:.1f}% over {len(slicer.get('turns_deg') or [])} turns)"
     if selection is not None and selection.chosen.source == "rest":
-        text += " (the rest shape: no candidate needed less support)"
+        why = selection.note or "no candidate needed less support"
+        text += f" (the rest shape: {why})"
     if metrics:
         b, a = metrics[BEFORE], metrics[AFTER]
         text += (

@@ -20,7 +20,9 @@ from typing import Any, Dict, List, Optional
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from supportless.framework.energy import DEFAULT_ALPHA_MAX, DEFAULT_PRINT_SIZE_MM
+from supportless.experiments.measure.slicer import DEFAULT_TURNS
+from supportless.experiments.select import DEFAULT_FINALISTS
+from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
 from supportless.framework.limits import Limits
 from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 from supportless.framework.volume import VolumeOptions
@@ -100,8 +102,10 @@ class PrinterConf:
     the support model's layers and of the slicer judge."""
 
     direction: Optional[List[float]] = None
-    alpha_max: float = DEFAULT_ALPHA_MAX
+    # null: the slicer profile's overhang threshold (90 - it), else DEFAULT_ALPHA_MAX
+    alpha_max: Optional[float] = None
     size_mm: float = DEFAULT_PRINT_SIZE_MM
+    slicer_config: Optional[str] = None  # a PrusaSlicer .ini the judge and the slicer outcome load
 
 
 @dataclass
@@ -136,6 +140,8 @@ class SelectConf:
 
     slicer_top_k: Optional[int] = None
     archive: int = 16
+    turns: int = DEFAULT_TURNS  # every slice figure: the mean over this many turns about the print direction
+    finalists: int = DEFAULT_FINALISTS  # candidates sliced at every turn after the one-turn first pass
 
 
 @dataclass

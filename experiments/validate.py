@@ -49,6 +49,26 @@ class Settings:
     slicer_top_k: int = 0  # the final judge's candidates (0: the optimum is returned)
     archive_size: int = 16
     size_mm: float = 50.0  # printer.size_mm: the support model's and the judge's print scale
+    slicer_turns: int = 1  # select.turns
+    slicer_finalists: int = 2  # select.finalists
+    slicer_profile: Any = None  # experiments.measure.slicer_profile.SlicerProfile of printer.slicer_config
+    alpha_explicit: bool = True  # printer.alpha_max was given (not the profile's or the default)
+
+    def slicer_settings(self, size_mm: float | None = None):
+        """The SlicerSettings of the judge and the slicer outcome (the profile's, if any),
+        at ``size_mm`` (default printer.size_mm)."""
+        from supportless.experiments.measure.slicer import SlicerSettings
+
+        size_mm = self.size_mm if size_mm is None else size_mm
+        if self.slicer_profile is not None:
+            return self.slicer_profile.settings(size_mm)
+        return SlicerSettings(size_mm=size_mm)
+
+    @property
+    def slicer_alpha_max(self) -> float | None:
+        """The threshold the slicer is told: alpha_max, or None (the profile's own, PrusaSlicer's
+        automatic 0 included) when a profile gives it and printer.alpha_max does not."""
+        return None if (self.slicer_profile is not None and not self.alpha_explicit) else self.alpha_max
 
     def problem_spec(self, dim: int):
         """The experiments.solve.ProblemSpec of these settings for a shape of dimension ``dim``."""
@@ -278,9 +298,19 @@ def validate(cfg: DictConfig) -> Settings:
         ) from None
     termination = Termination(max_evaluations=budget, max_seconds=max_seconds)
 
-    # Printer and bounds
+    # Printer and bounds; a slicer profile is checked before any work (its threshold may set alpha_max)
+    slicer_profile = None
+    if cfg.printer.get("slicer_config") is not None:
+        from supportless.experiments.measure.slicer_profile import load_profile
+
+        slicer_profile = load_profile(_absolute(str(cfg.printer.slicer_config)))
+    alpha_max = cfg.printer.alpha_max
+    if alpha_max is None:
+        from supportless.framework.energy import DEFAULT_ALPHA_MAX
+
+        alpha_max = slicer_profile.alpha_max if slicer_profile is not None and slicer_profile.alpha_max is not None else DEFAULT_ALPHA_MAX
     alpha_max = _number(
-        cfg.printer.alpha_max, "printer.alpha_max", low=0, high=90, open_low=True, open_high=True,
+        alpha_max, "printer.alpha_max", low=0, high=90, open_low=True, open_high=True,
         fix="set printer.alpha_max between 0 and 90 degrees (45 is common)",
     )
     size_mm = _number(
@@ -322,6 +352,8 @@ def validate(cfg: DictConfig) -> Settings:
         top_k = 4 if slicer_available() else 0
     top_k = _integer(top_k, "select.slicer_top_k", 0, "slice 0 (off) or more candidates, or null for the default")
     archive_size = _integer(cfg.select.archive, "select.archive", 1, "keep at least one candidate")
+    turns = _integer(cfg.select.turns, "select.turns", 1, "slice at 1 or more turns about the print direction, e.g. 4")
+    finalists = _integer(cfg.select.finalists, "select.finalists", 0, "slice 0 or more finalists at every turn, e.g. 2")
 
     # Volume mesh, cache, outputs, resume
     volume = VolumeOptions(**container["volume"])
@@ -367,6 +399,10 @@ def validate(cfg: DictConfig) -> Settings:
         slicer_top_k=top_k,
         archive_size=archive_size,
         size_mm=size_mm,
+        slicer_turns=turns,
+        slicer_finalists=finalists,
+        slicer_profile=slicer_profile,
+        alpha_explicit=cfg.printer.alpha_max is not None,
     )
 
 

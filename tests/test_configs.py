@@ -9,6 +9,7 @@ one line, before any tetrahedralization.
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import pytest
@@ -338,7 +339,11 @@ def test_printer_and_bounds_defaults_have_one_home():
     from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 
     cfg = compose_app([])
-    assert cfg.printer.alpha_max == PrinterConf.alpha_max == Printer((0.0, 0.0, 1.0)).alpha_max == DEFAULT_ALPHA_MAX
+    # null: the slicer profile's threshold when printer.slicer_config gives one, else the printer's default.
+    assert cfg.printer.alpha_max is None and PrinterConf.alpha_max is None
+    from supportless.experiments.validate import validate
+
+    assert validate(cfg).alpha_max == Printer((0.0, 0.0, 1.0)).alpha_max == DEFAULT_ALPHA_MAX
     # One print size for the support model's layers and the slicer judge.
     assert cfg.printer.size_mm == PrinterConf.size_mm == Printer((0.0, 0.0, 1.0)).size_mm == DEFAULT_PRINT_SIZE_MM
     assert "size_mm" not in cfg.select and compose_app(["printer=y_up"]).printer.size_mm == DEFAULT_PRINT_SIZE_MM
@@ -401,6 +406,9 @@ def test_limit_defaults_have_one_home():
         ("limits.hausdorff=-0.1", "limits.hausdorff = -0.1 is outside (0, inf)"),
         ("limits.volume=0", "limits.volume = 0 is outside (0, inf)"),
         ("select.slicer_top_k=-1", "select.slicer_top_k = -1 is not an integer >= 0"),
+        ("select.turns=0", "select.turns = 0 is not an integer >= 1"),
+        ("select.finalists=-1", "select.finalists = -1 is not an integer >= 0"),
+        ("printer.slicer_config=/nonexistent/profile.ini", "printer.slicer_config /nonexistent/profile.ini does not exist"),
     ],
 )
 def test_bad_limits_are_one_line_in_config_terms(override, message):
@@ -427,3 +435,38 @@ def test_the_front_preset_sweeps_the_hausdorff_limit_with_the_stretch_limit_off(
     # The box is widened past the default so that the Hausdorff limit is what binds.
     default = compose_app([])
     assert cfg.bounds.max_angle_deg > default.bounds.max_angle_deg and cfg.bounds.max_translation > default.bounds.max_translation
+
+
+def test_the_judges_turns_and_finalists_have_one_home():
+    from supportless.experiments.measure.slicer import DEFAULT_TURNS
+    from supportless.experiments.schema import SelectConf
+    from supportless.experiments.select import DEFAULT_FINALISTS
+    from supportless.experiments.solve import Judge
+    from supportless.experiments.validate import validate
+
+    cfg = compose_app([])
+    assert cfg.select.turns == SelectConf.turns == DEFAULT_TURNS
+    assert cfg.select.finalists == SelectConf.finalists == DEFAULT_FINALISTS == Judge().finalists
+    settings = validate(cfg)
+    assert (settings.slicer_turns, settings.slicer_finalists, settings.slicer_profile) == (DEFAULT_TURNS, DEFAULT_FINALISTS, None)
+    assert compose_app(["printer=y_up"]).printer.alpha_max is None  # the profile's or the default, like printer=default
+
+
+@pytest.mark.skipif(shutil.which("prusa-slicer") is None, reason="prusa-slicer is not installed")
+@pytest.mark.parametrize("alpha_override, threshold, expected_alpha, told", [
+    ([], 35, 55.0, None),  # the profile's threshold becomes the energy's; the slicer keeps the profile's own
+    (["printer.alpha_max=40"], 35, 40.0, 40.0),  # given explicitly: it wins, and the slicer is told 90 - 40
+    ([], 0, 45.0, None),  # 0 is PrusaSlicer's automatic threshold: the energy keeps 45, the slicer its automatic
+])
+def test_the_profiles_threshold_is_the_energys_unless_alpha_max_is_given(tmp_path, alpha_override, threshold, expected_alpha, told):
+    from supportless.experiments.validate import validate
+
+    profile = tmp_path / "my printer.ini"
+    profile.write_text(f"# my profile\nsupport_material_threshold = {threshold}\nfilament_density = 1.27\nlayer_height = 0.15\n")
+    settings = validate(compose_app([f"printer.slicer_config={profile}", *alpha_override]))
+    assert settings.alpha_max == expected_alpha and settings.slicer_alpha_max == told
+    assert settings.slicer_profile.name == "my printer.ini"
+    import hashlib
+
+    assert settings.slicer_profile.sha256 == hashlib.sha256(profile.read_bytes()).hexdigest()
+    assert settings.slicer_settings().filament_density == 1.27 and settings.slicer_settings().config == str(profile.resolve())

@@ -33,6 +33,8 @@ limits:
 select:
   slicer_top_k: null     # candidates sliced besides the rest pose; null: 4 when prusa-slicer is on PATH, else 0
   archive: 16            # distinct candidates the run keeps (the judge slices at printer.size_mm)
+  turns: 4               # every support figure: the mean over this many turns k*90/turns deg about the print direction (docs/bench/judge.md)
+  finalists: 2           # candidates sliced at every turn after a one-turn first pass (only those below the rest pose at it)
 
 bounds:
   max_angle_deg: 15.0    # handle rotations within +-15 degrees

@@ -70,15 +70,18 @@ def measure(problem, x: np.ndarray, alpha_max: float, resolution: int, rest_V: n
     return split_before_after(outcome_flat(problem, x, alpha_max, resolution, rest_V))
 
 
-def slicer_outcome(problem, x: np.ndarray, alpha_max: float, rest_V: np.ndarray | None = None) -> dict[str, dict[str, Any]]:
+def slicer_outcome(
+    problem, x: np.ndarray, alpha_max: float | None, rest_V: np.ndarray | None = None, *, settings=None, turns: int = 1
+) -> dict[str, dict[str, Any]]:
     """PrusaSlicer's support filament for the rest shape and the result, at one scale
-    (:mod:`.slicer`); NaN values and a message when the slicer is missing."""
+    (:mod:`.slicer`), each the mean over ``turns`` turns with its spread; NaN
+    values and a message when the slicer is missing."""
     from .slicer import slicer_metrics
 
     faces = problem.output.faces
     rest_V = problem.rest()[0] if rest_V is None else rest_V
     deformed_V, _ = problem.deform(x)
-    flat = slicer_metrics(rest_V, deformed_V, faces, problem.printer.up, alpha_max)
+    flat = slicer_metrics(rest_V, deformed_V, faces, problem.printer.up, alpha_max, settings=settings, turns=turns)
     split = split_before_after({k: v for k, v in flat.items() if k != "slicer_message"})
     split["message"] = flat.get("slicer_message")
     return split

@@ -515,8 +515,10 @@ def slicer_metrics(
     *,
     settings: SlicerSettings | None = None,
     keep_dir: str | os.PathLike | None = None,
+    turns: int = 1,
 ) -> dict[str, float | str | None]:
-    """Slicer-measured support of the rest and the deformed shape, at one scale.
+    """Slicer-measured support of the rest and the deformed shape, at one scale,
+    each the mean over ``turns`` turns about the print direction (the same turns for both).
 
     Parameters
     ----------
@@ -530,7 +532,10 @@ def slicer_metrics(
     ``slicer_support_mm``, ``rest_slicer_support_cm3``, ``slicer_support_cm3``,
     ``rest_slicer_total_mm``, ``slicer_total_mm``, ``rest_slicer_support_share``,
     ``slicer_support_share``, ``slicer_support_reduction`` (1 - deformed/rest),
-    ``slicer_scale`` (mm per mesh unit), and ``slicer_message``: None, or why
+    ``slicer_scale`` (mm per mesh unit), ``rest_slicer_support_min_mm`` /
+    ``_max_mm`` and ``slicer_support_min_mm`` / ``_max_mm`` (the spread over
+    the turns), ``rest_slicer_support_g`` / ``slicer_support_g`` (grams at the
+    settings' filament), ``slicer_turns``, and ``slicer_message``: None, or why
     the values are NaN (slicer not installed, 2D shape, failure, timeout).
     """
     names = ("rest", "deformed")
@@ -539,11 +544,14 @@ def slicer_metrics(
     else:
         results = slice_meshes(
             [(rest_vertices, faces), (deformed_vertices, faces)], up, alpha_max,
-            names=names, settings=settings, keep_dir=keep_dir,
+            names=names, settings=settings, keep_dir=keep_dir, turns=turns, reference=0,
         )
     out: dict[str, float | str | None] = {}
     for prefix, r in zip(("rest_", ""), results):
         out[prefix + "slicer_support_mm"] = r.support_mm
+        out[prefix + "slicer_support_min_mm"] = r.support_min_mm
+        out[prefix + "slicer_support_max_mm"] = r.support_max_mm
+        out[prefix + "slicer_support_g"] = r.support_g
         out[prefix + "slicer_support_cm3"] = r.support_cm3
         out[prefix + "slicer_total_mm"] = r.total_mm
         out[prefix + "slicer_support_share"] = r.support_share
@@ -552,6 +560,7 @@ def slicer_metrics(
         1.0 - results[1].support_mm / rest_support if rest_support > 0 else float("nan")
     )
     out["slicer_scale"] = results[0].scale
+    out["slicer_turns"] = float(turns)
     messages = [r.message for r in results if r.message]
     out["slicer_message"] = messages[0] if messages else None
     return out
