@@ -41,6 +41,9 @@ def measure(name: str, turns: int, size_mm: float, alpha_max: float) -> dict:
     values = np.array(result.support_turns_mm)
     mean = float(values.mean())
     errors = {}
+    if not mean > 0:  # no support at any turn: no noise either
+        return {"mesh": name, "turns": turns, "mean_mm": mean, "min_mm": 0.0, "max_mm": 0.0, "spread": 0.0, "sd": 0.0,
+                "values_mm": values.tolist(), "error_of_mean": {}, "seconds": seconds}
     for s in (1, 2, 4, 8, 16):
         if s > turns or turns % s:
             continue
@@ -60,6 +63,9 @@ def table(rows: list[dict]) -> str:
     head = "| mesh | mean mm | least - most mm | spread | sd of one turn | " + " | ".join(f"S={s} max / rms" for s in sizes) + " |"
     lines = [head, "|" + "---|" * (5 + len(sizes))]
     for r in rows:
+        if not r["mean_mm"] > 0:
+            lines.append(f"| {r['mesh']} | 0 | no support at any turn |" + " - |" * (2 + len(sizes)))
+            continue
         cells = [f"{100 * r['error_of_mean'][s]['max']:.1f} / {100 * r['error_of_mean'][s]['rms']:.1f} %" for s in sizes]
         lines.append(f"| {r['mesh']} | {r['mean_mm']:.0f} | {r['min_mm']:.0f} - {r['max_mm']:.0f} | {100 * r['spread']:.1f} % | {100 * r['sd']:.1f} % | " + " | ".join(cells) + " |")
     return "\n".join(lines)

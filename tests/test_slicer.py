@@ -341,3 +341,111 @@ def test_end_to_end_with_the_app_defaults_needs_less_support_within_the_distorti
     assert after["hausdorff_rel"] <= 0.05, distortion
     assert abs(after["volume_change_rel"]) <= 0.01, distortion
     assert slicer["after"]["slicer_support_mm"] < slicer["before"]["slicer_support_mm"], slicer
+
+
+# --------------------------------------------------------------------------- turns, threshold, profile
+def _wedge():
+    """A prism (extruded 10 mm in y) on the bed whose two undersides overhang at
+    45 degrees (left) and 65 degrees (right) from the horizontal: a threshold of
+    60 supports only the left one, 70 both, 30 neither."""
+    h = 20.0
+    section = [(0.0, 0.0), (10.0, 0.0), (10.0 + h / math.tan(math.radians(65.0)), h), (-h, h)]
+    points = [(x, y, z) for x, z in section for y in (0.0, 10.0)]
+    return trimesh.points.PointCloud(points).convex_hull  # the prism is convex
+
+
+@needs_slicer
+def test_the_turn_average_is_the_mean_of_the_part_turned_about_the_print_direction():
+    """Independent turns: the part rotated about its own up axis (+y here) by scipy,
+    each sliced as given, against slice_meshes' four turns of it."""
+    vertices, faces = t_shape()
+    vertices = vertices @ Rotation.from_euler("x", -90, degrees=True).as_matrix().T  # the T's +z is now +y
+    up = (0.0, 1.0, 0.0)
+    averaged = slice_meshes([(vertices, faces)], up, 45.0, settings=SMALL, turns=4)[0]
+    assert averaged.ok and averaged.turns_deg == (0.0, 22.5, 45.0, 67.5)
+    by_hand = [  # each turned copy at the scale of the part as given (reference 0), as the turns are
+        slice_meshes([(vertices, faces), (vertices @ Rotation.from_rotvec(np.radians(a) * np.array(up)).as_matrix().T, faces)],
+                     up, 45.0, settings=SMALL, reference=0)[1].support_mm
+        for a in averaged.turns_deg
+    ]
+    np.testing.assert_allclose(averaged.support_turns_mm, by_hand, rtol=1e-9)
+    assert averaged.support_mm == pytest.approx(np.mean(by_hand))
+    assert (averaged.support_min_mm, averaged.support_max_mm) == (min(by_hand), max(by_hand))
+    assert averaged.support_g == pytest.approx(averaged.support_cm3 * 1.24)
+
+
+@needs_slicer
+def test_the_judge_slices_at_the_printers_threshold():
+    """At alpha_max = 30 (threshold 60) the judge's figure is slice_meshes' at 30, and
+    neither the one at 90 - 30 (threshold 30) nor at 30 - 10 (threshold 70): on the
+    wedge those three thresholds print three different supports."""
+    from supportless.experiments.measure.slicer import support_judge
+
+    wedge = _wedge()
+    mesh = (np.asarray(wedge.vertices), np.asarray(wedge.faces))
+    direct = {alpha: slice_meshes([mesh], (0, 0, 1), alpha, settings=SMALL)[0].support_mm for alpha in (30.0, 60.0, 20.0)}
+    assert direct[60.0] < direct[30.0] < direct[20.0]  # the thresholds differ on this shape
+    judged = support_judge((0, 0, 1), 30.0, SMALL.size_mm)([mesh], [0.0])
+    assert judged.shape == (1, 1) and judged[0, 0] == pytest.approx(direct[30.0])
+
+
+def _shelf_over_a_ledge():
+    """A wall with a shelf at the top; under the shelf's inner third a ledge of the part,
+    under the rest the bed: support lands on the part there, on the plate elsewhere."""
+    occupied = np.zeros((4, 1, 3), dtype=bool)
+    occupied[0, 0, :] = True
+    occupied[1:, 0, 2] = True
+    occupied[1, 0, 0] = True
+    return cell_union_surface(occupied, [0, 10, 20, 30, 40], [0, 20], [0, 10, 20, 30])
+
+
+@needs_slicer
+def test_the_slice_command_uses_the_users_profile_through_the_console_script(tmp_path):
+    """``supportless slice --config``: the profile's "support on build plate only"
+    and "support bridges" reach PrusaSlicer (our own options do not override
+    them), with its filament density in the grams; a bad profile is one line, exit 2."""
+    import subprocess
+
+    from test_robustness import app_environment, supportless_command
+
+    shelf = tmp_path / "shelf.stl"
+    trimesh.Trimesh(*_shelf_over_a_ledge()).export(shelf)
+    t_path = tmp_path / "t.stl"
+    trimesh.Trimesh(*t_shape()).export(t_path)
+
+    def slice_with(path, *options):
+        done = subprocess.run([*supportless_command(), "slice", str(path), "--size-mm", "30", "--turns", "2", *options],
+                              env=app_environment(), capture_output=True, text=True, timeout=300)
+        return done
+
+    def support(done):
+        assert done.returncode == 0, done.stderr
+        row = done.stdout.strip().splitlines()[-1].split()
+        return float(row[1]), float(row[5])  # support mm, support g
+
+    def profile(name, text):
+        path = tmp_path / name
+        path.write_text(text)
+        return str(path)
+
+    anywhere = profile("anywhere.ini", "support_material_buildplate_only = 0\nfilament_density = 2.0\n")
+    plate_only = profile("plate.ini", "support_material_buildplate_only = 1\n")
+    on_part, grams = support(slice_with(shelf, "--config", anywhere))
+    on_plate, _ = support(slice_with(shelf, "--config", plate_only))
+    assert 0.0 < on_plate < on_part
+    assert grams == pytest.approx(on_part * math.pi * 0.875**2 / 1000 * 2.0, rel=1e-3)
+    bridged, _ = support(slice_with(t_path, "--config", profile("bridges.ini", "dont_support_bridges = 1\n")))
+    supported, _ = support(slice_with(t_path, "--config", profile("supported.ini", "dont_support_bridges = 0\n")))
+    assert supported > bridged
+    first = slice_with(t_path, "--config", anywhere).stdout.splitlines()[0]
+    assert "profile anywhere.ini" in first and "mean over 2 turn(s)" in first
+    for bad, message in [
+        (str(tmp_path / "missing.ini"), "does not exist"),
+        (str(t_path), "is not a PrusaSlicer .ini profile"),
+        (profile("typo.ini", "support_material_threshhold = 30\n"), "does not know the setting support_material_threshhold"),
+        (profile("range.ini", "support_material_threshold = 200\n"), "PrusaSlicer refuses"),
+    ]:
+        done = slice_with(t_path, "--config", bad)
+        err = done.stderr.strip()
+        assert done.returncode == 2 and message in err and "Fix:" in err and "\n" not in err, err
+        assert done.stdout == ""  # before any slicing
