@@ -30,6 +30,7 @@ shape as given in the rest pose's place.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Sequence
 
@@ -188,6 +189,7 @@ class Selection:
     note: str | None = None  # why the rest shape was kept, for the summary
     gain_mm: float = math.nan  # the chosen one's paired gain over the rest (clear_gain)
     allowance_mm: float = math.nan  # and the noise it had to beat
+    seconds: float = 0.0  # wall time of the slicing
 
     def as_dict(self) -> dict[str, Any]:
         plain = lambda v: float(v) if math.isfinite(v) else None  # noqa: E731
@@ -197,6 +199,7 @@ class Selection:
             "note": self.note,
             "gain_mm": plain(self.gain_mm),
             "allowance_mm": plain(self.allowance_mm),
+            "seconds": float(self.seconds),
             "chosen": self.candidates.index(self.chosen),
             "candidates": [c.as_dict() for c in self.candidates],
         }
@@ -247,13 +250,15 @@ def select(
         return Selection(judged[0], considered, "objective")
     # The rest shape first: it sets the print scale and is the reference (SliceFunction).
     order = [rest] + judged
+    started = time.perf_counter()
     verdict = judge_by_slicer([problem.deform(c.x) for c in order], slice_fn, turns, finalists, "candidate")
     for c, row in zip(order, verdict.supports):
         c.slicer_turns_mm = tuple(float(v) for v in row)
         c.slicer_support_mm = float(row.mean()) if np.isfinite(row).all() else math.nan
+    seconds = time.perf_counter() - started
     if verdict.chosen is None:
-        return Selection(judged[0], considered, "objective", verdict.turns_deg, verdict.note)
+        return Selection(judged[0], considered, "objective", verdict.turns_deg, verdict.note, seconds=seconds)
     return Selection(
         order[verdict.chosen], considered, "slicer", verdict.turns_deg, verdict.note,
-        verdict.gains.get(verdict.chosen, 0.0), verdict.allowances.get(verdict.chosen, 0.0),
+        verdict.gains.get(verdict.chosen, 0.0), verdict.allowances.get(verdict.chosen, 0.0), seconds,
     )

@@ -19,6 +19,7 @@ from solids import cell_union_surface
 
 from supportless.experiments.measure.slice_command import slice_command
 from supportless.experiments.measure.slicer import (
+    DEFAULT_TURNS,
     INSTALL_HINT,
     SlicerSettings,
     parse_gcode_filament,
@@ -298,7 +299,7 @@ def test_the_app_slices_with_ninety_minus_its_alpha_max(tmp_path):
     # app did, 30 degrees (alpha_max = 60) not at all.
     rest = trimesh.load(run_dir / "rest.stl", process=False)
     direct = {
-        alpha: slicer_metrics(rest.vertices, rest.vertices, rest.faces, (0, 0, 1), alpha)["rest_slicer_support_mm"]
+        alpha: slicer_metrics(rest.vertices, rest.vertices, rest.faces, (0, 0, 1), alpha, turns=DEFAULT_TURNS)["rest_slicer_support_mm"]
         for alpha in (30.0, 60.0)
     }
     assert direct[60.0] == 0.0
