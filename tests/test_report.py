@@ -255,6 +255,43 @@ def test_the_pareto_view_reads_the_slicer_where_every_run_measured_it(tmp_path):
     assert source == ("metrics", "after", "support_reduction") and "column-cast" in label
 
 
+def test_the_slicer_figures_carry_their_turn_noise(tmp_path, monkeypatch):
+    """The Pareto view and the per-mesh bars draw the judge's turn noise as error bars
+    (the bars' in quadrature with the seeds' std), and the table has mean, spread and grams."""
+    from pathlib import Path
+
+    from supportless.experiments.report import plots
+    from supportless.experiments.report.load import RunRow
+    from supportless.experiments.report.tables import METRIC_COLUMNS
+
+    def row(seed, reduction, noise):
+        result = {"metrics": {"after": {"support_reduction": 0.5, "hausdorff_rel": 0.02, "volume_change_rel": 0.001}},
+                  "slicer": {"before": {"slicer_support_mm": 100.0, "slicer_support_min_mm": 90.0, "slicer_support_max_mm": 110.0},
+                             "after": {"slicer_support_reduction": reduction, "slicer_support_reduction_noise": noise}},
+                  "mesh": {"name": "cow"}, "optimizer": {"label": "pso"}, "energy": {"label": "default"}, "seed": seed}
+        return RunRow(Path(tmp_path), "max_evaluations", None, {}, result)
+
+    rows = [row(0, 0.10, 0.03), row(1, 0.14, 0.05)]
+    assert [plots._noise(r, ("slicer", "after", "slicer_support_reduction")) for r in rows] == [0.03, 0.05]
+    assert plots._noise(rows[0], ("metrics", "after", "support_reduction")) == 0.0
+    drawn = {}
+    import matplotlib.axes
+
+    real_bar, real_errorbar = matplotlib.axes.Axes.bar, matplotlib.axes.Axes.errorbar
+    monkeypatch.setattr(matplotlib.axes.Axes, "bar", lambda self, x, h, w, **kw: drawn.setdefault("bar", (list(h), kw["yerr"])) and real_bar(self, x, h, w, **kw))
+    monkeypatch.setattr(matplotlib.axes.Axes, "errorbar", lambda self, x, y, **kw: drawn.setdefault("errorbar", (list(y), kw["yerr"])) and real_errorbar(self, x, y, **kw))
+    assert plots.plot_mesh_bars(rows) is not None
+    heights, errors = drawn["bar"]
+    assert heights == [pytest.approx(12.0)]
+    assert errors == [pytest.approx(math.hypot(np.std([10.0, 14.0], ddof=1), 4.0))]
+    group = type("G", (), {"label": "pso", "ok_rows": rows})()
+    drawn.clear()  # (bar draws its own error bars through errorbar)
+    assert plots.plot_pareto(rows, [group]) is not None
+    assert drawn["errorbar"] == ([pytest.approx(10.0), pytest.approx(14.0)], [pytest.approx(3.0), pytest.approx(5.0)])
+    columns = {name for name, _, _ in METRIC_COLUMNS}
+    assert {"slicer_support_before_min", "slicer_support_after_max", "slicer_support_after_g", "slicer_support_reduction_noise"} <= columns
+
+
 def test_reference_points_parse_and_reach_the_pareto_view(sweep, tmp_path):
     from supportless.experiments.report.plots import ReferencePoint
     from supportless.framework.errors import ConfigError

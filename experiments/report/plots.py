@@ -123,13 +123,26 @@ class ReferencePoint:
         return cls(label.strip(), *values)
 
 
+#: The slicer reduction's noise: the judge's allowance over the rest's support (half of both spreads over the turns).
+SLICER_NOISE = ("slicer", "after", "slicer_support_reduction_noise")
+
+
+def _noise(row: RunRow, source: tuple[str, ...]) -> float:
+    """The error bar of a run's support reduction: the turn noise for the slicer's, 0 otherwise or when unknown."""
+    if source[0] != "slicer":
+        return 0.0
+    value = row.number(*SLICER_NOISE)
+    return value if math.isfinite(value) else 0.0
+
+
 def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group], references: Sequence[ReferencePoint] = ()) -> bytes | None:
     """Support reduction (the slicer's where every run measured it) against distortion:
     the Hausdorff distance after alignment (left, the front as a line) and the volume
-    change (right), one colour per group; ``references`` as labelled stars."""
+    change (right), one colour per group; ``references`` as labelled stars. The slicer's
+    reductions carry the turn noise as error bars (result.json's ``slicer_support_reduction_noise``)."""
     source, ylabel = _reduction_source(rows)
     points = [
-        (g.label, r.number("metrics", "after", "hausdorff_rel"), r.number(*source), r.number("metrics", "after", "volume_change_rel"))
+        (g.label, r.number("metrics", "after", "hausdorff_rel"), r.number(*source), r.number("metrics", "after", "volume_change_rel"), _noise(r, source))
         for g in groups
         for r in g.ok_rows
     ]
@@ -144,6 +157,10 @@ def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group], references: Seq
         if mine:
             axes.scatter([100 * p[1] for p in mine], [100 * p[2] for p in mine], s=28, color=f"C{i % 10}", label=label, alpha=0.85)
             volume_axes.scatter([100 * p[3] for p in mine], [100 * p[2] for p in mine], s=28, color=f"C{i % 10}", alpha=0.85)
+            if any(p[4] > 0 for p in mine):  # the slicer's turn noise
+                for ax, x in ((axes, 1), (volume_axes, 3)):
+                    ax.errorbar([100 * p[x] for p in mine], [100 * p[2] for p in mine], yerr=[100 * p[4] for p in mine],
+                                fmt="none", ecolor=f"C{i % 10}", alpha=0.5, capsize=2)
     distortion = np.array([p[1] for p in points])
     reduction = np.array([p[2] for p in points])
     front = pareto_front(distortion, reduction)
@@ -170,8 +187,11 @@ def plot_pareto(rows: Sequence[RunRow], groups: Sequence[Group], references: Seq
 
 
 def plot_mesh_bars(rows: Sequence[RunRow]) -> bytes | None:
-    """Mean support reduction per mesh, one bar per optimizer and energy (error bar: std)."""
-    ok = [r for r in rows if r.ok and math.isfinite(r.number("metrics", "after", "support_reduction"))]
+    """Mean support reduction per mesh, one bar per optimizer and energy: the slicer's
+    where every run measured it (error bar: the std over seeds and the turn noise,
+    added in quadrature), else the column-cast proxy's (error bar: std)."""
+    source, ylabel = _reduction_source(rows)
+    ok = [r for r in rows if r.ok and math.isfinite(r.number(*source))]
     if not ok:
         return None
     meshes = list(dict.fromkeys(r.mesh for r in ok))
@@ -182,16 +202,16 @@ def plot_mesh_bars(rows: Sequence[RunRow]) -> bytes | None:
     for j, name in enumerate(series):
         means, spreads = [], []
         for mesh in meshes:
-            data = np.array(
-                [100 * r.number("metrics", "after", "support_reduction") for r in ok if r.mesh == mesh and f"{r.optimizer} / {r.energy}" == name]
-            )
+            mine = [r for r in ok if r.mesh == mesh and f"{r.optimizer} / {r.energy}" == name]
+            data = np.array([100 * r.number(*source) for r in mine])
+            noise = np.mean([100 * _noise(r, source) for r in mine]) if mine else 0.0
             means.append(data.mean() if data.size else math.nan)
-            spreads.append(data.std(ddof=1) if data.size > 1 else 0.0)
+            spreads.append(math.hypot(data.std(ddof=1) if data.size > 1 else 0.0, noise))
         x = np.arange(len(meshes)) + (j - (len(series) - 1) / 2) * width
         axes.bar(x, means, width, yerr=spreads, capsize=3, color=f"C{j % 10}", label=name)
     axes.set_xticks(np.arange(len(meshes)), meshes)
     axes.axhline(0, color="grey", linewidth=0.8)
-    axes.set_ylabel("support reduction (%)")
+    axes.set_ylabel(ylabel)
     axes.set_title("Support reduction per mesh (mean over seeds)")
     axes.grid(alpha=0.3, axis="y")
     axes.legend(fontsize=7)
