@@ -61,6 +61,7 @@ from benchmarks.common import ROOT, machine
 from benchmarks.fidelity_shapes import ENERGIES, distinct, optimizer_shapes, random_shapes
 from benchmarks.fidelity_tables import markdown
 from benchmarks.slice_cache import SliceCache
+from supportless.experiments.measure.slicer import DEFAULT_TURNS
 
 #: Every 3D mesh of bench_outcome.CASES: the built-in shapes, then the shared meshes.
 DEFAULT_MESHES = tuple(name for name, case in CASES.items() if len(case.direction) == 3)
@@ -90,23 +91,37 @@ class ReferenceCache(SliceCache):
             atomic_write_text(self.path, json.dumps(self.entries))
 
 
+def _profile(args):
+    """The checked --slicer-config profile, or None; a bad one stops the benchmark with one line."""
+    if args.slicer_config is None:
+        return None
+    from supportless.experiments.measure.slicer_profile import load_profile
+    from supportless.framework.errors import SupportlessError
+
+    try:
+        return load_profile(args.slicer_config, "--slicer-config")
+    except SupportlessError as error:
+        raise SystemExit(f"error: {error}") from None
+
+
 def slice_all(slices: SliceCache, meshes, up, scale: float, alpha_max: float, names, log=print) -> list[dict]:
     """Slicer results of every mesh at ``scale`` mm per unit, from the cache or sliced in chunks.
 
     Each chunk is one slice_meshes call whose first mesh is the reference, its
     largest extent printed at ``scale`` times that extent, so every mesh of the
     chunk is at ``scale`` (checked); failures are returned, not cached."""
-    from supportless.experiments.measure.slicer import SlicerSettings, common_scale, slice_meshes
+    from supportless.experiments.measure.slicer import common_scale, slice_meshes
 
-    keys = [slices.key(V, F, up, scale, alpha_max) for V, F in meshes]
+    keys = [slices.entry_key(V, F, up, scale, alpha_max) for V, F in meshes]
     todo = [i for i, k in enumerate(keys) if k not in slices.entries]
     found: dict[int, dict] = {}
     for start in range(0, len(todo), SLICE_CHUNK):
         chunk = todo[start : start + SLICE_CHUNK]
         extent = 1.0 / common_scale([meshes[chunk[0]][0]], up, 1.0)
-        settings = SlicerSettings(size_mm=scale * extent, bed_mm=max(200.0, 2.0 * scale * extent))
+        settings = slices.settings(scale * extent, max(200.0, 2.0 * scale * extent))
         started = time.perf_counter()
-        results = slice_meshes([meshes[i] for i in chunk], up, alpha_max, names=[names[i] for i in chunk], settings=settings, reference=0)
+        results = slice_meshes([meshes[i] for i in chunk], up, alpha_max, names=[names[i] for i in chunk], settings=settings,
+                               reference=0, turns=slices.turns)
         seconds = (time.perf_counter() - started) / len(chunk)
         for i, result in zip(chunk, results):
             entry = {**result.as_dict(), "slice_seconds": seconds}
@@ -258,6 +273,8 @@ def _parser() -> argparse.ArgumentParser:
     parser.add_argument("--slice-cache", type=Path, default=ROOT / ".bench_fidelity_slices.json")
     parser.add_argument("--markdown", type=Path)
     parser.add_argument("--json", type=Path)
+    parser.add_argument("--turns", type=int, default=DEFAULT_TURNS, help="every slicer figure: the mean over this many turns about the print direction")
+    parser.add_argument("--slicer-config", type=Path, default=None, metavar="PROFILE.ini", help="slice with this PrusaSlicer profile (checked first)")
     parser.add_argument("--noise", action="store_true", help="only the slicer's noise: the rest shape turned about the print direction")
     parser.add_argument("--from-json", type=Path, nargs="+", help="only rebuild the table from earlier --json files (rows and noise merged)")
     return parser
@@ -277,7 +294,7 @@ def main(argv: list[str] | None = None) -> int:
             noise.update(data.get("noise", {}))
         note = " ".join(notes)
     elif args.noise:
-        slices = SliceCache(args.slice_cache)
+        slices = SliceCache(args.slice_cache, turns=args.turns, profile=_profile(args))
         started = time.perf_counter()
         noise = {}
         for name in args.meshes:
@@ -305,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.quick:
             args.meshes, args.per_magnitude, args.runs, args.evaluations = ["mushroom", "cow"], 1, 1, 300
         fewer = {k: int(v) for k, v in (item.split("=", 1) for item in args.fewer)}
-        slices = SliceCache(args.slice_cache)
+        slices = SliceCache(args.slice_cache, turns=args.turns, profile=_profile(args))
         references = None if args.no_reference else ReferenceCache(args.slice_cache.with_name(args.slice_cache.stem + "_reference.json"))
         rows, failures = [], {}
         started = time.perf_counter()

@@ -70,8 +70,9 @@ from benchmarks.outcome_tables import (
     to_json,
 )
 from benchmarks.slice_cache import SliceCache
-from supportless.experiments.schema import BoundsConf, Mode, PrinterConf
-from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
+from supportless.experiments.schema import BoundsConf, Mode
+from supportless.experiments.measure.slicer import DEFAULT_TURNS
+from supportless.framework.energy import DEFAULT_ALPHA_MAX, DEFAULT_PRINT_SIZE_MM
 
 
 @dataclass(frozen=True)
@@ -183,10 +184,12 @@ class Settings:
     evaluations: int = 24_000
     swarm_size: int = 30
     seed: int = 0
-    alpha_max: float = PrinterConf.alpha_max
+    alpha_max: float = DEFAULT_ALPHA_MAX  # printer.alpha_max's (null there: 45, or a profile's)
     energy_alpha_max: float | None = 35.0
     limits: bool = True
     select_top_k: int = 0
+    turns: int = DEFAULT_TURNS  # the judge's and the outcome slices' turns about the print direction
+    slicer_config: str | None = None  # a PrusaSlicer profile (.ini) for every slice; told 90 - alpha_max
 
     def label(self) -> str:
         handles = "default" if self.handles is None else str(self.handles)
@@ -255,12 +258,17 @@ def _solve(prepared, printer, settings: Settings, mode: str, **plan_options):
 def _judge(printer, settings: Settings):
     """The app's final judge: the optimum stepped back into the limits, or (``select_top_k``) the slicer's pick."""
     from supportless.experiments.measure.slicer import slicer_available, support_judge
+    from supportless.experiments.measure.slicer_profile import load_profile
     from supportless.experiments.schema import SelectConf
     from supportless.experiments.solve import Judge
 
     if settings.select_top_k <= 0 or len(printer.direction) != 3 or not slicer_available():
         return Judge()
-    return Judge(settings.select_top_k, SelectConf.archive, support_judge(printer.up, settings.alpha_max, printer.size_mm))
+    slicer_settings = load_profile(settings.slicer_config).settings(printer.size_mm) if settings.slicer_config else None
+    return Judge(
+        settings.select_top_k, SelectConf.archive, support_judge(printer.up, settings.alpha_max, printer.size_mm, slicer_settings),
+        turns=settings.turns, finalists=SelectConf.finalists,
+    )
 
 
 def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
@@ -404,6 +412,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="the app's final judge: slice the best K candidates (and orientations) and the rest shape, keep the least "
                         "support (0: the optimum; default: the app's, 4 when prusa-slicer is installed and the slicer columns are on)")
     p.add_argument("--slice-cache", type=Path, default=None, help="JSON file of slicer results to reuse between runs")
+    p.add_argument("--turns", type=int, default=DEFAULT_TURNS, help="every slicer figure: the mean over this many turns about the print direction")
+    p.add_argument("--slicer-config", type=Path, default=None, metavar="PROFILE.ini", help="slice with this PrusaSlicer profile (checked first)")
     p.add_argument("--quick", action="store_true", help="two built-in shapes (3D and 2D), 600 evaluations")
     p.add_argument("--json", type=Path, default=None, help="write every row here")
     p.add_argument("--from-json", type=Path, nargs="+", default=None, help="report rows written earlier instead of running")
@@ -440,7 +450,8 @@ def main(argv: list[str] | None = None) -> int:
         settings_list = [
             Settings(w_arap=a, w_overhang=o, w_intersection=i, variant=v, max_angle_deg=ang, max_translation=t,
                      handles=h or None, evaluations=e, swarm_size=s, seed=args.seed, energy_alpha_max=ea or None,
-                     limits=not args.no_limits, select_top_k=args.select)
+                     limits=not args.no_limits, select_top_k=args.select, turns=args.turns,
+                     slicer_config=None if args.slicer_config is None else str(args.slicer_config))
             for a, o, i, v, ang, t, h, e, s, ea in itertools.product(
                 args.w_arap, args.w_overhang, args.w_intersection, args.variant, args.max_angle,
                 args.max_translation, args.handles, args.evaluations, args.swarm, args.energy_alpha,
@@ -448,7 +459,16 @@ def main(argv: list[str] | None = None) -> int:
         ]
         from supportless.experiments.measure.slicer import slicer_available
 
-        slicer = None if args.no_slicer or not slicer_available() else SliceCache(args.slice_cache)
+        profile = None
+        if args.slicer_config is not None:  # a bad profile stops here, before any work
+            from supportless.experiments.measure.slicer_profile import load_profile
+            from supportless.framework.errors import SupportlessError
+
+            try:
+                profile = load_profile(args.slicer_config, "--slicer-config")
+            except SupportlessError as error:
+                raise SystemExit(f"error: {error}") from None
+        slicer = None if args.no_slicer or not slicer_available() else SliceCache(args.slice_cache, turns=args.turns, profile=profile)
         if slicer is None and not args.no_slicer:
             print("prusa-slicer is not installed: the slicer columns stay empty", file=sys.stderr)
         rows = []

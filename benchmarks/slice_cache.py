@@ -25,15 +25,20 @@ def _slicer_identity() -> str:
     if executable:
         stat = os.stat(executable)
         binary = f"{os.path.realpath(executable)} {stat.st_size} {stat.st_mtime_ns}"
-    return f"{binary} {slicer.SlicerSettings()!r} {inspect.getsource(slicer._slice_one)}"
+    code = "".join(inspect.getsource(f) for f in (slicer._slice_one, slicer._slicer_command, slicer.slice_meshes))
+    return f"{binary} {slicer.SlicerSettings()!r} {code}"
 
 
 class SliceCache:
     """Slicer results by mesh content and scale, kept in a JSON file so that each
     shape is sliced once across runs of this script."""
 
-    def __init__(self, path: Path | None):
+    def __init__(self, path: Path | None, turns: int = 1, profile=None):
+        """``turns``: each figure the mean over that many turns about the print direction;
+        ``profile``: a checked :class:`SlicerProfile` every slice loads (its sha256 is in the key)."""
         self.path = path
+        self.turns = turns
+        self.profile = profile
         self.entries: dict[str, dict] = {}
         if path is not None and path.exists():
             self.entries = json.loads(path.read_text())
@@ -50,19 +55,35 @@ class SliceCache:
         digest.update(_slicer_identity().encode())
         return digest.hexdigest()
 
+    def entry_key(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float) -> str:
+        """:meth:`key` with this cache's turns and profile (its sha256): a figure of other turns
+        or another profile is never reused."""
+        key = self.key(V, F, up, scale, alpha_max)
+        if self.turns == 1 and self.profile is None:
+            return key
+        return hashlib.sha1(f"{key} turns={self.turns} profile={getattr(self.profile, 'sha256', None)}".encode()).hexdigest()
+
+    def settings(self, size_mm: float, bed_mm: float):
+        """The SlicerSettings of a slice at ``size_mm`` (the profile's, if any)."""
+        from supportless.experiments.measure.slicer import SlicerSettings
+
+        if self.profile is not None:
+            return self.profile.settings(size_mm, bed_mm=bed_mm)
+        return SlicerSettings(size_mm=size_mm, bed_mm=bed_mm)
+
     def slice(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float, name: str) -> dict:
         """Support filament of (V, F) printed along ``up`` at ``scale`` mm per unit."""
-        from supportless.experiments.measure.slicer import SlicerSettings, common_scale, slice_meshes
+        from supportless.experiments.measure.slicer import common_scale, slice_meshes
 
-        key = self.key(V, F, up, scale, alpha_max)
+        key = self.entry_key(V, F, up, scale, alpha_max)
         if key in self.entries:
             return self.entries[key]
         # slice_meshes scales the largest extent to size_mm; choose size_mm so
         # that its scale is exactly ours (one fixed scale per mesh).
         extent = 1.0 / common_scale([V], up, 1.0)
-        settings = SlicerSettings(size_mm=scale * extent, bed_mm=max(250.0, 1.05 * scale * extent))
+        settings = self.settings(scale * extent, max(250.0, 1.05 * scale * extent))
         started = time.perf_counter()
-        (result,) = slice_meshes([(V, F)], up, alpha_max, names=[name], settings=settings)
+        (result,) = slice_meshes([(V, F)], up, alpha_max, names=[name], settings=settings, turns=self.turns)
         entry = {**result.as_dict(), "slice_seconds": time.perf_counter() - started}
         if result.ok and not math.isclose(result.scale, scale, rel_tol=1e-6):
             raise RuntimeError(f"slicer scale {result.scale} differs from the requested {scale}")
