@@ -100,7 +100,10 @@ class SlicerVerdict:
         return float(row.mean()) if np.isfinite(row).all() else math.nan
 
 
-def judge_by_slicer(meshes, slice_fn: SliceFunction, turns: int, finalists: int = DEFAULT_FINALISTS, what: str = "candidate") -> SlicerVerdict:
+def judge_by_slicer(
+    meshes, slice_fn: SliceFunction, turns: int, finalists: int = DEFAULT_FINALISTS,
+    what: str = "candidate", reference: str = "the rest shape",
+) -> SlicerVerdict:
     """Judge ``meshes[1:]`` against the reference ``meshes[0]`` by the slicer in
     two passes with the noise rule (module docstring, steps 1-4).
 
@@ -114,7 +117,7 @@ def judge_by_slicer(meshes, slice_fn: SliceFunction, turns: int, finalists: int 
     supports[:, :1] = np.asarray(slice_fn(list(meshes), angles[:1]), dtype=float).reshape(len(meshes), 1)
     first = supports[:, 0]
     if not math.isfinite(first[0]):
-        return SlicerVerdict(None, angles, supports, (), {}, {}, f"the slicer could not measure the reference shape; the {what}s are judged by the objective")
+        return SlicerVerdict(None, angles, supports, (), {}, {}, f"the slicer could not measure {reference}; the {what}s are judged by the objective")
     # Only those that can still win: less support than the reference at the first turn.
     hopeful = sorted((i for i in range(1, len(meshes)) if math.isfinite(first[i]) and first[i] < first[0]), key=lambda i: (first[i], i))
     chosen_ones = tuple(hopeful[: max(finalists, 0)])
@@ -133,11 +136,11 @@ def judge_by_slicer(meshes, slice_fn: SliceFunction, turns: int, finalists: int 
     if chosen_ones:
         i = max(chosen_ones, key=lambda i: gains[i] if math.isfinite(gains[i]) else -math.inf)
         note = (
-            f"no {what} beats the reference by more than the slicer's turn-to-turn noise "
+            f"no {what} beats {reference} by more than the slicer's turn-to-turn noise "
             f"(best: {gains[i]:.0f} mm less of {rest_mean:.0f} mm over {len(angles)} turns, noise allowance {allowances[i]:.0f} mm)"
         )
     else:
-        note = f"no {what} needs less support than the reference at the first turn ({first[0]:.0f} mm)"
+        note = f"no {what} needs less support than {reference} at the first turn ({first[0]:.0f} mm)"
     return SlicerVerdict(0, angles, supports, chosen_ones, gains, allowances, note)
 
 

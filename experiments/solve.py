@@ -370,7 +370,7 @@ def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | No
     ] or [found]
     faces = prepared.output.faces
     given = prepared.output.vertices
-    verdict = judge_by_slicer([(given, faces)] + [(o.apply(given), faces) for o in choices], judge.slice_fn, judge.turns, judge.finalists, "orientation")
+    verdict = judge_by_slicer([(given, faces)] + [(o.apply(given), faces) for o in choices], judge.slice_fn, judge.turns, judge.finalists, "orientation", "the shape as given")
     plain = lambda v: float(v) if math.isfinite(v) else None  # noqa: E731
     judged = tuple(
         {"orientation": "as given" if i == 0 else f"found {i}", "angles": (np.zeros_like(found.angles) if i == 0 else o.angles).tolist(),

@@ -450,3 +450,41 @@ def test_the_slice_command_uses_the_users_profile_through_the_console_script(tmp
         err = done.stderr.strip()
         assert done.returncode == 2 and message in err and "Fix:" in err and "\n" not in err, err
         assert done.stdout == ""  # before any slicing
+
+
+@needs_slicer
+def test_the_app_reads_the_users_profile_before_any_work(tmp_path):
+    """``supportless run printer.slicer_config=...``: a bad profile is one line and exit 2
+    before anything is written; a good one sets the energy's threshold (90 - 35) and
+    result.json records its name and sha256, with the judge's figures in grams."""
+    import hashlib
+    import json
+    import subprocess
+
+    from test_robustness import app_environment, supportless_command
+
+    def run(*overrides):
+        return subprocess.run(
+            [*supportless_command(), "run", *overrides, "budget=60", "output.renders=false", "select.turns=2", f"hydra.run.dir={tmp_path / 'run'}"],
+            env=dict(app_environment(), SUPPORTLESS_CACHE_DIR=str(tmp_path / "cache")), cwd=tmp_path,
+            capture_output=True, text=True, timeout=300,
+        )
+
+    bad = tmp_path / "bad.ini"
+    bad.write_text("support_material_threshold = 35\nsuport_material = 1\n")
+    done = run(f"printer.slicer_config={bad}")
+    err = done.stderr.strip()
+    assert done.returncode == 2 and "does not know the setting suport_material" in err and "Fix:" in err and "\n" not in err, err
+    assert not (tmp_path / "run" / "result.json").exists()
+    good = tmp_path / "mine.ini"
+    good.write_text("support_material_threshold = 35\nfilament_density = 1.27\n")
+    done = run(f"printer.slicer_config={good}")
+    assert done.returncode == 0, done.stderr[-2000:]
+    record = json.loads((tmp_path / "run" / "result.json").read_text())
+    assert record["printer"]["alpha_max"] == 55.0
+    assert record["printer"]["slicer_config"]["name"] == "mine.ini"
+    assert record["printer"]["slicer_config"]["sha256"] == hashlib.sha256(good.read_bytes()).hexdigest()
+    before = record["slicer"]["before"]
+    assert before["slicer_support_min_mm"] <= before["slicer_support_mm"] <= before["slicer_support_max_mm"]
+    assert before["slicer_support_g"] == pytest.approx(before["slicer_support_mm"] * math.pi * 0.875**2 / 1000 * 1.27)
+    assert record["selection"]["turns_deg"] == [0.0, 45.0]
