@@ -46,9 +46,15 @@ def test_the_default_run_is_judged_by_the_slicer_and_never_worse_than_the_rest(t
     assert selection["judged_by"] == "slicer"
     candidates = selection["candidates"]
     assert candidates[-1]["source"] == "rest" and len(candidates) == 5  # the top 4 and the rest shape
-    supports = [c["slicer_support_mm"] for c in candidates]
+    # Sliced at every turn: the rest and the finalists (the others at the first turn only).
     chosen = candidates[selection["chosen"]]
-    assert chosen["slicer_support_mm"] == min(supports) <= candidates[-1]["slicer_support_mm"]
+    rest = candidates[-1]
+    assert len(rest["slicer_turns_mm"]) == len(selection["turns_deg"]) == 4 and None not in rest["slicer_turns_mm"]
+    assert chosen["slicer_support_mm"] <= rest["slicer_support_mm"]
+    if chosen is not rest:  # the noise rule: a gain beyond half of both spreads
+        gain = rest["slicer_support_mm"] - chosen["slicer_support_mm"]
+        spread = lambda c: max(c["slicer_turns_mm"]) - min(c["slicer_turns_mm"])  # noqa: E731
+        assert gain > 0.5 * (spread(rest) + spread(chosen))
     assert result["slicer"]["after"]["slicer_support_mm"] == chosen["slicer_support_mm"]
     assert "slicer support" in done.stdout
     # Whatever was picked keeps every limit, by the independent outcome metrics too.

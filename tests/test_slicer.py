@@ -488,3 +488,28 @@ def test_the_app_reads_the_users_profile_before_any_work(tmp_path):
     assert before["slicer_support_min_mm"] <= before["slicer_support_mm"] <= before["slicer_support_max_mm"]
     assert before["slicer_support_g"] == pytest.approx(before["slicer_support_mm"] * math.pi * 0.875**2 / 1000 * 1.27)
     assert record["selection"]["turns_deg"] == [0.0, 45.0]
+
+
+@needs_slicer
+def test_the_judges_slice_function_slices_a_shape_once_per_run(monkeypatch):
+    """The orientation judge and the deformation judge of one run share the shape as
+    given's slices: a second call slices only what is new, with the figures a fresh
+    function (a new run) measures, at the reference's scale."""
+    from supportless.experiments.measure import slicer
+    from supportless.experiments.measure.slicer import support_judge
+
+    rest = t_shape()
+    flipped = (rest[0] * [1.0, 1.0, -1.0], rest[1][:, ::-1])
+    taller = (rest[0] * [1.0, 1.0, 1.3], rest[1])
+    calls = []
+    real = slicer._slice_one
+    monkeypatch.setattr(slicer, "_slice_one", lambda *a, **k: calls.append(a[-1]) or real(*a, **k))
+    judge = support_judge((0, 0, 1), 45.0, 30.0)
+    first = judge([rest, flipped], [0.0, 45.0])
+    assert len(calls) == 4
+    again = judge([rest, taller], [0.0, 45.0])
+    assert len(calls) == 6  # only the new shape, at both turns
+    np.testing.assert_array_equal(again[0], first[0])
+    fresh = support_judge((0, 0, 1), 45.0, 30.0)([rest, taller], [0.0, 45.0])
+    np.testing.assert_allclose(again, fresh, rtol=1e-9)
+    assert fresh[1, 0] != again[0, 0]  # the new shape is another figure

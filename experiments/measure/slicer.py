@@ -415,6 +415,7 @@ def slice_meshes(
     reference: int | None = None,
     turns: int | None = None,
     angles: Sequence[float] | None = None,
+    scale: float | None = None,
 ) -> list[SliceResult]:
     """Slice several meshes at one common scale, each at several turns about the
     print direction, and measure their support.
@@ -435,6 +436,7 @@ def slice_meshes(
     turns : S, the number of turns k * 90 / S degrees about the print
         direction each mesh is sliced at (default 1: as given)
     angles : the turns in degrees instead (each mesh at each of them); not with ``turns``
+    scale : mm per mesh unit for every mesh, instead of ``settings.size_mm`` and ``reference``
 
     Returns
     -------
@@ -465,8 +467,9 @@ def slice_meshes(
     if reference is not None and not (0 <= reference < len(meshes) and sliceable[reference]):
         raise ValueError(f"reference {reference} is not a sliceable mesh of the {len(meshes)} given")
     # The scale of the meshes as given, the same at every turn.
-    scaled_by = frames if reference is None else [frames[sum(sliceable[:reference])]]
-    scale = common_scale(scaled_by, (0.0, 0.0, 1.0), settings.size_mm)
+    if scale is None:
+        scaled_by = frames if reference is None else [frames[sum(sliceable[:reference])]]
+        scale = common_scale(scaled_by, (0.0, 0.0, 1.0), settings.size_mm)
     from concurrent.futures import ThreadPoolExecutor
 
     with tempfile.TemporaryDirectory(prefix="supportless-slice-") as tmp:
@@ -575,12 +578,43 @@ def support_judge(up: Sequence[float], alpha_max: float | None, size_mm: float, 
     support filament in mm, shape (len(meshes), len(angles)); NaN where a
     slice failed. ``alpha_max`` None slices at the profile's own threshold
     (``settings.config``); ``settings``' size is replaced by ``size_mm``.
+
+    One function serves one run: a mesh it has sliced at a turn (at the same
+    reference scale) is not sliced again, so the orientation judge and the
+    deformation judge share the shape as given's slices. Nothing outlives the
+    function (a new run makes a new one), so nothing can go stale.
     """
+    import hashlib
 
     settings = dataclasses.replace(settings or SlicerSettings(), size_mm=size_mm)
+    known: dict[tuple[str, str, float], float] = {}  # (reference, mesh, turn) -> support mm; successes only
+
+    def digest(mesh) -> str:
+        V, F = mesh
+        return hashlib.sha1(np.ascontiguousarray(V, dtype=float).tobytes() + np.ascontiguousarray(F, dtype=np.int64).tobytes()).hexdigest()
 
     def support_mm(meshes, angles=(0.0,)):
-        results = slice_meshes(meshes, up, alpha_max, settings=settings, reference=0, angles=angles)
-        return np.array([r.support_turns_mm for r in results], dtype=float).reshape(len(meshes), len(angles))
+        angles = [float(a) for a in angles]
+        keys = [digest(m) for m in meshes]
+        out = np.full((len(meshes), len(angles)), np.nan)
+        todo = [i for i, k in enumerate(keys) if not all((keys[0], k, a) in known for a in angles)]
+        if todo:
+            up3 = np.asarray(up, dtype=float)
+            first = np.asarray(meshes[0][0])
+            if len(up3) == 3 and first.ndim == 2 and first.shape[1] == 3:
+                scale = common_scale([to_z_up(first.astype(float), up3)], (0.0, 0.0, 1.0), size_mm)
+                results = slice_meshes([meshes[i] for i in todo], up, alpha_max, settings=settings, angles=angles, scale=scale)
+            else:
+                results = slice_meshes([meshes[i] for i in todo], up, alpha_max, settings=settings, angles=angles)
+            for i, r in zip(todo, results):
+                for a, v in zip(angles, r.support_turns_mm):
+                    if math.isfinite(v):
+                        known[(keys[0], keys[i], a)] = float(v)
+                out[i] = r.support_turns_mm
+        for i, k in enumerate(keys):
+            for j, a in enumerate(angles):
+                if (keys[0], k, a) in known:
+                    out[i, j] = known[(keys[0], k, a)]
+        return out
 
     return support_mm
