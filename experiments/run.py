@@ -277,7 +277,7 @@ def _judge(settings, printer, dim: int):
 
     def slice_fn(meshes, angles):
         log.info(
-            "slicing %d shapes at %d turn(s) with PrusaSlicer (select.slicer_top_k=%d, select.turns=%d)",
+            "judging %d shapes at %d turn(s) with PrusaSlicer (select.slicer_top_k=%d, select.turns=%d; each shape and turn sliced once a run)",
             len(meshes), len(angles), settings.slicer_top_k, settings.slicer_turns,
         )
         return measure_support(meshes, angles)

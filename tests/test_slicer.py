@@ -513,3 +513,8 @@ def test_the_judges_slice_function_slices_a_shape_once_per_run(monkeypatch):
     fresh = support_judge((0, 0, 1), 45.0, 30.0)([rest, taller], [0.0, 45.0])
     np.testing.assert_allclose(again, fresh, rtol=1e-9)
     assert fresh[1, 0] != again[0, 0]  # the new shape is another figure
+    # A shifted copy (the rest pose skinned at x = 0 sits on the bed) is the same print: not sliced again.
+    shifted = (rest[0] + [3.0, -2.0, 1.7], rest[1])
+    sliced = len(calls)  # (the fresh function's four included)
+    np.testing.assert_array_equal(judge([rest, shifted], [0.0])[1], first[0, :1])
+    assert len(calls) == sliced

@@ -590,8 +590,14 @@ def support_judge(up: Sequence[float], alpha_max: float | None, size_mm: float, 
     known: dict[tuple[str, str, float], float] = {}  # (reference, mesh, turn) -> support mm; successes only
 
     def digest(mesh) -> str:
+        # Up to a translation (the part is put on the bed and centred anyway) and to
+        # 1e-7 of its extent (below the STL's float32): the rest pose skinned at
+        # x = 0 and the shape as given differ by a shift and in the last bits only.
         V, F = mesh
-        return hashlib.sha1(np.ascontiguousarray(V, dtype=float).tobytes() + np.ascontiguousarray(F, dtype=np.int64).tobytes()).hexdigest()
+        V = np.asarray(V, dtype=float)
+        V = V - V.min(axis=0)
+        grid = np.round(V / max(float(V.max()), 1e-300) * 1e7).astype(np.int64)
+        return hashlib.sha1(np.ascontiguousarray(grid).tobytes() + np.ascontiguousarray(F, dtype=np.int64).tobytes()).hexdigest()
 
     def support_mm(meshes, angles=(0.0,)):
         angles = [float(a) for a in angles]
