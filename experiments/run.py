@@ -53,6 +53,7 @@ from supportless.experiments.record import METRICS_SECTION, SLICER_SECTION, RunR
 from supportless.experiments.signals import deferred_interrupts, sigterm_as_interrupt
 from supportless.experiments.validate import validate
 from supportless.framework.errors import SupportlessError
+from supportless.framework.limits import describe as describe_limits
 
 log = logging.getLogger("supportless")
 
@@ -329,7 +330,11 @@ def limits_record(problem, selection) -> dict[str, Any] | None:
     # The limit the result sits on (within 5 % of it), if any.
     closest = int(np.argmax(normalised))
     binding = limits.names[closest] if normalised[closest] > -0.05 else None
-    return {"values": entries, "binding": binding, "step_back": float(selection.chosen.t)}
+    q = limits.limits.strain_quantile
+    return {
+        "values": entries, "binding": binding, "step_back": float(selection.chosen.t),
+        "strain_quantile": q, "bounded": describe_limits(entries, q),
+    }
 
 
 def _summary_line(settings, before: float, after: float, metrics, result, slicer=None, selection=None, problem=None) -> str:
@@ -356,8 +361,10 @@ def _summary_line(settings, before: float, after: float, metrics, result, slicer
             f"{100 * a.get('hausdorff_rel', float('nan')):.2f}% of the diagonal, volume {100 * a.get('volume_change_rel', float('nan')):+.2f}%"
         )
     record = limits_record(problem, selection) if problem is not None else None
-    if record is not None and record["binding"] is not None:
-        text += f"; on the {record['binding']} limit"
+    if record is not None:
+        text += f"; within {record['bounded']}"
+        if record["binding"] is not None:
+            text += f"; on the {record['binding']} limit"
     return text
 
 

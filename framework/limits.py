@@ -438,6 +438,32 @@ class LimitSet:
 # --------------------------------------------------------------------------- the written result
 
 
+def describe(values: Mapping[str, Mapping[str, float]], strain_quantile: float = 0.99) -> str:
+    """Which distortion a result was held to, and where it came out, in words.
+
+    ``values`` maps each active limit to ``{"limit": bound, "value": measured}`` (as
+    result.json's ``limits.values``), e.g. ``p99 surface strain <= 20% (19.9%),
+    volume change <= 1% (0.97%), no inverted element, no added overlap``.
+    """
+    labels = {
+        "hausdorff": "aligned deviation",
+        "volume": "volume change",
+        "stretch": "largest edge stretch",
+        "strain": f"p{100 * strain_quantile:g} surface strain",
+    }
+    parts = []
+    for name, entry in values.items():
+        if name == "inverted":
+            parts.append("no inverted element")
+        elif name == "overlap":
+            parts.append("no added overlap")
+        else:
+            parts.append(f"{labels.get(name, name)} <= {100 * entry['limit']:.3g}% ({100 * entry['value']:.3g}%)")
+    return ", ".join(parts) if parts else "no distortion limit"
+
+
+
+
 def measure_result(problem, x: np.ndarray) -> dict[str, float]:
     """Every active limit measured on what is written: the full-resolution surface
     (aligned deviation, volume, strain quantile) and the volume mesh (stretch,

@@ -45,12 +45,13 @@ def test_the_pose_is_bounded_by_what_a_person_sees_and_removes_support(pose_run)
     assert set(values) == {"volume", "strain", "inverted", "overlap"}  # no Hausdorff, no largest-edge stretch
     assert values["strain"]["limit"] == 0.2 and values["volume"]["limit"] == 0.01
     # Measured again here, on the written files, independently of framework/limits.py.
+    # (STL stores single precision: agreement to 1e-4, not to rounding.)
     strain = surface_strain(out / "rest.stl", out / "deformed.stl")
-    assert strain["p99"] <= 0.2 * (1 + 1e-6)
-    assert strain["p99"] == pytest.approx(values["strain"]["value"], rel=1e-6)
+    assert strain["p99"] <= 0.2 * (1 + 1e-4)
+    assert strain["p99"] == pytest.approx(values["strain"]["value"], rel=1e-4)
     rest = trimesh.load(out / "rest.stl", force="mesh")
     deformed = trimesh.load(out / "deformed.stl", force="mesh")
-    assert abs(deformed.volume / rest.volume - 1) <= 0.01 * (1 + 1e-6)
+    assert abs(deformed.volume / rest.volume - 1) <= 0.01 * (1 + 1e-4)
     # The arms moved: the pose is not the rest shape, and the proxy's support went down.
     assert np.abs(deformed.vertices - rest.vertices).max() > 0.05 * np.linalg.norm(rest.extents)
     assert result["metrics"]["after"]["support_reduction"] > 0.15

@@ -112,7 +112,8 @@ def table(rows: Sequence[RunRow], base: Path, keys: Sequence[str] | None = None)
     keys = [k for k in (override_keys(rows) if keys is None else keys) if k not in FIXED_COLUMNS]
     terms = term_names(rows)
     header = ["run", "status", *keys, "mesh", "optimizer", "energy", "seed", "objective_before", "objective"]
-    header += [f"term_{t}" for t in terms] + [c[0] for c in METRIC_COLUMNS] + ["evaluations", "seconds", "error"]
+    # bounded: which distortion the result was held to and where it came out (result.json limits.bounded).
+    header += [f"term_{t}" for t in terms] + [c[0] for c in METRIC_COLUMNS] + ["bounded", "evaluations", "seconds", "error"]
     out = []
     for row in rows:
         values: list[Any] = [relative(row.path, base), row.status, *[row.overrides.get(k, "") for k in keys]]
@@ -120,7 +121,7 @@ def table(rows: Sequence[RunRow], base: Path, keys: Sequence[str] | None = None)
         values += [row.number("objective", "before"), row.number("objective", "after")]
         values += [row.number("terms", "after", t) for t in terms]
         values += [row.number(*c[1]) for c in METRIC_COLUMNS]
-        values += [row.number("evaluations"), row.number("seconds"), row.error or ""]
+        values += [row.get("limits", "bounded") or "", row.number("evaluations"), row.number("seconds"), row.error or ""]
         out.append(values)
     return header, out
 
