@@ -52,10 +52,12 @@ class MeshConf:
 
 class Pivot(str, enum.Enum):
     """Where the handles turn (framework.pivots.PIVOTS): each handle's centroid,
-    or each bone's joint, the end nearer its skeleton's root."""
+    or each bone's joint, the end nearer its skeleton's root; ``chain``: at the joint,
+    and carried by the bone it hangs from (forward kinematics)."""
 
     centroid = "centroid"
     joint = "joint"
+    chain = "chain"
 
 
 @dataclass
@@ -67,8 +69,9 @@ class HandlesConf:
         along the solid's curve skeleton) or a .json/.tgf path.
     count : number of automatic handles (of bones for ``skeleton``).
     path : only for ``handles=file``; ``source`` interpolates it.
-    pivot : where each handle turns: ``centroid`` (its point or midpoint) or
-        ``joint`` (a bone's end nearer its skeleton's root; framework/pivots.py).
+    pivot : where each handle turns: ``centroid`` (its point or midpoint),
+        ``joint`` (a bone's end nearer its skeleton's root) or ``chain`` (at that
+        joint, carried by the bone it hangs from; framework/pivots.py).
     """
 
     source: Optional[str] = "default"

@@ -120,7 +120,7 @@ class Printer:
 @dataclass(frozen=True)
 class EnergyContext:
     """What an energy may precompute from: the rig, the printer, and where the
-    handles turn (``pivot``: ``centroid`` or ``joint``, :mod:`framework.pivots`)."""
+    handles turn (``pivot``: ``centroid``, ``joint`` or ``chain``, :mod:`framework.pivots`)."""
 
     rig: "Rig"
     printer: Printer
@@ -145,6 +145,15 @@ class EnergyContext:
         from .pivots import rotation_centres
 
         return rotation_centres(self.rig.handles, self.printer.up, self.pivot)
+
+    @cached_property
+    def chain(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(parents, order) of ``pivot=chain`` (:func:`framework.pivots.joint_parents`), else None."""
+        if self.pivot != "chain":
+            return None
+        from .pivots import joint_parents
+
+        return joint_parents(self.rig.handles, self.printer.up)
 
 
 class DeformationBatch:
@@ -180,7 +189,7 @@ class DeformationBatch:
     @cached_property
     def transforms(self) -> np.ndarray:
         """(P, (d+1) m, d) stacked transposed handle transforms."""
-        return skinning.transforms(self.X, self.context.rotation_centres)
+        return skinning.transforms(self.X, self.context.rotation_centres, self.context.chain)
 
     @cached_property
     def surface_first_vertices(self) -> np.ndarray:

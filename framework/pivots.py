@@ -22,6 +22,15 @@ The skinning transform of handle j rotates about its pivot c_j
     turning it keeps its contact with the plate. Where both ends are equally
     far (a skeleton with a loop) the lower end is the pivot (ties: the
     start). Point handles are their own pivot.
+``chain``
+    As ``joint``, and each bone also carries the turn of the bone it hangs
+    from (forward kinematics): bone j's transform is its parent's composed with
+    its own turn about its joint, ``A_j = A_parent(j) o L_j``. Raising a
+    shoulder then carries the whole arm, elbow and hand with it, where with
+    ``joint`` every bone of the arm must be turned and moved to match. The
+    parent of a bone is the bone on the root side of its pivot joint (the one
+    reached first by the breadth-first search from the root joint); a root bone
+    and a point handle have none.
 
 The pivots depend on the handles and the print direction only, so they are
 computed once per problem (:class:`framework.energy.EnergyContext`), never
@@ -37,10 +46,10 @@ import numpy as np
 
 from .handles import Handles
 
-__all__ = ["PIVOTS", "JOINT_TOLERANCE", "Skeleton", "skeleton_graph", "joint_pivots", "rotation_centres"]
+__all__ = ["PIVOTS", "JOINT_TOLERANCE", "Skeleton", "skeleton_graph", "joint_pivots", "joint_parents", "rotation_centres"]
 
 #: The pivot choices (``handles.pivot``), the default first.
-PIVOTS = ("centroid", "joint")
+PIVOTS = ("centroid", "joint", "chain")
 
 #: Bone ends closer than this fraction of the handles' bounding-box diagonal are one joint.
 JOINT_TOLERANCE = 1e-6
@@ -112,11 +121,52 @@ def joint_pivots(handles: Handles, up: np.ndarray) -> np.ndarray:
     return pivots
 
 
+def joint_parents(handles: Handles, up: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The bone each handle hangs from, for ``chain`` (module docstring).
+
+    Returns
+    -------
+    parents : (m,) int, the parent handle of each handle, -1 for a root bone and a point handle
+    order : (m,) int, every handle once, each parent before its children
+    """
+    skeleton = skeleton_graph(handles, up)
+    m = len(handles)
+    parents = np.full(m, -1, dtype=np.int64)
+    if not len(skeleton.bones):
+        return parents, np.arange(m, dtype=np.int64)
+    hops = _hops_from_roots(skeleton)
+    pivots = joint_pivots(handles, up)
+    # The joint each bone turns about, and the one it reaches away from the root.
+    pivot_joint, far_joint = [], []
+    for k, handle in enumerate(skeleton.bones):
+        s, e = skeleton.bone_joints[k]
+        at_end = np.array_equal(pivots[handle], handles.ends[handle])
+        pivot_joint.append(int(e if at_end else s))
+        far_joint.append(int(s if at_end else e))
+    # A bone's parent: the bone whose far joint is its pivot joint, the first found
+    # in breadth-first order (fewest hops to the root, then bone order).
+    reaching: dict[int, int] = {}
+    for k in sorted(range(len(skeleton.bones)), key=lambda k: (hops[far_joint[k]], k)):
+        reaching.setdefault(far_joint[k], k)
+    for k, handle in enumerate(skeleton.bones):
+        parent = reaching.get(pivot_joint[k])
+        if parent is not None and parent != k and hops[far_joint[parent]] <= hops[pivot_joint[k]]:
+            parents[handle] = skeleton.bones[parent]
+    # Parents first: by depth in the parent forest.
+    depth = np.zeros(m, dtype=np.int64)
+    for j in range(m):
+        seen, node = 0, j
+        while parents[node] >= 0 and seen <= m:
+            node, seen = parents[node], seen + 1
+        depth[j] = seen
+    return parents, np.argsort(depth, kind="stable").astype(np.int64)
+
+
 def rotation_centres(handles: Handles, up: np.ndarray, pivot: str = "centroid") -> np.ndarray:
     """(m, d) the centre of rotation of each handle for the ``pivot`` choice (module docstring)."""
     if pivot == "centroid":
         return np.asarray(handles.centroids, dtype=float)
-    if pivot == "joint":
+    if pivot in ("joint", "chain"):
         return joint_pivots(handles, up)
     from .errors import ConfigError
 

@@ -125,7 +125,7 @@ class Problem:
 
     def deform(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Full-resolution deformed surface on the build plate: (vertices, faces)."""
-        T = skinning.transforms(np.asarray(x, dtype=float)[None], self.context.rotation_centres)
+        T = skinning.transforms(np.asarray(x, dtype=float)[None], self.context.rotation_centres, self.context.chain)
         V = skinning.deform(self.output.lbs, T)[0]
         return self._placed(V), self.output.faces
 

@@ -87,13 +87,17 @@ def rotation_matrices(angles: np.ndarray, dim: int) -> np.ndarray:
     return R
 
 
-def transforms(X: np.ndarray, pivots: np.ndarray) -> np.ndarray:
+def transforms(X: np.ndarray, pivots: np.ndarray, chain: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
     """Stacked transposed handle transforms for a batch of parameter vectors.
 
     Parameters
     ----------
     X : (P, m (d + r)) or (m (d + r),) array of parameters
     pivots : (m, d) array, the handles' centres of rotation (``EnergyContext.rotation_centres``)
+    chain : optional ``(parents, order)`` (:func:`framework.pivots.joint_parents`):
+        each handle's own transform L_j is then carried by its parent's,
+        ``A_j = A_parent(j) o L_j`` (forward kinematics), composed in ``order``
+        (parents first); None: every handle moves on its own
 
     Returns
     -------
@@ -110,6 +114,13 @@ def transforms(X: np.ndarray, pivots: np.ndarray) -> np.ndarray:
     translation = params[:, :, :dim]
     R = rotation_matrices(params[:, :, dim:], dim)  # (P, m, d, d)
     offset = pivots[None] + translation - np.einsum("pjab,jb->pja", R, pivots)
+    if chain is not None:
+        parents, order = chain
+        for j in order:  # parents first: R[:, p], offset[:, p] are already the parent's world transform
+            p = parents[j]
+            if p >= 0:
+                offset[:, j] = np.einsum("pab,pb->pa", R[:, p], offset[:, j]) + offset[:, p]
+                R[:, j] = R[:, p] @ R[:, j]
     T = np.empty((P, m, dim + 1, dim))
     T[:, :, :dim, :] = np.swapaxes(R, -1, -2)
     T[:, :, dim, :] = offset

@@ -142,7 +142,7 @@ def test_single_run_presets_compose_validate_and_sweep_nothing():
 def test_pose_preset_bounds_what_a_person_sees_and_keeps_the_defaults_elsewhere():
     pose = compose_app(["+experiment=pose"])
     default = compose_app([])
-    assert pose.handles.source == "skeleton" and pose.handles.pivot == "joint"
+    assert pose.handles.source == "skeleton" and pose.handles.pivot == "chain"
     assert (pose.bounds.max_angle_deg, pose.bounds.max_translation) == (45.0, 0.2)
     assert pose.limits.hausdorff is None and pose.limits.stretch is None
     assert pose.limits.strain == 0.2 and pose.limits.strain_quantile == 0.99

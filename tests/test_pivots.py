@@ -13,7 +13,7 @@ from supportless.framework import skinning
 from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
 from supportless.framework.errors import ConfigError
 from supportless.framework.handles import Handles
-from supportless.framework.pivots import joint_pivots, rotation_centres, skeleton_graph
+from supportless.framework.pivots import joint_parents, joint_pivots, rotation_centres, skeleton_graph
 from supportless.framework.rig import Rig
 
 from solids import box_union
@@ -103,6 +103,54 @@ def test_point_handles_and_centroids_are_unchanged():
         EnergyContext(Rig(box_union([((0, 0, 0), (1, 1, 1))]), bones, np.full((8, 2), 0.5)), Printer((0, 0, 1)), "elbow")
 
 
+def test_each_bone_hangs_from_the_bone_on_its_root_side():
+    # The Y on a stem of the test above: the stem is A's root, both arms hang from it, the
+    # forearm from the first arm; B's lone bone and the point handle hang from nothing.
+    starts = [[-1, 0, 3], [0, 0, 2], [9, 9, 9], [1, 0, 3], [5, 0, 3], [-2, 0, 4]]
+    ends = [[0, 0, 2], [0, 0, 1], [9, 9, 9], [0, 0, 2], [5, 0, 0.5], [-1, 0, 3]]
+    handles = Handles(np.array(starts, float), np.array(ends, float))
+    parents, order = joint_parents(handles, [0, 0, 1])
+    assert parents.tolist() == [1, -1, -1, 1, -1, 0]
+    assert sorted(order.tolist()) == list(range(6))
+    position = {h: i for i, h in enumerate(order.tolist())}
+    assert all(position[p] < position[j] for j, p in enumerate(parents.tolist()) if p >= 0)
+
+
+@pytest.mark.parametrize("dim", [3, 2])
+def test_a_chain_carries_the_child_with_its_parent(dim):
+    """pivot=chain: the root bone's quarter turn about its plate end carries the child bone, whose own
+    quarter turn about its (moved) joint then adds to it; every point hand-computed."""
+    handles = chain(dim)  # child (tip (1,0,1) -> joint (0,0,1)) first, the root (0,0,0)-(0,0,1) second
+    up = np.eye(dim)[-1]
+    per = skinning.dofs_per_handle(dim)
+    pivots = rotation_centres(handles, up, "chain")
+    links = joint_parents(handles, up)
+    assert links[0].tolist() == [1, -1]
+    x = np.zeros(2 * per)
+    if dim == 3:
+        x[per + 3] = math.pi / 2  # the root turns a quarter about x (through the origin)
+        T = skinning.transforms(x, pivots, links)[0]
+        # (0,0,1) -> (0,-1,0) and (1,0,1) -> (1,-1,0): the child goes along, rigidly.
+        np.testing.assert_allclose(moved([0, 0, 1], T, 1, dim), [0, -1, 0], atol=1e-15)
+        np.testing.assert_allclose(moved([0, 0, 1], T, 0, dim), [0, -1, 0], atol=1e-15)
+        np.testing.assert_allclose(moved([1, 0, 1], T, 0, dim), [1, -1, 0], atol=1e-15)
+        x[per - 1] = math.pi / 2  # and the child turns a quarter about z, about its own joint
+        T = skinning.transforms(x, pivots, links)[0]
+        # The child's own turn takes its tip (1,0,1) to (0,1,1), the root's quarter about x then to (0,-1,1).
+        np.testing.assert_allclose(moved([1, 0, 1], T, 0, dim), [0, -1, 1], atol=1e-15)
+        np.testing.assert_allclose(moved([0, 0, 1], T, 0, dim), [0, -1, 0], atol=1e-15)  # the joint stays on the root's top
+        # Without the chain, the child ignores its parent's turn.
+        T = skinning.transforms(x, pivots)[0]
+        np.testing.assert_allclose(moved([1, 0, 1], T, 0, dim), [0, 1, 1], atol=1e-15)
+    else:
+        x[per + 2] = math.pi / 2  # the root turns a quarter about its plate end (0,0)
+        x[per - 1] = math.pi / 2  # and the child a quarter about its joint (0,1)
+        T = skinning.transforms(x, pivots, links)[0]
+        # Child alone: tip (1,1) -> (0,2); then the root's turn: (0,2) -> (-2,0), joint (0,1) -> (-1,0).
+        np.testing.assert_allclose(moved([1, 1], T, 0, dim), [-2, 0], atol=1e-15)
+        np.testing.assert_allclose(moved([0, 1], T, 0, dim), [-1, 0], atol=1e-15)
+
+
 def test_a_batch_skins_about_the_context_pivots():
     """DeformationBatch (the energies' and limits' skinning) reads the context's pivots: a vertex
     wholly owned by the child bone, at the child's tip, lands where the hand computation says."""
@@ -124,8 +172,10 @@ def test_a_batch_skins_about_the_context_pivots():
 
 
 @pytest.mark.slow
-def test_the_app_turns_bones_about_their_joints(tmp_path, app_env, monkeypatch):
-    """``supportless run handles.pivot=joint`` writes the surface that the joint pivots give, not the centroids'."""
+@pytest.mark.parametrize("pivot", ["joint", "chain"])
+def test_the_app_turns_bones_about_their_joints(tmp_path, app_env, monkeypatch, pivot):
+    """``supportless run handles.pivot=joint`` (or ``chain``) writes the surface that the joint pivots
+    (and, for chain, the parent's turn) give, not the centroids'."""
     from supportless.framework.pipeline import HandleSpec, build_problem, prepare
     from supportless.framework.volume import VolumeOptions
 
@@ -134,7 +184,7 @@ def test_the_app_turns_bones_about_their_joints(tmp_path, app_env, monkeypatch):
     out = tmp_path / "run"
     done = run_app(
         [
-            "run", "mesh=cantilever", "handles=file", f"handles.path={rig}", "handles.pivot=joint", "budget=60",
+            "run", "mesh=cantilever", "handles=file", f"handles.path={rig}", f"handles.pivot={pivot}", "budget=60",
             "volume.edge_length=0.1", "output.metrics_resolution=64", "select.slicer_top_k=0", "output.renders=false",
             "limits.hausdorff=null", "limits.stretch=null", f"hydra.run.dir={out}",
         ],
@@ -143,7 +193,7 @@ def test_the_app_turns_bones_about_their_joints(tmp_path, app_env, monkeypatch):
     )
     assert done.returncode == 0, done.stderr[-2000:]
     result = json.loads((out / "result.json").read_text())
-    assert result["config"]["handles"]["pivot"] == "joint"
+    assert result["config"]["handles"]["pivot"] == pivot
     x = np.array(result["x"])
     assert np.abs(x).max() > 1e-3  # a deformation, so the pivots matter
     lines = (out / "deformed.obj").read_text().splitlines()
@@ -151,7 +201,8 @@ def test_the_app_turns_bones_about_their_joints(tmp_path, app_env, monkeypatch):
     monkeypatch.setenv("SUPPORTLESS_CACHE_DIR", app_env["SUPPORTLESS_CACHE_DIR"])  # the run's weights
     prepared = prepare("builtin:cantilever", handles=HandleSpec(str(rig)), volume=VolumeOptions(edge_length=0.1))
     np.testing.assert_array_equal(rotation_centres(prepared.rig.handles, [0, 0, 1], "joint"), [[6, 0, 3], [6, 0, 36]])
-    about_joints = build_problem(prepared, pivot="joint").deform(x)[0]
-    about_centroids = build_problem(prepared, pivot="centroid").deform(x)[0]
+    about_joints = build_problem(prepared, pivot=pivot).deform(x)[0]
     np.testing.assert_allclose(written, about_joints, atol=1e-9)
-    assert np.abs(written - about_centroids).max() > 0.1  # mm: the centroids would have written another shape
+    for other in {"centroid", "joint", "chain"} - {pivot}:
+        # mm: the other choices would have written another shape
+        assert np.abs(written - build_problem(prepared, pivot=other).deform(x)[0]).max() > 0.1

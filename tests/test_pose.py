@@ -29,7 +29,7 @@ def pose_run(tmp_path_factory, app_env):
 def test_the_pose_preset_rigs_a_skeleton_that_turns_at_its_joints(pose_run):
     out, _ = pose_run
     result = json.loads((out / "result.json").read_text())
-    assert result["config"]["handles"]["source"] == "skeleton" and result["config"]["handles"]["pivot"] == "joint"
+    assert result["config"]["handles"]["source"] == "skeleton" and result["config"]["handles"]["pivot"] == "chain"
     bones = json.loads((out / "handles.json").read_text())["handles"]
     assert len(bones) >= 5 and all("bone" in b for b in bones)
     # One connected skeleton: every joint is shared by the bones meeting there, exactly.

@@ -3,7 +3,8 @@
 #   supportless run part.stl printer=y_up +experiment=pose
 # An automatic curve skeleton (handles=skeleton, written to handles.json in the
 # run folder: edit it and run again with handles=file handles.path=...), bones
-# turning about the joint they hang from, and a wide search box (45 degrees, 0.2 of
+# turning about the joint they hang from and carried by the bone they hang from
+# (handles.pivot=chain, forward kinematics), and a wide search box (45 degrees, 0.2 of
 # the diagonal per handle). The part may change shape as a pose does, so the
 # Hausdorff limit is off; what a person sees is bounded instead: the 99th
 # percentile of the surface's area-weighted edge strain (limits.strain), the
@@ -15,7 +16,7 @@ defaults:
   - override /handles: skeleton
 
 handles:
-  pivot: joint
+  pivot: chain     # bones turn at their joints, each carried by the bone it hangs from (docs/bench/pose.md compares joint and centroid)
 budget: 24000
 bounds:
   max_angle_deg: 45.0
