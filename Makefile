@@ -14,10 +14,11 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-# The default job: the built-in figure (arms held out) re-posed through its own
-# automatic skeleton under the pose preset, judged by the slicer when installed.
+# The default job: the built-in cantilever (a column with an arm held out) re-posed
+# through its own automatic skeleton under the pose preset, judged by the slicer
+# when installed (docs/bench/pose.md: why the cantilever and not the figure).
 run: $(STAMP)
-	$(BIN)/supportless run mesh=figure +experiment=pose
+	$(BIN)/supportless run mesh=cantilever +experiment=pose
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

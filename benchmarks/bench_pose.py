@@ -106,7 +106,8 @@ class PoseRow:
     strain: dict = field(default_factory=dict)
     optimisation_s: float | None = None
     wall_s: float | None = None
-    app_reduction: float | None = None  # what the run itself reports
+    app_reduction: float | None = None  # what the run's own judge reports
+    app_noise: float | None = None  # and the noise it allows
     bound: str = ""
 
 
@@ -173,7 +174,9 @@ def run_case(case: PoseCase, mode: str, strain: str, extra: list[str], spins: in
     result = json.loads((folder / "result.json").read_text())
     row.status = result.get("status", "")
     row.optimisation_s = result.get("seconds")
-    row.app_reduction = ((result.get("slicer") or {}).get("after") or {}).get("slicer_support_reduction")
+    after = (result.get("slicer") or {}).get("after") or {}
+    row.app_reduction = after.get("slicer_support_reduction")
+    row.app_noise = after.get("slicer_support_reduction_noise")
     limits = result.get("limits") or {}
     row.bound = ", ".join(
         f"{name} {v.get('value', 0):.3g}/{v['limit']:.3g}"
@@ -200,6 +203,14 @@ def _plain_pct(v) -> str:
     return "" if v is None else f"{100 * v:.1f} %"
 
 
+def _judged(r: PoseRow) -> str:
+    """The run's own judge: its reduction and the noise it allowed."""
+    if r.app_reduction is None:
+        return ""
+    noise = f" +- {100 * r.app_noise:.1f} %" if r.app_noise is not None else ""
+    return f"{_pct(-r.app_reduction)}{noise}"
+
+
 def markdown(rows: list[PoseRow], spins: int, header: str) -> str:
     lines = [
         header,
@@ -208,8 +219,8 @@ def markdown(rows: list[PoseRow], spins: int, header: str) -> str:
         f"{spins} turns about the print direction; strain: the written surface's area-weighted edge strain "
         "(`benchmarks/bench_pose.py: surface_strain`); time: the optimisation (`result.json` `seconds`).",
         "",
-        "| case | mode | limits.strain | support (turns) | one turn | Hausdorff (aligned) | volume | overlap | strain p50 / p90 / p99 / max | optimisation | status |",
-        "|---|---|---|---|---|---|---|---|---|---|---|",
+        "| case | mode | limits.strain | support (turns) | one turn | the run's judge | Hausdorff (aligned) | volume | overlap | strain p50 / p90 / p99 / max | optimisation | status |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         strain = " / ".join(_plain_pct(r.strain.get(k)) for k in ("p50", "p90", "p99", "max")) if r.strain else ""
@@ -217,6 +228,7 @@ def markdown(rows: list[PoseRow], spins: int, header: str) -> str:
         lines.append(
             f"| {r.case}{extra} | {r.mode} | {r.strain_limit} "
             f"| {_pct(-r.reduction if r.reduction is not None else None)} | {_pct(-r.reduction_single if r.reduction_single is not None else None)} "
+            f"| {_judged(r)} "
             f"| {_plain_pct(r.hausdorff_aligned)} | {_pct(r.volume_change)} | {'' if r.doubly_covered is None else f'{r.doubly_covered:.2g}'} "
             f"| {strain} | {'' if r.optimisation_s is None else f'{r.optimisation_s:.1f} s'} | {r.status} |"
         )
