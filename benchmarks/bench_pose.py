@@ -72,6 +72,8 @@ CASES = {
     case.name: case
     for case in [
         PoseCase("figure", ("mesh=figure",), "z"),
+        # The same figure with a skeleton written by hand (shoulders, hips, knees, elbows).
+        PoseCase("figure-hand", ("mesh=figure",), "z", ("handles=file", f"handles.path={ROOT / 'benchmarks' / 'skeletons' / 'figure.json'}")),
         PoseCase("cantilever", ("mesh=cantilever",), "z"),
         PoseCase("mushroom", ("mesh=mushroom",), "z"),
         PoseCase("arch", ("mesh=arch",), "z"),
@@ -145,19 +147,21 @@ def surface_strain(rest_path: Path, deformed_path: Path) -> dict[str, float]:
 
 
 def judge(rest: Path, deformed: Path, up: str, spins: int) -> dict:
-    """The outcome judge's JSON line for one pair."""
+    """The outcome judge's JSON line for one pair (the run writes both in the input's
+    own frame, on the plate along the print direction ``up``)."""
     out = subprocess.run(
-        [sys.executable, str(JUDGE), str(rest), str(deformed), "--up", "z", "--spins", str(spins)],
+        [sys.executable, str(JUDGE), str(rest), str(deformed), "--up", up, "--spins", str(spins)],
         capture_output=True, text=True, check=True,
     )
-    del up  # both files are written on the build plate, +z up
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def run_case(case: PoseCase, mode: str, strain: str, extra: list[str], spins: int, workdir: Path) -> PoseRow:
+def run_case(case: PoseCase, mode: str, strain: str, extra: list[str], spins: int, workdir: Path, reuse: bool = False) -> PoseRow:
     """One run of the app and its independent measurement; ``strain`` is a
-    ``limits.strain`` value, ``none`` (off) or ``preset`` (the preset's own)."""
-    folder = workdir / f"{case.name}-{mode}-{strain}-{len(list(workdir.iterdir()))}"
+    ``limits.strain`` value, ``none`` (off) or ``preset`` (the preset's own).
+    ``reuse``: a finished run already in its folder is judged again, not run again."""
+    label = "-".join([case.name, mode, strain, *extra]).replace("/", "_").replace("=", "_")
+    folder = workdir / label
     strain_override = [] if strain == "preset" else [f"limits.strain={'null' if strain == 'none' else float(strain)}"]
     overrides = [
         *case.mesh, "+experiment=pose", f"mode={mode}", *case.overrides, *strain_override, *extra,
@@ -166,7 +170,10 @@ def run_case(case: PoseCase, mode: str, strain: str, extra: list[str], spins: in
     command = [str(Path(sys.executable).with_name("supportless")), "run", *overrides]
     row = PoseRow(case.name, mode, strain, list(extra), " ".join(["supportless", "run", *overrides[:-3]]))
     start = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True)
+    if reuse and (folder / "result.json").exists() and (folder / "deformed.stl").exists():
+        done = subprocess.CompletedProcess(command, 0, "", "")
+    else:
+        done = subprocess.run(command, capture_output=True, text=True)
     row.wall_s = time.perf_counter() - start
     if done.returncode != 0:
         row.status = f"failed: {(done.stderr or done.stdout).strip().splitlines()[-1][:200] if (done.stderr or done.stdout).strip() else done.returncode}"
@@ -246,6 +253,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", type=Path)
     parser.add_argument("--from-json", type=Path)
     parser.add_argument("--workdir", type=Path)
+    parser.add_argument("--reuse", action="store_true", help="judge finished runs already in --workdir again instead of running them")
     args = parser.parse_args(argv)
     header = f"## Pose runs ({time.strftime('%Y-%m-%d %H:%M')}; {machine()})"
     if args.from_json:
@@ -259,7 +267,7 @@ def main(argv: list[str] | None = None) -> int:
         for name in args.cases:
             for mode in args.modes:
                 for strain in args.strain:
-                    row = run_case(CASES[name], mode, strain, args.extra, args.spins, workdir)
+                    row = run_case(CASES[name], mode, strain, args.extra, args.spins, workdir, args.reuse)
                     rows.append(row)
                     print(json.dumps(asdict(row)), flush=True)
                     if args.json:

@@ -150,16 +150,29 @@ def joint_parents(handles: Handles, up: np.ndarray) -> tuple[np.ndarray, np.ndar
         reaching.setdefault(far_joint[k], k)
     for k, handle in enumerate(skeleton.bones):
         parent = reaching.get(pivot_joint[k])
-        if parent is not None and parent != k and hops[far_joint[parent]] <= hops[pivot_joint[k]]:
+        if parent is not None and parent != k:
             parents[handle] = skeleton.bones[parent]
-    # Parents first: by depth in the parent forest.
-    depth = np.zeros(m, dtype=np.int64)
+    # Parents first: by depth in the parent forest. A parent's far joint is a hop nearer
+    # the root, or as near and lower; only two bones of a loop at one height and one
+    # distance can name each other, and the later one then hangs from nothing.
     for j in range(m):
-        seen, node = 0, j
-        while parents[node] >= 0 and seen <= m:
-            node, seen = parents[node], seen + 1
-        depth[j] = seen
+        node, path = j, {j}
+        while parents[node] >= 0:
+            if parents[node] in path:
+                parents[node] = -1
+                break
+            node = int(parents[node])
+            path.add(node)
+    depth = np.array([_depth(parents, j) for j in range(m)], dtype=np.int64)
     return parents, np.argsort(depth, kind="stable").astype(np.int64)
+
+
+def _depth(parents: np.ndarray, j: int) -> int:
+    """Links from handle j up to its root in an acyclic parent array."""
+    count = 0
+    while parents[j] >= 0:
+        j, count = int(parents[j]), count + 1
+    return count
 
 
 def rotation_centres(handles: Handles, up: np.ndarray, pivot: str = "centroid") -> np.ndarray:

@@ -116,6 +116,26 @@ def test_each_bone_hangs_from_the_bone_on_its_root_side():
     assert all(position[p] < position[j] for j, p in enumerate(parents.tolist()) if p >= 0)
 
 
+def test_a_flat_loop_of_two_bones_gets_no_cycle_of_parents():
+    # A stem (0,0,0)-(0,0,1), two arms up to A = (1,0,2) and B = (-1,0,2), and two bones A->B
+    # and B->A listed first: A and B are as far from the root and as high, so each loop bone
+    # turns about its start and, by bone order, would hang from the other.
+    A, B, J = [1, 0, 2], [-1, 0, 2], [0, 0, 1]
+    starts = [A, B, [0, 0, 0], J, J]
+    ends = [B, A, J, A, B]
+    handles = Handles(np.array(starts, float), np.array(ends, float))
+    parents, order = joint_parents(handles, [0, 0, 1])
+    assert parents[2] == -1 and parents[3] == 2 and parents[4] == 2
+    assert -1 in parents[:2].tolist()  # the loop is cut once
+    position = {h: i for i, h in enumerate(order.tolist())}
+    for j in range(5):  # every walk up ends at a root, each parent placed before its child
+        seen = 0
+        while parents[j] >= 0 and seen < 5:
+            assert position[parents[j]] < position[j]
+            j, seen = parents[j], seen + 1
+        assert parents[j] == -1
+
+
 @pytest.mark.parametrize("dim", [3, 2])
 def test_a_chain_carries_the_child_with_its_parent(dim):
     """pivot=chain: the root bone's quarter turn about its plate end carries the child bone, whose own
