@@ -341,7 +341,9 @@ def test_end_to_end_with_the_app_defaults_needs_less_support_within_the_distorti
     distortion = {"hausdorff_rel": after["hausdorff_rel"], "volume_change_rel": after["volume_change_rel"]}
     assert after["hausdorff_rel"] <= 0.05, distortion
     assert abs(after["volume_change_rel"]) <= 0.01, distortion
-    assert slicer["after"]["slicer_support_mm"] < slicer["before"]["slicer_support_mm"], slicer
+    # Less support by more than rounding: the rest shape returned slices to the same
+    # filament up to the last digits of the turns' mean (65253.230887 against 65253.230885).
+    assert slicer["after"]["slicer_support_mm"] < slicer["before"]["slicer_support_mm"] * (1 - 1e-6), slicer
 
 
 # --------------------------------------------------------------------------- turns, threshold, profile
