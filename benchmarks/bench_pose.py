@@ -190,7 +190,12 @@ def run_case(case: PoseCase, mode: str, strain: str, extra: list[str], spins: in
         for name, v in (limits.get("values") or {}).items()
         if isinstance(v, dict) and isinstance(v.get("limit"), (int, float)) and not isinstance(v.get("limit"), bool)
     )
-    measured = judge(folder / "rest.stl", folder / "deformed.stl", case.up, spins)
+    try:
+        measured = judge(folder / "rest.stl", folder / "deformed.stl", case.up, spins)
+    except subprocess.CalledProcessError as error:
+        last = (error.stderr or "").strip().splitlines()
+        row.status = f"the outcome judge failed: {last[-1][:160] if last else error.returncode}"
+        return row
     row.reduction = measured.get("support_reduction_spins", measured.get("support_reduction"))
     row.reduction_single = measured.get("support_reduction")
     row.rest_support_mm = measured.get("rest_support_mm_spins", measured.get("rest_support_mm"))
