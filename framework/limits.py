@@ -277,8 +277,12 @@ class SurfaceStrainGauge:
 
 
 #: Facets of the written surface whose strain the optimiser's loop measures: all of
-#: them up to this many, else this many drawn at random once (a fixed seed).
-LOOP_STRAIN_FACETS = 4000
+#: them up to this many, else this many drawn at random once (a fixed seed). On the
+#: bunny's pose (69k facets, 200 shapes a batch) 2,000 cost 15 ms a batch and their
+#: p99 is within 2.8 % of the whole surface's (median; 8.3 % at most over 20 random
+#: shapes), 4,000 cost 34 ms for 2.5 % (6.4 %); the written surface is measured
+#: exactly after the run and stepped back, so the sample only steers the search.
+LOOP_STRAIN_FACETS = 2000
 
 
 class WrittenStrainSample:
