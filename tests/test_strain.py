@@ -132,18 +132,24 @@ def test_the_loop_measures_the_written_surface_which_the_proxy_understates(mushr
     from supportless.framework.limits import WrittenStrainSample
 
     problem = build_problem(mushroom, limits=Limits(hausdorff=None, volume=None, stretch=None, strain=0.5, strain_quantile=0.95))
-    sample = problem.limits.written_strain_sample
-    assert sample is not None and sample.exact
     X = 0.5 * np.random.default_rng(1).uniform(problem.lower, problem.upper, size=(6, len(problem.lower)))
-    loop = problem.limits.measure(problem.batch(X))["strain"]
+    batch = problem.batch(X)
     rest_V, faces = problem.rest()
     written = [surface_strain_quantiles(rest_V, problem.deform(x)[0], faces, [0.95])[0] for x in X]
-    np.testing.assert_allclose(loop, written, rtol=1e-9)
-    # A sample of a quarter of the facets, with their own areas, lands near the whole.
+    # Every facet: the written surface's own quantile, to rounding.
+    whole = WrittenStrainSample(problem.output, max_facets=len(faces))
+    assert whole.exact
+    np.testing.assert_allclose(whole.quantile(batch, 0.95), written, rtol=1e-9)
+    # The loop's column is its sample of the written surface (the mushroom has more facets
+    # than LOOP_STRAIN_FACETS), and so is a quarter of the facets with their own areas: both near the whole.
+    sample = problem.limits.written_strain_sample
+    assert sample is not None and problem.limits.surface_strain is None
+    loop = problem.limits.measure(batch)["strain"]
+    np.testing.assert_array_equal(loop, sample.quantile(batch, 0.95))
+    np.testing.assert_allclose(loop, written, rtol=0.25)
     quarter = WrittenStrainSample(problem.output, max_facets=len(faces) // 4, seed=0)
     assert not quarter.exact
-    estimate = quarter.quantile(problem.batch(X), 0.95)
-    np.testing.assert_allclose(estimate, written, rtol=0.25)
+    np.testing.assert_allclose(quarter.quantile(batch, 0.95), written, rtol=0.25)
 
 
 @pytest.mark.parametrize(
