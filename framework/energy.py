@@ -127,12 +127,9 @@ class EnergyContext:
     pivot: str = "centroid"
 
     def __post_init__(self):
-        from .pivots import PIVOTS
+        from .pivots import check_pivot
 
-        if self.pivot not in PIVOTS:
-            from .errors import ConfigError
-
-            raise ConfigError(f"handles.pivot = {self.pivot!r} is not a pivot choice", f"use one of {', '.join(PIVOTS)}")
+        check_pivot(self.pivot)
 
     @property
     def dim(self) -> int:

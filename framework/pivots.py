@@ -46,7 +46,7 @@ import numpy as np
 
 from .handles import Handles
 
-__all__ = ["PIVOTS", "JOINT_TOLERANCE", "Skeleton", "skeleton_graph", "joint_pivots", "joint_parents", "rotation_centres"]
+__all__ = ["PIVOTS", "JOINT_TOLERANCE", "Skeleton", "skeleton_graph", "joint_pivots", "joint_parents", "rotation_centres", "check_pivot"]
 
 #: The pivot choices (``handles.pivot``), the default first.
 PIVOTS = ("centroid", "joint", "chain")
@@ -179,11 +179,16 @@ def rotation_centres(handles: Handles, up: np.ndarray, pivot: str = "centroid") 
     """(m, d) the centre of rotation of each handle for the ``pivot`` choice (module docstring)."""
     if pivot == "centroid":
         return np.asarray(handles.centroids, dtype=float)
-    if pivot in ("joint", "chain"):
-        return joint_pivots(handles, up)
-    from .errors import ConfigError
+    check_pivot(pivot)
+    return joint_pivots(handles, up)  # joint and chain turn about the same joints
 
-    raise ConfigError(f"handles.pivot = {pivot!r} is not a pivot choice", f"use one of {', '.join(PIVOTS)}")
+
+def check_pivot(pivot: str) -> None:
+    """Refuse a pivot choice that is not one of ``PIVOTS``, in one line."""
+    if pivot not in PIVOTS:
+        from .errors import ConfigError
+
+        raise ConfigError(f"handles.pivot = {pivot!r} is not a pivot choice", f"use one of {', '.join(PIVOTS)}")
 
 
 # --------------------------------------------------------------------------- helpers

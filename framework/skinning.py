@@ -12,6 +12,8 @@ y, then z, i.e. ``R = Rz(gamma) @ Ry(beta) @ Rx(alpha)`` for angles
 Each handle rotates about its own pivot c_j (METHOD section 3: its centroid;
 or, for a bone, the joint it hangs from, :mod:`framework.pivots`):
 ``A_j(v) = R_j (v - c_j) + c_j + t_j``, so ``T_j = [R_j | c_j + t_j - R_j c_j]``.
+With ``chain`` (``handles.pivot=chain``) a bone's A_j is then composed with its
+parent's world transform (:func:`transforms`).
 """
 
 from __future__ import annotations
