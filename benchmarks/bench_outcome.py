@@ -65,6 +65,7 @@ from benchmarks.outcome_tables import (
     progress_line,
     from_json,
     goal_summary,
+    judge_check_table,
     pareto_table,
     results_table,
     to_json,
@@ -188,7 +189,7 @@ class Settings:
     energy_alpha_max: float | None = 35.0
     limits: bool = True
     select_top_k: int = 0
-    turns: int = DEFAULT_TURNS  # the judge's and the outcome slices' turns about the print direction
+    turns: int = DEFAULT_TURNS  # the judge's turns about the print direction (the table's own: --measure-turns)
     slicer_config: str | None = None  # a PrusaSlicer profile (.ini) for every slice; told 90 - alpha_max
 
     def label(self) -> str:
@@ -269,6 +270,36 @@ def _judge(printer, settings: Settings):
         settings.select_top_k, SelectConf.archive, support_judge(printer.up, settings.alpha_max, printer.size_mm, slicer_settings),
         turns=settings.turns, finalists=SelectConf.finalists,
     )
+
+
+def judge_figures(mode: str, solution) -> dict[str, Any]:
+    """What the app's judge reported for a row, from its own slices: its turn-averaged
+    reduction against its reference (the rest shape; in ``orient_deform`` the oriented
+    shape) and its noise allowance relative to that reference, as ``supportless run``
+    reports them (``experiments.run.selection_slicer_outcome``). Empty when nothing was
+    judged by the slicer at every turn."""
+    from supportless.experiments.select import clear_gain
+
+    reference = pick = None
+    if solution.selection is not None and solution.selection.judged_by == "slicer":
+        rest, chosen = solution.selection.candidates[-1], solution.selection.chosen
+        reference, pick, kept = rest.slicer_turns_mm, chosen.slicer_turns_mm, chosen is rest
+    elif mode == Mode.orient.value and solution.oriented is not None and solution.oriented.judged:
+        judged = solution.oriented.judged
+        angles = np.asarray(solution.oriented.orientation.angles, dtype=float)
+        entry = next((j for j in judged[1:] if np.allclose(j["angles"], angles)), judged[0])
+        kept = entry is judged[0] or not np.any(angles)
+        reference, pick = judged[0]["slicer_turns_mm"], (judged[0] if kept else entry)["slicer_turns_mm"]
+    if reference is None or not all(v is not None and math.isfinite(v) for v in (*reference, *pick)):
+        return {}
+    mean = float(np.mean(reference))
+    if mean <= 0:
+        return {}
+    allowance = 0.5 * float(np.ptp(reference)) if kept else clear_gain(reference, pick)[2]
+    return {
+        "judge_reduction": 1.0 - float(np.mean(pick)) / mean, "judge_noise": allowance / mean, "judge_kept": bool(kept),
+        "judge_turns": len(reference), "judge_reference": "oriented" if mode == Mode.orient_deform.value else "rest",
+    }
 
 
 def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[dict[str, float], np.ndarray, np.ndarray]:
@@ -355,7 +386,14 @@ def run_mesh(
         return r
 
     def solved_row(mode: str, settings: Settings, reference, solution) -> Row:
-        extra = {}
+        extra = judge_figures(mode, solution)
+        if extra and slicer is not None and dim == 3:
+            # The judge's own reference re-measured: the rest shape, or in orient_deform the oriented shape.
+            if mode == Mode.orient_deform.value:
+                oriented_V, oriented_F = solution.problem.deform(np.zeros(solution.problem.num_parameters))
+                extra["reference_slicer"] = slicer.slice(oriented_V, oriented_F, up, scale, settings.alpha_max, f"{case.name}-oriented")
+            else:
+                extra["reference_slicer"] = rest_slice
         if mode == Mode.orient.value:
             extra["angles_deg"] = np.degrees(solution.oriented.orientation.angles).tolist()
         if solution.selection is not None:
@@ -412,7 +450,10 @@ def _parser() -> argparse.ArgumentParser:
                    help="the app's final judge: slice the best K candidates (and orientations) and the rest shape, keep the least "
                         "support (0: the optimum; default: the app's, 4 when prusa-slicer is installed and the slicer columns are on)")
     p.add_argument("--slice-cache", type=Path, default=None, help="JSON file of slicer results to reuse between runs")
-    p.add_argument("--turns", type=int, default=DEFAULT_TURNS, help="every slicer figure: the mean over this many turns about the print direction")
+    p.add_argument("--turns", type=int, default=DEFAULT_TURNS, help="the judge's figures, and the table's unless --measure-turns: the mean over this many turns about the print direction")
+    p.add_argument("--measure-turns", type=int, default=None, metavar="S",
+                   help="the table's slicer figures (not the judge's): the mean over this many turns (default: --turns); "
+                        "8 re-measures the judge's picks as issue 22's goals read them")
     p.add_argument("--slicer-config", type=Path, default=None, metavar="PROFILE.ini", help="slice with this PrusaSlicer profile (checked first)")
     p.add_argument("--quick", action="store_true", help="two built-in shapes (3D and 2D), 600 evaluations")
     p.add_argument("--json", type=Path, default=None, help="write every row here")
@@ -468,7 +509,7 @@ def main(argv: list[str] | None = None) -> int:
                 profile = load_profile(args.slicer_config, "--slicer-config")
             except SupportlessError as error:
                 raise SystemExit(f"error: {error}") from None
-        slicer = None if args.no_slicer or not slicer_available() else SliceCache(args.slice_cache, turns=args.turns, profile=profile)
+        slicer = None if args.no_slicer or not slicer_available() else SliceCache(args.slice_cache, turns=args.measure_turns or args.turns, profile=profile)
         if slicer is None and not args.no_slicer:
             print("prusa-slicer is not installed: the slicer columns stay empty", file=sys.stderr)
         rows = []
@@ -487,6 +528,9 @@ def main(argv: list[str] | None = None) -> int:
         chosen = [r for r in rows if r.settings in ("-", label) or (r.mode == ORIENT and r.settings in orientations)]
         goals, _ = goal_summary(chosen)
         text += ["", "## Medians and goals" + (f" ({label})" if label != "-" else ""), "", goals]
+    checked = judge_check_table(rows)
+    if checked:
+        text += ["", "## The judge against a re-measurement", "", checked]
     for mesh in args.pareto or []:
         if any(r.mesh == mesh and r.mode in OPTIMISING for r in rows):
             text += ["", f"## Trade-off on {mesh}", "", pareto_table(rows, mesh)]

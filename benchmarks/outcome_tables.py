@@ -259,6 +259,52 @@ def _issue15_goals(rows: Sequence[Row], summary: dict[str, Any]) -> list[str]:
     return goals
 
 
+def judge_check_table(rows: Sequence[Row]) -> str:
+    """The app's judge against the table's own re-measurement (issue 22's goals).
+
+    For every row the judge decided by the slicer: the reduction it reported
+    (its S turns) with its noise allowance, the same shapes' reduction by the
+    table's slicer figures (``--measure-turns``, e.g. 8), whether the two agree
+    within the allowance, and whether the returned shape is no worse than the
+    judge's reference and than the rest shape as given by the re-measurement.
+    Empty when no row carries the judge's figures.
+    """
+    checked = [r for r in rows if "judge_reduction" in r.extra and r.slicer and r.extra.get("reference_slicer")]
+    if not checked:
+        return ""
+    lines = [
+        "| mesh | mode | judge's pick | judge: reduction +- noise (turns) | re-measured (turns) | agrees | "
+        "no worse than its reference | no worse than the rest |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    agree = worse_ref = worse_rest = 0
+    for r in checked:
+        said, noise = r.extra["judge_reduction"], r.extra["judge_noise"]
+        reference = r.extra["reference_slicer"]
+        again = _reduction(r.slicer["support_mm"], reference["support_mm"])
+        against_rest = slicer_reduction(r)
+        ok = math.isfinite(again) and abs(again - said) <= noise + 1e-12
+        agree += ok
+        worse_ref += not (again >= 0.0)
+        worse_rest += not (against_rest >= 0.0)
+        turns = len(r.slicer.get("turns_deg") or ()) or "?"
+        pick = "the reference" if r.extra.get("judge_kept") else str(r.extra.get("picked", "a found one"))
+        lines.append(
+            f"| {r.mesh} | {r.mode} | {pick} | {_pct(-said)} +- {100 * noise:.1f} % ({r.extra['judge_turns']}) | "
+            f"{_pct(-again)} ({turns}) | {'yes' if ok else 'no'} | {'yes' if again >= 0 else 'no'} | "
+            f"{'yes' if against_rest >= 0 else 'no'} ({_pct(-against_rest)}) |"
+        )
+    n = len(checked)
+    lines += [
+        "",
+        f"- Agrees within the judge's noise: {agree} / {n}; worse than its reference by the re-measurement: "
+        f"{worse_ref} / {n}; worse than the rest shape as given: {worse_rest} / {n}.",
+        "- The reference is the rest shape, or in orient_deform the oriented shape (the deformation judge's own reference);"
+        " \"agrees\": |re-measured - reported| <= the reported noise (half of both spreads over the judge's turns).",
+    ]
+    return "\n".join(lines)
+
+
 def pareto_table(rows: Sequence[Row], mesh: str) -> str:
     """Support reduction against Hausdorff for every settings of one mesh's optimising modes."""
     chosen = sorted((r for r in rows if r.mesh == mesh and r.mode in OPTIMISING), key=lambda r: r.metrics["hausdorff_rel"])
