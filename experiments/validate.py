@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import inspect
 import math
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -57,13 +58,13 @@ class Settings:
 
     def slicer_settings(self, size_mm: float | None = None):
         """The SlicerSettings of the judge and the slicer outcome (the profile's, if any),
-        at ``size_mm`` (default printer.size_mm)."""
+        at ``size_mm`` (default printer.size_mm), with the run's cache."""
         from supportless.experiments.measure.slicer import SlicerSettings
 
         size_mm = self.size_mm if size_mm is None else size_mm
-        if self.slicer_profile is not None:
-            return self.slicer_profile.settings(size_mm)
-        return SlicerSettings(size_mm=size_mm)
+        settings = self.slicer_profile.settings(size_mm) if self.slicer_profile is not None else SlicerSettings(size_mm=size_mm)
+        # The slices' figures are kept where the preprocessing is (cache.dir, cache.enabled).
+        return dataclasses.replace(settings, cache=bool(self.cache.enabled), cache_dir=str(self.cache.directory))
 
     @property
     def slicer_alpha_max(self) -> float | None:

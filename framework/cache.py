@@ -107,6 +107,16 @@ class Cache:
             self._write(path, arrays)
             return arrays
 
+    def lookup(self, kind: str, key: str) -> dict[str, np.ndarray] | None:
+        """The arrays stored under (kind, key), or None (also when disabled or corrupt)."""
+        found = self._read(self.path(kind, key)) if self.enabled else None
+        if found is None:
+            self.misses += 1
+        else:
+            self.hits += 1
+            log.info("cache hit: %s", self.path(kind, key).name)
+        return found
+
     def store(self, kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
         """Replace the entry (kind, key) with ``arrays`` (nothing when disabled or unwritable)."""
         if not self.enabled:

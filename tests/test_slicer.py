@@ -260,7 +260,7 @@ def test_end_to_end_deformed_t_needs_less_slicer_support(tmp_path):
 @needs_slicer
 def test_a_slicer_timeout_is_reported_not_raised():
     vertices, faces = t_shape()
-    result = slice_meshes([(vertices, faces)], settings=SlicerSettings(size_mm=30.0, timeout_s=0.001))[0]
+    result = slice_meshes([(vertices, faces)], settings=SlicerSettings(size_mm=30.0, timeout_s=0.001, cache=False))[0]
     assert not result.ok and "longer than" in result.message
     assert math.isnan(result.support_mm)
 

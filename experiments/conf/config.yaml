@@ -48,7 +48,7 @@ bounds:
 # stop_energy. Override e.g. volume.edge_length=0.04.
 
 cache:
-  dir: null              # null: $SUPPORTLESS_CACHE_DIR or the user cache directory
+  dir: null              # null: $SUPPORTLESS_CACHE_DIR or the user cache directory (volume meshes, weights, slices)
   enabled: true
 
 output:

@@ -15,8 +15,17 @@ k * 90 / S degrees about the print direction, k = 0 .. S-1 (the pattern
 repeats every 90 degrees), and its support is the mean of those slices, with
 the smallest and largest beside it (:class:`SliceResult`). The slices of one
 call run in parallel, one PrusaSlicer process per core, each in a fresh
-temporary directory with a fresh ``--datadir``: nothing is reused between
-calls.
+temporary directory with a fresh ``--datadir``.
+
+Slices are deterministic: the same STL bytes sliced by the same PrusaSlicer
+binary with the same command line (and the same profile file content) give
+the same G-code. Their two figures (support and total filament) are therefore
+kept in the preprocessing cache (:mod:`supportless.framework.cache`, kind
+``slice``), keyed by exactly those inputs and by the G-code parser's source,
+so a sweep slices its rest shape once and a re-run of a config slices nothing,
+while any change of mesh, turn, scale, option, profile, binary or parser
+misses. ``SlicerSettings(cache=False)`` (``cache.enabled=false`` in the app)
+slices always; a ``keep_dir`` call always slices (its files are wanted).
 
 Without PrusaSlicer (Debian package ``prusa-slicer``) nothing fails:
 :func:`slicer_available` says so, :func:`slicer_metrics` returns NaN values
@@ -35,6 +44,8 @@ Entry points
 from __future__ import annotations
 
 import dataclasses
+import functools
+import hashlib
 import math
 import os
 import re
@@ -234,6 +245,8 @@ class SlicerSettings:
         (:mod:`.slicer_profile`); its layer height and filament are then the
         profile's, and ``filament_diameter`` should be the profile's too
     filament_density : g/cm3, for the gram figures (PLA's 1.24 by default)
+    cache : keep and reuse each slice's figures by its exact inputs (module docstring)
+    cache_dir : where (None: ``$SUPPORTLESS_CACHE_DIR``, else the user cache directory)
     """
 
     size_mm: float = 120.0
@@ -244,6 +257,8 @@ class SlicerSettings:
     extra: tuple[str, ...] = field(default_factory=tuple)
     config: str | None = None
     filament_density: float = 1.24
+    cache: bool = True
+    cache_dir: str | None = None
 
     def __post_init__(self):
         for name in ("size_mm", "bed_mm", "filament_diameter", "layer_height", "timeout_s", "filament_density"):
@@ -374,12 +389,60 @@ def _slicer_command(executable: str, alpha_max: float | None, settings: SlicerSe
     return command
 
 
+@functools.lru_cache(maxsize=8)
+def _binary_identity(executable: str) -> str:
+    """The slicer binary as the cache key sees it: its real path, size and date."""
+    real = os.path.realpath(shutil.which(executable) or executable)
+    stat = os.stat(real)
+    return f"{real} {stat.st_size} {stat.st_mtime_ns}"
+
+
+@functools.lru_cache(maxsize=1)
+def _parser_identity() -> str:
+    """The code that turns G-code into the cached figures: a changed parser misses."""
+    import inspect
+
+    return inspect.getsource(parse_gcode_filament) + repr(SUPPORT_TYPES)
+
+
+def _slice_key(executable: str, alpha_max: float | None, settings: SlicerSettings, stl: Path) -> str:
+    """Everything one slice's figures depend on: the STL bytes, the command line (with
+    the run's own paths left out and a profile by its content), the binary and the parser."""
+    from supportless.framework.cache import digest
+
+    command = _slicer_command(executable, alpha_max, dataclasses.replace(settings, config=None), Path("work"), Path("part.stl"), Path("part.gcode"))
+    profile = hashlib.sha256(Path(settings.config).read_bytes()).hexdigest() if settings.config is not None else None
+    return digest("prusaslicer-slice", _binary_identity(executable), command[1:], profile,
+                  hashlib.sha256(stl.read_bytes()).hexdigest(), _parser_identity())
+
+
+def _slice_store(settings: SlicerSettings):
+    """The cache the slices' figures are kept in, or None when off."""
+    if not settings.cache:
+        return None
+    from supportless.framework.cache import Cache
+
+    return Cache(settings.cache_dir)
+
+
 def _slice_one(
-    executable: str, vertices: np.ndarray, faces: np.ndarray, alpha_max: float | None, settings: SlicerSettings, workdir: Path, name: str
+    executable: str, vertices: np.ndarray, faces: np.ndarray, alpha_max: float | None, settings: SlicerSettings, workdir: Path, name: str,
+    store=None,
 ) -> SliceResult:
+    """One PrusaSlicer run, or its figures from ``store`` (a framework.cache.Cache) when
+    the same inputs were sliced before."""
     stl = workdir / f"{name}.stl"
     gcode = workdir / f"{name}.gcode"
     write_stl(stl, vertices, faces)
+    key = None
+    if store is not None:
+        try:
+            key = _slice_key(executable, alpha_max, settings, stl)
+        except OSError:  # an unreadable profile or binary: slice, and let PrusaSlicer say why
+            key = None
+        found = store.lookup("slice", key) if key is not None else None
+        if found is not None:
+            return _filament_result(name, float(found["support"]), float(found["total"]), settings)
     command = _slicer_command(executable, alpha_max, settings, workdir, stl, gcode)
     try:
         run = subprocess.run(command, capture_output=True, text=True, timeout=settings.timeout_s)
@@ -392,14 +455,20 @@ def _slice_one(
         return SliceResult.unavailable(name, f"prusa-slicer failed on {name} (exit {run.returncode}): {tail}")
     with gcode.open() as handle:
         use = parse_gcode_filament(handle)
+    if key is not None:
+        store.store("slice", key, {"support": np.float64(use.support), "total": np.float64(use.total)})
+    return _filament_result(name, use.support, use.total, settings)
+
+
+def _filament_result(name: str, support: float, total: float, settings: SlicerSettings) -> SliceResult:
     return SliceResult(
         name=name,
-        support_mm=use.support,
-        support_cm3=settings.filament_cm3(use.support),
-        support_g=settings.filament_g(use.support),
-        total_mm=use.total,
-        total_cm3=settings.filament_cm3(use.total),
-        support_share=use.support_share,
+        support_mm=support,
+        support_cm3=settings.filament_cm3(support),
+        support_g=settings.filament_g(support),
+        total_mm=total,
+        total_cm3=settings.filament_cm3(total),
+        support_share=support / total if total > 0 else float("nan"),
         scale=float("nan"),
     )
 
@@ -430,6 +499,7 @@ def slice_meshes(
     names : one label per mesh (default mesh0, mesh1, ...)
     settings : :class:`SlicerSettings`
     keep_dir : if given, the STL and G-code files are written there and kept
+        (every shape is then sliced, never taken from the cache)
     reference : index of the mesh whose largest extent is printed at
         ``settings.size_mm`` (the rest shape: every other mesh at its scale,
         as the outcome judge does); None: the largest extent of all
@@ -492,9 +562,11 @@ def slice_meshes(
                 stem = safe if len(angles) == 1 else f"{safe}-turn{k}"
                 jobs.append((index, turned, np.asarray(F, dtype=np.int64), stem))
 
+        store = _slice_store(settings) if keep_dir is None else None
+
         def run(job):
             _, placed, F, stem = job
-            return _slice_one(executable, placed, F, alpha_max, settings, workdir, stem)
+            return _slice_one(executable, placed, F, alpha_max, settings, workdir, stem, store)
 
         # PrusaSlicer runs as its own process (spawned, never a fork of this
         # one): one per core at a time, the threads here only wait for them.
