@@ -196,6 +196,7 @@ def measure_mesh(name: str, args, slices: SliceCache, references: ReferenceCache
             "mesh": name, "shape": shape.label, "source": shape.source, "t": shape.t,
             "limits": {k: float(v) for k, v in shape.limits.items()},
             "slicer_mm": sliced[i].get("support_mm", math.nan), "slicer_message": sliced[i].get("message"), "scale": scale,
+            "slicer_turns_mm": list(sliced[i].get("support_turns_mm") or ()),
             "column-cast": support_volume(V, F, up, args.alpha_max), "support_seconds": model_seconds,
         }
         if references is not None:

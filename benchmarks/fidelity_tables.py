@@ -126,6 +126,33 @@ def noise_spread(values: list[float]) -> float:
     return float(np.ptp(v) / values[0]) if len(v) >= 2 and np.isfinite(values[0]) and values[0] > 0 else math.nan
 
 
+def noise_floor(rows: list[dict]) -> tuple[float, float]:
+    """The slicer against itself: (rho between two halves of the turns, the ceiling of any proxy's rho).
+
+    Each shape's slicer figure is the mean over S turns (``slicer_turns_mm``). The
+    mean over the even turns and the mean over the odd ones are two measurements
+    of the same shapes whose only difference is the slicer's turn-to-turn noise;
+    their Spearman rho says how well the slicer ranks the shapes against itself.
+    The S-turn mean is twice as long a "test" (Spearman-Brown: r = 2 r_h / (1 + r_h)),
+    and a proxy free of noise can correlate with it by at most sqrt(r) (attenuation):
+    a proxy's rho near that ceiling is as good as the slicer's noise lets it be.
+    NaN without at least 2 turns and 3 shapes.
+    """
+    from scipy.stats import spearmanr
+
+    turns = [r.get("slicer_turns_mm") or [] for r in rows]
+    turns = [t for t in turns if len(t) >= 2 and len(t) % 2 == 0 and all(v is not None and math.isfinite(v) for v in t)]
+    if len(turns) < 3:
+        return math.nan, math.nan
+    even = np.array([np.mean(t[0::2]) for t in turns])
+    odd = np.array([np.mean(t[1::2]) for t in turns])
+    if np.ptp(even) == 0 or np.ptp(odd) == 0:
+        return math.nan, math.nan
+    half = float(spearmanr(even, odd).statistic)
+    whole = 2.0 * half / (1.0 + half) if half > -1.0 else math.nan
+    return half, (math.sqrt(whole) if whole >= 0 else 0.0)
+
+
 def source_table(rows: list[dict]) -> list[str]:
     """Per mesh and source: how many shapes and the median slicer support over the rest's."""
     meshes = list(dict.fromkeys(r["mesh"] for r in rows))
@@ -198,17 +225,26 @@ def markdown(rows: list[dict], note: str, failures: dict[str, str] | None = None
         "`overhang/prism-m10` is the default energy's support term. n: all shapes / optimizer points. "
         "Slicer spread: (largest - smallest slicer support) over the rest's, on all shapes: where it is a few "
         "per cent, the ranking is decided by differences close to the slicer's own noise. "
+        "Slicer vs itself: Spearman rho between the means over the even and over the odd turns of each shape's "
+        "turn-averaged figure; ceiling: the highest rho a noise-free proxy can reach against the full mean "
+        "(sqrt of the Spearman-Brown reliability 2 r / (1 + r); `noise_floor`). "
         + ("Slicer noise: (largest - smallest) over the first, among the rest shape and copies of it turned "
            "1-8 degrees about the print direction (one geometry; `--noise`)." if noise else ""),
         "",
     ]
     shown = [p for p in HEADLINE if any(p in every[m] for m in meshes)]
-    header = ["mesh", "n", "slicer spread"] + (["slicer noise"] if noise else []) + [f"{p} rho" for p in shown] + [f"{p} regret" for p in shown]
+    floors = {m: noise_floor([r for r in rows if r["mesh"] == m]) for m in meshes}
+    with_floor = any(math.isfinite(f[0]) for f in floors.values())
+    header = (["mesh", "n", "slicer spread"] + (["slicer noise"] if noise else [])
+              + (["slicer vs itself rho", "rho ceiling"] if with_floor else [])
+              + [f"{p} rho" for p in shown] + [f"{p} regret" for p in shown])
     lines += ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
     for m in meshes:
         cells = [m, f"{counts[m]} / {opt_counts[m]}", _fmt(slicer_spread([r for r in rows if r["mesh"] == m]), pct=True)]
         if noise:
             cells.append(_fmt(noise_spread(noise.get(m, [])), pct=True))
+        if with_floor:
+            cells += [_fmt(floors[m][0]), _fmt(floors[m][1])]
         for p in shown:
             a, o = every[m].get(p, {}), optimised[m].get(p, {})
             cells.append(f"{_fmt(a.get('rho'))} / {_fmt(o.get('rho'))}")

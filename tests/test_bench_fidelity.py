@@ -171,3 +171,23 @@ def test_turned_about_is_a_rigid_turn_about_the_print_direction():
     assert not np.allclose(W, V)
     quarter = turned_about(np.array([[1.0, 0.0, 0.0], [-1.0, 0.0, 0.0]]), np.array([0.0, 0.0, 1.0]), 90.0)
     assert np.allclose(quarter, [[0.0, 1.0, 0.0], [0.0, -1.0, 0.0]])
+
+
+def test_the_slicers_noise_floor_is_its_agreement_with_itself_over_the_turns():
+    from benchmarks.fidelity_tables import noise_floor
+
+    rng = np.random.default_rng(3)
+    true = rng.uniform(100.0, 200.0, 60)
+    # No noise: the halves rank alike, and a proxy could reach rho 1.
+    assert noise_floor([{"slicer_turns_mm": [v, v, v, v]} for v in true]) == (1.0, 1.0)
+    # Only noise (one geometry): the halves do not agree, the ceiling is near 0.
+    same = [{"slicer_turns_mm": list(150.0 + rng.normal(0.0, 10.0, 4))} for _ in true]
+    half, ceiling = noise_floor(same)
+    assert abs(half) < 0.35 and ceiling < 0.6
+    # Between: Spearman-Brown on the halves' rho, then its square root.
+    noisy = [{"slicer_turns_mm": list(v + rng.normal(0.0, 25.0, 4))} for v in true]
+    half, ceiling = noise_floor(noisy)
+    assert 0.2 < half < 0.95 and ceiling == pytest.approx(np.sqrt(2 * half / (1 + half)))
+    # Too little to say: fewer than 3 shapes, or one turn each.
+    assert all(np.isnan(noise_floor([{"slicer_turns_mm": [1.0, 2.0]}] * 2)))
+    assert all(np.isnan(noise_floor([{"slicer_turns_mm": [v]} for v in true])))
