@@ -34,7 +34,7 @@ def measure(name: str, turns: int, size_mm: float, alpha_max: float) -> dict:
     case = CASES[name]
     mesh = load_mesh(case.spec)
     started = time.perf_counter()
-    result = slice_meshes([(mesh.vertices, mesh.faces)], case.direction, alpha_max, settings=SlicerSettings(size_mm=size_mm), turns=turns)[0]
+    result = slice_meshes([(mesh.vertices, mesh.faces)], case.direction, alpha_max, settings=SlicerSettings(size_mm=size_mm, cache=False), turns=turns)[0]
     seconds = time.perf_counter() - started
     if not result.ok:
         raise SystemExit(f"{name}: {result.message}")

@@ -64,12 +64,16 @@ class SliceCache:
         return hashlib.sha1(f"{key} turns={self.turns} profile={getattr(self.profile, 'sha256', None)}".encode()).hexdigest()
 
     def settings(self, size_mm: float, bed_mm: float):
-        """The SlicerSettings of a slice at ``size_mm`` (the profile's, if any)."""
+        """The SlicerSettings of a slice at ``size_mm`` (the profile's, if any). This file is
+        the benchmarks' cache: the app's slice store is off, so every miss here is sliced
+        now and its ``slice_seconds`` are a real slice's."""
+        import dataclasses
+
         from supportless.experiments.measure.slicer import SlicerSettings
 
         if self.profile is not None:
-            return self.profile.settings(size_mm, bed_mm=bed_mm)
-        return SlicerSettings(size_mm=size_mm, bed_mm=bed_mm)
+            return dataclasses.replace(self.profile.settings(size_mm, bed_mm=bed_mm), cache=False)
+        return SlicerSettings(size_mm=size_mm, bed_mm=bed_mm, cache=False)
 
     def slice(self, V: np.ndarray, F: np.ndarray, up: np.ndarray, scale: float, alpha_max: float, name: str) -> dict:
         """Support filament of (V, F) printed along ``up`` at ``scale`` mm per unit."""
