@@ -270,6 +270,9 @@ def judge_check_table(rows: Sequence[Row]) -> str:
     Empty when no row carries the judge's figures.
     """
     checked = [r for r in rows if "judge_reduction" in r.extra and r.slicer and r.extra.get("reference_slicer")]
+    # "No worse" up to 0.1 %: a kept rest shape is written as the rest pose skinned at x = 0,
+    # whose last bits differ from the mesh's, and PrusaSlicer's figure moves by ~1e-4 % with them.
+    same = -1e-3
     if not checked:
         return ""
     lines = [
@@ -285,14 +288,14 @@ def judge_check_table(rows: Sequence[Row]) -> str:
         against_rest = slicer_reduction(r)
         ok = math.isfinite(again) and abs(again - said) <= noise + 1e-12
         agree += ok
-        worse_ref += not (again >= 0.0)
-        worse_rest += not (against_rest >= 0.0)
+        worse_ref += not (again >= same)
+        worse_rest += not (against_rest >= same)
         turns = len(r.slicer.get("turns_deg") or ()) or "?"
         pick = "the reference" if r.extra.get("judge_kept") else str(r.extra.get("picked", "a found one"))
         lines.append(
             f"| {r.mesh} | {r.mode} | {pick} | {_pct(-said)} +- {100 * noise:.1f} % ({r.extra['judge_turns']}) | "
-            f"{_pct(-again)} ({turns}) | {'yes' if ok else 'no'} | {'yes' if again >= 0 else 'no'} | "
-            f"{'yes' if against_rest >= 0 else 'no'} ({_pct(-against_rest)}) |"
+            f"{_pct(-again)} ({turns}) | {'yes' if ok else 'no'} | {'yes' if again >= same else 'no'} | "
+            f"{'yes' if against_rest >= same else 'no'} ({_pct(-against_rest)}) |"
         )
     n = len(checked)
     lines += [
@@ -300,7 +303,8 @@ def judge_check_table(rows: Sequence[Row]) -> str:
         f"- Agrees within the judge's noise: {agree} / {n}; worse than its reference by the re-measurement: "
         f"{worse_ref} / {n}; worse than the rest shape as given: {worse_rest} / {n}.",
         "- The reference is the rest shape, or in orient_deform the oriented shape (the deformation judge's own reference);"
-        " \"agrees\": |re-measured - reported| <= the reported noise (half of both spreads over the judge's turns).",
+        " \"agrees\": |re-measured - reported| <= the reported noise (half of both spreads over the judge's turns);"
+        " \"no worse\": the re-measured reduction >= -0.1 % (a kept shape is rewritten from the rest pose, which moves the slicer's figure by ~1e-4 %).",
     ]
     return "\n".join(lines)
 

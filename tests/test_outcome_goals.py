@@ -41,3 +41,32 @@ def test_the_goals_hold_when_the_figures_do():
     ]
     text, summary = goal_summary(rows)
     assert summary["goal1"] and summary["goal1 bunny"] and summary["goal2"] and summary["goal3"], text
+
+
+def judged(mesh, mode, support_mm, rest_mm, said, noise, reference_mm=None, kept=False):
+    r = row(mesh, mode, support_mm, rest_mm)
+    r.extra.update({"judge_reduction": said, "judge_noise": noise, "judge_kept": kept, "judge_turns": 4, "picked": "optimum",
+                    "reference_slicer": {"support_mm": rest_mm if reference_mm is None else reference_mm}})
+    r.slicer["turns_deg"] = [0.0, 11.25, 22.5, 33.75, 45.0, 56.25, 67.5, 78.75]
+    return r
+
+
+def test_the_judge_check_compares_the_judges_figure_with_the_re_measurement():
+    from benchmarks.outcome_tables import judge_check_table
+
+    rows = [
+        judged("a", "deform", 80, 100, 0.22, 0.05),  # re-measured 20 %, said 22 +- 5: agrees
+        judged("b", "deform", 90, 100, 0.25, 0.05),  # re-measured 10 %, said 25 +- 5: does not agree
+        judged("c", "deform", 103, 100, 0.01, 0.05),  # re-measured -3 %, said 1 +- 5: agrees, but worse than the rest
+        judged("d", "deform", 100.0001, 100, 0.0, 0.04, kept=True),  # the kept rest, last bits apart: the same
+        # orient_deform against the oriented shape (50 mm): 40 of 50 is 20 % less, 60 % less than the rest's 100
+        judged("e", "orient_deform", 40, 100, 0.2, 0.02, reference_mm=50),
+    ]
+    text = judge_check_table(rows)
+    lines = {line.split(" | ")[0][2:]: line for line in text.splitlines() if line.startswith("| ") and " | " in line}
+    assert "| -20.0 % (8) | yes | yes | yes (-20.0 %) |" in lines["a"]
+    assert "| -10.0 % (8) | no | yes |" in lines["b"]
+    assert "| +3.0 % (8) | yes | no | no (+3.0 %) |" in lines["c"]
+    assert "| the reference |" in lines["d"] and "| yes | yes | yes (0 %) |" in lines["d"]
+    assert "| -20.0 % (8) | yes | yes | yes (-60.0 %) |" in lines["e"]
+    assert "Agrees within the judge's noise: 4 / 5; worse than its reference by the re-measurement: 1 / 5; worse than the rest shape as given: 1 / 5." in text
