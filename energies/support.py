@@ -22,7 +22,7 @@ over its own projected bounding box):
   layer below along an edge has lines with both ends anchored and is a
   bridge, however long the span: a T's cap on its stem, a slab between two
   pillars (checked against PrusaSlicer 2.5.2's G-code; see
-  docs/bench/fidelity.md). Its lines along an anchored edge are on the
+  docs/bench/support_model.md). Its lines along an anchored edge are on the
   anchor band's boundary, so a region resting on the layer below along one
   edge only (a cantilever's arm, each band of a tilted bottom) is in practice
   not bridged (PrusaSlicer supports it). On the grid: bottom hits on flat

@@ -187,7 +187,7 @@ def test_the_fast_model_agrees_with_the_polygon_reference(bridges, outline):
         # BridgeDetector lines along the arm's one anchored edge count as
         # anchored, while PrusaSlicer 2.5.2 supports that arm in practice
         # (1408 mm of filament against 1463 mm with bridges supported), as
-        # the fast model does (docs/bench/fidelity.md).
+        # the fast model does (docs/bench/fidelity_single_turn.md).
         shapes.append(cantilever())
     # The grid's bands along bridge edges are a cell wide at least; without the
     # outline (which hides that in a larger volume) they differ by up to 25 %.
@@ -217,7 +217,7 @@ def test_the_fast_model_agrees_with_the_reference_on_a_turned_tee():
 
 def test_a_slightly_tilted_cap_is_supported_like_the_reference():
     # Tilted by 3 degrees, each layer of the cap adds a band resting on the one
-    # below; PrusaSlicer supports those bands (docs/bench/fidelity.md), and the
+    # below; PrusaSlicer supports those bands (docs/bench/fidelity_single_turn.md), and the
     # model must not chain them into one bridged region.
     from supportless.framework.skinning import rotation_matrices
 
@@ -244,11 +244,11 @@ def test_the_model_agrees_with_prusaslicer_on_a_family_of_tees_after_one_calibra
     if not slicer_available():
         pytest.skip("PrusaSlicer is not installed (apt-get install prusa-slicer)")
     # PrusaSlicer 2.5 bridges part of a T's cap when dont_support_bridges is on,
-    # which neither the model nor the reference reproduces (docs/bench/fidelity.md):
+    # which neither the model nor the reference reproduces (docs/bench/fidelity_single_turn.md):
     # the family is compared with bridges supported on both sides. Caps of
     # 40 mm and less get 10-40 % more filament than the model says (the
     # contact margin and the support's outline, not modelled; see
-    # docs/bench/fidelity.md), so the family starts at 50 mm.
+    # docs/bench/fidelity_single_turn.md), so the family starts at 50 mm.
     family = [tee(w, h) for w in (50.0, 60.0, 70.0) for h in (10.0, 25.0)]
     settings = SlicerSettings(extra=("--dont-support-bridges=0",))
     sliced = slice_meshes([(s.vertices, s.boundary) for s in family], (0, 0, 1), 45.0, settings=settings)
