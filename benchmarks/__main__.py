@@ -58,6 +58,11 @@ OUTCOME = {
     # Every support proxy against PrusaSlicer (docs/bench/fidelity.md) and the support model's speed.
     "fidelity": [["benchmarks.bench_fidelity"]],
     "support": [["benchmarks.bench_support"]],
+    # The final judge (issue 22): the slicer's turn-to-turn noise, the judge against an 8-turn
+    # re-measurement on every mesh and mode (docs/bench/results_issue22.md), and its cost.
+    "judge-noise": [["benchmarks.bench_judge"]],
+    "judge-check": [["benchmarks.bench_outcome", "--meshes", "all", "--measure-turns", "8"]],
+    "judge-cost": [["benchmarks.bench_judge_cost"]],
 }
 EVERYTHING = {**SUITE, **OUTCOME}
 

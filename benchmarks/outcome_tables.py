@@ -280,7 +280,7 @@ def judge_check_table(rows: Sequence[Row]) -> str:
         "no worse than its reference | no worse than the rest |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    agree = worse_ref = worse_rest = 0
+    agree = within_spreads = worse_ref = worse_rest = 0
     for r in checked:
         said, noise = r.extra["judge_reduction"], r.extra["judge_noise"]
         reference = r.extra["reference_slicer"]
@@ -288,6 +288,7 @@ def judge_check_table(rows: Sequence[Row]) -> str:
         against_rest = slicer_reduction(r)
         ok = math.isfinite(again) and abs(again - said) <= noise + 1e-12
         agree += ok
+        within_spreads += math.isfinite(again) and abs(again - said) <= 2.0 * noise + 1e-12
         worse_ref += not (again >= same)
         worse_rest += not (against_rest >= same)
         turns = len(r.slicer.get("turns_deg") or ()) or "?"
@@ -300,7 +301,8 @@ def judge_check_table(rows: Sequence[Row]) -> str:
     n = len(checked)
     lines += [
         "",
-        f"- Agrees within the judge's noise: {agree} / {n}; worse than its reference by the re-measurement: "
+        f"- Agrees within the judge's noise: {agree} / {n} (within twice it, the sum of both spreads: {within_spreads} / {n}); "
+        f"worse than its reference by the re-measurement: "
         f"{worse_ref} / {n}; worse than the rest shape as given: {worse_rest} / {n}.",
         "- The reference is the rest shape, or in orient_deform the oriented shape (the deformation judge's own reference);"
         " \"agrees\": |re-measured - reported| <= the reported noise (half of both spreads over the judge's turns);"

@@ -69,4 +69,4 @@ def test_the_judge_check_compares_the_judges_figure_with_the_re_measurement():
     assert "| +3.0 % (8) | yes | no | no (+3.0 %) |" in lines["c"]
     assert "| the reference |" in lines["d"] and "| yes | yes | yes (0 %) |" in lines["d"]
     assert "| -20.0 % (8) | yes | yes | yes (-60.0 %) |" in lines["e"]
-    assert "Agrees within the judge's noise: 4 / 5; worse than its reference by the re-measurement: 1 / 5; worse than the rest shape as given: 1 / 5." in text
+    assert "Agrees within the judge's noise: 4 / 5 (within twice it, the sum of both spreads: 4 / 5); worse than its reference by the re-measurement: 1 / 5; worse than the rest shape as given: 1 / 5." in text
