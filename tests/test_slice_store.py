@@ -150,3 +150,19 @@ def test_the_apps_slicer_settings_use_the_runs_cache(tmp_path):
     run.cache, run.slicer_profile, run.size_mm = Cache(tmp_path / "runs-cache", enabled=False), None, 50.0
     chosen = run.slicer_settings()
     assert chosen.cache is False and chosen.cache_dir == str(tmp_path / "runs-cache") and chosen.size_mm == 50.0
+
+
+def test_the_slice_command_slices_again_with_no_cache(tmp_path, fake_slicer, monkeypatch, capsys):
+    import trimesh
+
+    from supportless.experiments.measure.slice_command import slice_command
+
+    _, count = fake_slicer
+    monkeypatch.setenv("SUPPORTLESS_CACHE_DIR", str(tmp_path / "cache"))
+    part = tmp_path / "box.stl"
+    trimesh.creation.box((10, 10, 10)).export(part)
+    assert slice_command([str(part)]) == 0 and slice_command([str(part)]) == 0
+    assert count() == 4  # four turns, once: the second call read them back
+    assert slice_command([str(part), "--no-cache"]) == 0
+    assert count() == 8
+    assert "5.0" in capsys.readouterr().out

@@ -9,6 +9,7 @@ profile (checked before anything is sliced, :mod:`.slicer_profile`).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Sequence
@@ -94,6 +95,11 @@ def slice_command(argv: list[str]) -> int:
     parser.add_argument("--timeout", type=float, default=SlicerSettings.timeout_s, help="seconds per slicer run")
     parser.add_argument("--keep", metavar="DIR", help="keep the STL and G-code files in DIR")
     parser.add_argument(
+        "--no-cache", action="store_true",
+        help="slice every shape now; by default a shape sliced before with the same inputs (STL, options, profile, "
+        "slicer) is read from the cache ($SUPPORTLESS_CACHE_DIR or the user cache)",
+    )
+    parser.add_argument(
         "--option", action="append", default=[], metavar="KEY=VALUE",
         help="a further PrusaSlicer option, repeatable; e.g. --option dont-support-bridges=0 supports "
         "flat undersides the slicer would otherwise bridge",
@@ -133,6 +139,8 @@ def slice_command(argv: list[str]) -> int:
     except SupportlessError as error:
         print(f"supportless slice: {error}", file=sys.stderr)
         return error.exit_code
+    if args.no_cache:
+        settings = dataclasses.replace(settings, cache=False)
     results = slice_meshes(meshes, args.up, alpha_max, names=args.meshes, settings=settings, keep_dir=args.keep, turns=args.turns)
     print(
         f"scale {results[0].scale:.4g} mm per mesh unit, overhang threshold {threshold}, {source}; "
