@@ -114,7 +114,8 @@ class Cache:
             self.misses += 1
         else:
             self.hits += 1
-            log.info("cache hit: %s", self.path(kind, key).name)
+            # Debug, not info: a judge looks up a dozen slices a run.
+            log.debug("cache hit: %s", self.path(kind, key).name)
         return found
 
     def store(self, kind: str, key: str, arrays: dict[str, np.ndarray]) -> None:
