@@ -278,13 +278,24 @@ def judge_figures(mode: str, solution) -> dict[str, Any]:
     shape) and its noise allowance relative to that reference, as ``supportless run``
     reports them (``experiments.run.selection_slicer_outcome``). Empty when nothing was
     judged by the slicer at every turn."""
+    from supportless.experiments.measure.outcome import AFTER
+    from supportless.experiments.run import selection_slicer_outcome
     from supportless.experiments.select import clear_gain
 
+    selection = solution.selection
+    if selection is not None and selection.judged_by == "slicer":
+        # The deformation judge: exactly the figures the run's result.json records.
+        after = selection_slicer_outcome(selection, DEFAULT_PRINT_SIZE_MM)[AFTER]
+        said, noise = after["slicer_support_reduction"], after["slicer_support_reduction_noise"]
+        if not (math.isfinite(said) and math.isfinite(noise)):
+            return {}
+        return {
+            "judge_reduction": said, "judge_noise": noise, "judge_kept": selection.chosen is selection.candidates[-1],
+            "judge_turns": len(selection.turns_deg), "judge_reference": "oriented" if mode == Mode.orient_deform.value else "rest",
+        }
+    # The orientation judge (orient mode): from the orientations it sliced, by the same rule.
     reference = pick = None
-    if solution.selection is not None and solution.selection.judged_by == "slicer":
-        rest, chosen = solution.selection.candidates[-1], solution.selection.chosen
-        reference, pick, kept = rest.slicer_turns_mm, chosen.slicer_turns_mm, chosen is rest
-    elif mode == Mode.orient.value and solution.oriented is not None and solution.oriented.judged:
+    if mode == Mode.orient.value and solution.oriented is not None and solution.oriented.judged:
         judged = solution.oriented.judged
         angles = np.asarray(solution.oriented.orientation.angles, dtype=float)
         entry = next((j for j in judged[1:] if np.allclose(j["angles"], angles)), judged[0])
@@ -298,7 +309,7 @@ def judge_figures(mode: str, solution) -> dict[str, Any]:
     allowance = 0.5 * float(np.ptp(reference)) if kept else clear_gain(reference, pick)[2]
     return {
         "judge_reduction": 1.0 - float(np.mean(pick)) / mean, "judge_noise": allowance / mean, "judge_kept": bool(kept),
-        "judge_turns": len(reference), "judge_reference": "oriented" if mode == Mode.orient_deform.value else "rest",
+        "judge_turns": len(reference), "judge_reference": "rest",
     }
 
 

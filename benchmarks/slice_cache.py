@@ -6,7 +6,6 @@ import functools
 import hashlib
 import json
 import math
-import os
 import time
 from pathlib import Path
 
@@ -21,10 +20,7 @@ def _slicer_identity() -> str:
     from supportless.experiments.measure import slicer
 
     executable = slicer.slicer_executable()
-    binary = ""
-    if executable:
-        stat = os.stat(executable)
-        binary = f"{os.path.realpath(executable)} {stat.st_size} {stat.st_mtime_ns}"
+    binary = slicer._binary_identity(executable) if executable else ""  # the app's slice store keys it the same way
     code = "".join(inspect.getsource(f) for f in (slicer._slice_one, slicer._slicer_command, slicer.slice_meshes))
     return f"{binary} {slicer.SlicerSettings()!r} {code}"
 
