@@ -276,10 +276,10 @@ def judge_figures(mode: str, solution) -> dict[str, Any]:
     """What the app's judge reported for a row, from its own slices: its turn-averaged
     reduction against its reference (the rest shape; in ``orient_deform`` the oriented
     shape) and its noise allowance relative to that reference, as ``supportless run``
-    reports them (``experiments.run.selection_slicer_outcome``). Empty when nothing was
+    reports them (``experiments.judged.selection_slicer_outcome``). Empty when nothing was
     judged by the slicer at every turn."""
     from supportless.experiments.measure.outcome import AFTER
-    from supportless.experiments.run import selection_slicer_outcome
+    from supportless.experiments.judged import selection_slicer_outcome
     from supportless.experiments.select import clear_gain
 
     selection = solution.selection

@@ -47,6 +47,7 @@ from omegaconf import DictConfig
 from supportless.experiments import outputs, schema
 from supportless.experiments.config_errors import config_terms, in_config_terms
 from supportless.experiments.isolation import execute_in_child, joblib_job, multirun
+from supportless.experiments.judged import judged_slicer_outcome, shares_text
 from supportless.experiments.progress import ProgressReporter
 from supportless.experiments.measure.outcome import AFTER, BEFORE
 from supportless.experiments.record import METRICS_SECTION, SLICER_SECTION, RunRecord, Snapshot, clear_previous_outputs
@@ -62,6 +63,7 @@ schema.register_configs()
 
 def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     """Run one configuration and write its files into ``out_dir``."""
+    from supportless.experiments.joint import turn_in_words
     from supportless.experiments.print_direction import with_direction_notice
     from supportless.experiments.solve import Budget, plan
     from supportless.framework.handles import write_handles
@@ -83,6 +85,8 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         for notice in prepared.notices:
             log.warning("%s: %s", settings.mesh_name, config_terms(notice))
         dim = prepared.rig.dim
+        if settings.size_mm is None:
+            settings = settings.at_size(_own_size(prepared, settings, dim))
         spec = settings.problem_spec(dim)
         printer = spec.printer
         prepared = with_direction_notice(prepared, settings.mesh_spec, printer.direction, label=settings.mesh_name, logger=log)
@@ -91,14 +95,21 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         rest_V = given.rest()[0]
         total0, terms0 = given.evaluate_terms(given.rest_point()[None])
         # `budget` counts every evaluation of the run, the orientation search's included.
-        judge = _judge(settings, printer, dim)
+        judge = _judge(settings, printer, dim, rest_V)
         solving = plan(
             prepared, spec, settings.mode, Budget(settings.termination, shared=True),
             seed=settings.seed, orientation_term=settings.orientation_term, problem=given, judge=judge,
+            candidates=settings.orientation_candidates,
         )
         problem, oriented = solving.problem, solving.oriented
         if oriented is not None:
             log.info("%s: %s (%d evaluations)", settings.mesh_name, oriented.prepared.notices[-1], oriented.evaluations)
+        if solving.placements:
+            log.info(
+                "%s: deforming %d placements, then the slicer judges them together (orientation.candidates=%d): %s",
+                settings.mesh_name, len(solving.placements), settings.orientation_candidates,
+                "; ".join(f"{p.label}: {turn_in_words(p.orientation.rotation, printer.up)}" for p in solving.placements),
+            )
         prepare_seconds = time.perf_counter() - started
         rig = problem.rig
         log.info(
@@ -123,7 +134,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
                 "handles": len(rig.handles),
             },
             printer={
-                "direction": list(printer.direction), "alpha_max": printer.alpha_max,
+                "direction": list(printer.direction), "alpha_max": printer.alpha_max, "size_mm": settings.size_mm,
                 "slicer_config": None if settings.slicer_profile is None else settings.slicer_profile.record(),
             },
             optimizer={"name": settings.optimizer_name, "label": settings.optimizer_label, "description": settings.optimizer.describe()},
@@ -157,7 +168,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
                 Snapshot(record, cfg.output.snapshot_seconds),
                 progress,
             ]
-            if settings.optimizer.supports_resume:
+            if settings.optimizer.supports_resume and not solving.placements:  # one optimisation to resume
                 callbacks.insert(1, CheckpointWriter(out_dir / outputs.CHECKPOINT_PKL, every=cfg.output.checkpoint_every))
         solution = solving.run(settings.optimizer, callbacks=callbacks, resume=settings.resume, judge=judge)
         result = solution.result
@@ -182,6 +193,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
 def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) -> dict[str, Any]:
     """Evaluate, measure, draw and write everything about the solution."""
     from supportless.experiments import render
+    from supportless.experiments.joint import turn_in_words
     from supportless.experiments.measure.outcome import measure, slicer_outcome
     from supportless.experiments.measure.slicer import SlicerSettings
 
@@ -220,8 +232,8 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
         ))
         if slicer and slicer.get("message"):
             log.warning("slicer: %s", slicer["message"])
-    elif selection is not None and selection.judged_by == "slicer" and not settings.mode.orients:
-        slicer = selection_slicer_outcome(selection, settings.size_mm, settings.slicer_settings())
+    else:
+        slicer = judged_slicer_outcome(solution, settings.size_mm, settings.slicer_settings())
     if cfg.output.renders:
         up = problem.printer.up
         title = f"{settings.mesh_name}"
@@ -257,24 +269,58 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
         optimum={"objective": float(result.fun), "violation": float(result.violation), "x": [float(v) for v in result.x]},
         limits=limits_record(problem, selection),
         selection=None if selection is None else selection.as_dict(),
+        **({} if solution.oriented is None else {"orientation": {
+            **solution.oriented.orientation.as_dict(), "seconds": solution.oriented.seconds, "judged": list(solution.oriented.judged),
+            "turn": turn_in_words(solution.oriented.orientation.rotation, problem.printer.up),
+        }}),
+        placements=list(solution.placements) or None,
         warnings=warnings,
         files=files,
     )
-    summary = _summary_line(settings, record.base["objective"]["before"], float(total[0]), metrics, result, slicer, selection, problem)
+    summary = _summary_line(settings, record.base["objective"]["before"], float(total[0]), metrics, result, slicer, selection, problem, solution)
     print(summary, flush=True)
     print(f"outputs: {out_dir}", flush=True)
     return {"status": str(result.status), "objective": float(total[0]), "dir": str(out_dir)}
 
 
-def _judge(settings, printer, dim: int):
+#: A file whose largest extent (read as millimetres) is outside this range is probably in
+#: metres or inches: the run says so in one line naming printer.size_mm.
+PLAUSIBLE_SIZE_MM = (5.0, 500.0)
+
+
+def _own_size(prepared, settings, dim: int) -> float:
+    """A file's own print size: the largest extent of its surface in the print frame, in its units
+    (read as mm), with a notice when that is an implausible size for a print."""
+    from supportless.experiments.measure.slicer import to_z_up
+    from supportless.framework.energy import Printer
+
+    V = np.asarray(prepared.output.vertices, dtype=float)
+    printer = Printer(settings.direction, 45.0) if settings.direction is not None else Printer.default(dim)
+    if dim == 3:
+        V = to_z_up(V, np.asarray(printer.up, dtype=float))
+    extent = float(np.ptp(V, axis=0).max())
+    low, high = PLAUSIBLE_SIZE_MM
+    if not low <= extent <= high:
+        guess = "metres, centimetres or inches" if extent < low else "micrometres or tenths of a millimetre"
+        log.warning(
+            "%s: its largest extent is %.4g in the file's units, printed as %.4g mm (printer.size_mm=null reads the file as millimetres; "
+            "is it in %s?); give the printed size with printer.size_mm=, e.g. printer.size_mm=50",
+            settings.mesh_name, extent, extent, guess,
+        )
+    return extent
+
+
+def _judge(settings, printer, dim: int, reference=None):
     """The final judge of the run's orientation and candidates: PrusaSlicer at the app's
-    settings (and the user's profile, printer.slicer_config), when asked for."""
+    settings (and the user's profile, printer.slicer_config), when asked for; every
+    shape is printed at the scale that prints ``reference`` (the shape as given) at
+    printer.size_mm."""
     from supportless.experiments.measure.slicer import support_judge
     from supportless.experiments.solve import Judge
 
     if settings.slicer_top_k <= 0 or dim != 3:
         return Judge(0, settings.archive_size, None)
-    measure_support = support_judge(printer.up, settings.slicer_alpha_max, settings.size_mm, settings.slicer_settings())
+    measure_support = support_judge(printer.up, settings.slicer_alpha_max, settings.size_mm, settings.slicer_settings(), reference=reference)
 
     def slice_fn(meshes, angles):
         log.info(
@@ -284,36 +330,6 @@ def _judge(settings, printer, dim: int):
         return measure_support(meshes, angles)
 
     return Judge(settings.slicer_top_k, settings.archive_size, slice_fn, settings.slicer_turns, settings.slicer_finalists)
-
-
-def selection_slicer_outcome(selection, size_mm: float, slicer_settings=None) -> dict[str, Any]:
-    """result.json's slicer section from the judge's own slices: the rest and the pick at
-    one scale, each the mean over the same turns with its least and most (and grams)."""
-    from supportless.experiments.measure.slicer import SlicerSettings
-
-    slicer_settings = slicer_settings or SlicerSettings(size_mm=size_mm)
-    rest, chosen = selection.candidates[-1], selection.chosen
-
-    def figures(c) -> dict[str, Any]:
-        return {
-            "slicer_support_mm": c.slicer_support_mm,
-            "slicer_support_min_mm": c.slicer_support_min_mm,
-            "slicer_support_max_mm": c.slicer_support_max_mm,
-            "slicer_support_g": slicer_settings.filament_g(c.slicer_support_mm),
-        }
-
-    reduction = 1.0 - chosen.slicer_support_mm / rest.slicer_support_mm if rest.slicer_support_mm > 0 else float("nan")
-    # The reduction's noise: the judge's allowance (half of both spreads) relative to the rest.
-    noise = selection.allowance_mm if selection.chosen is not rest else 0.5 * (rest.slicer_support_max_mm - rest.slicer_support_min_mm)
-    return {
-        BEFORE: figures(rest),
-        AFTER: {**figures(chosen), "slicer_support_reduction": reduction,
-                "slicer_support_reduction_noise": noise / rest.slicer_support_mm if rest.slicer_support_mm > 0 else float("nan")},
-        "message": selection.note,
-        "source": "select",
-        "size_mm": size_mm,
-        "turns_deg": list(selection.turns_deg),
-    }
 
 
 def limits_record(problem, selection) -> dict[str, Any] | None:
@@ -337,11 +353,18 @@ def limits_record(problem, selection) -> dict[str, Any] | None:
     }
 
 
-def _summary_line(settings, before: float, after: float, metrics, result, slicer=None, selection=None, problem=None) -> str:
+def _summary_line(settings, before: float, after: float, metrics, result, slicer=None, selection=None, problem=None, solution=None) -> str:
+    from supportless.experiments.joint import turn_in_words
+
+    # Every evaluation and second of the solve, the orientation search's and every placement's included.
+    evaluations = solution.evaluations if solution is not None else result.nfev
+    seconds = solution.seconds if solution is not None else result.seconds
     text = (
         f"{settings.mesh_name} / {settings.optimizer_label} / seed {settings.seed}: objective {before:.5g} -> {after:.5g}, "
-        f"{result.nfev} evaluations in {result.seconds:.1f} s ({result.status})"
+        f"{evaluations} evaluations in {seconds:.1f} s ({result.status})"
     )
+    oriented = solution.oriented if solution is not None else None
+    turn = None if oriented is None or problem is None else turn_in_words(oriented.orientation.rotation, problem.printer.up)
     if slicer and slicer.get(AFTER, {}).get("slicer_support_reduction") is not None:
         change = -100 * slicer[AFTER]["slicer_support_reduction"] + 0.0  # + 0.0: never "-0.0%"
         if np.isfinite(change):
@@ -350,9 +373,14 @@ def _summary_line(settings, before: float, after: float, metrics, result, slicer
         noise = 100 * slicer[AFTER]["slicer_support_reduction_noise"]
         if np.isfinite(noise):
             text += f" (noise +-{noise:.1f}% over {len(slicer.get('turns_deg') or [])} turns)"
+    shares = shares_text(slicer, turn)
+    if shares:
+        text += f"; {shares}"
     if selection is not None and selection.chosen.source == "rest":
         why = selection.note or "no candidate needed less support"
-        text += f" (the rest shape: {why})"
+        text += f" (the {'shape as given' if oriented is not None else 'rest shape'}: {why})"
+    if turn is not None:
+        text += f"; placement: {turn}" + ("" if turn == "kept upright" else " (mode=deform keeps the placement as given)")
     if metrics:
         b, a = metrics[BEFORE], metrics[AFTER]
         text += (

@@ -21,8 +21,8 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from supportless.experiments.measure.slicer import DEFAULT_TURNS
+from supportless.experiments.joint import DEFAULT_CANDIDATES
 from supportless.experiments.select import DEFAULT_FINALISTS
-from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
 from supportless.framework.limits import Limits
 from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 from supportless.framework.volume import VolumeOptions
@@ -114,12 +114,13 @@ class OptimizerConf:
 class PrinterConf:
     """Build direction (null: +z in 3D, +y in 2D), the overhang angle in degrees,
     and the print size: the rest shape's largest extent in mm, the scale of
-    the support model's layers and of the slicer judge."""
+    the support model's layers and of the slicer judge (null: a file's own size,
+    its units read as millimetres; DEFAULT_PRINT_SIZE_MM for a built-in shape)."""
 
     direction: Optional[List[float]] = None
     # null: the slicer profile's overhang threshold (90 - it), else DEFAULT_ALPHA_MAX
     alpha_max: Optional[float] = None
-    size_mm: float = DEFAULT_PRINT_SIZE_MM
+    size_mm: Optional[float] = None
     slicer_config: Optional[str] = None  # a PrusaSlicer .ini the judge and the slicer outcome load
 
 
@@ -161,6 +162,16 @@ class SelectConf:
     archive: int = 16
     turns: int = DEFAULT_TURNS  # every slice figure: the mean over this many turns about the print direction
     finalists: int = DEFAULT_FINALISTS  # candidates sliced at every turn after the one-turn first pass
+
+
+@dataclass
+class OrientationConf:
+    """The orientation search of the orient modes. ``candidates``: in orient_deform,
+    the placements deformed and judged together, the shape as given and the best
+    k - 1 distinct turns (1: deform only the orientation the slicer judged best
+    alone, the sequential search; experiments/joint.py)."""
+
+    candidates: int = DEFAULT_CANDIDATES
 
 
 @dataclass
@@ -243,7 +254,8 @@ class Config:
     volume: VolumeConf = field(default_factory=VolumeConf)
     cache: CacheConf = field(default_factory=CacheConf)
     output: OutputConf = field(default_factory=OutputConf)
-    mode: Mode = Mode.deform
+    orientation: OrientationConf = field(default_factory=OrientationConf)
+    mode: Mode = Mode.orient_deform
     seed: int = 0
     budget: int = 6000
     max_seconds: Optional[float] = None

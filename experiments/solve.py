@@ -194,6 +194,8 @@ class Solution:
     evaluations, seconds : everything the solve spent, the orientation search included
     selection : the final judge's pick among the candidates (None for ``orient``);
         ``x`` is the point returned: the pick, within every limit
+    placements : the joint search's placements (:mod:`.joint`), each as result.json lists it
+        (empty for the other modes)
     """
 
     mode: Mode
@@ -203,6 +205,7 @@ class Solution:
     evaluations: int
     seconds: float
     selection: Selection | None = None
+    placements: tuple = ()
 
     @property
     def x(self) -> np.ndarray:
@@ -215,9 +218,13 @@ class Solution:
 class Plan:
     """A solve after its orientation search, before its deformation (see :func:`plan`).
 
-    problem : the Problem the deformation optimises (the turned rig's in the orient modes)
+    problem : the Problem the deformation optimises (the turned rig's in the orient modes;
+        the shape as given's in the joint search)
     oriented : the orientation search's outcome, or None
-    termination : the deformation's share of the budget (None for ``orient``)
+    termination : the deformation's share of the budget (None for ``orient``; in the joint
+        search, every placement's together)
+    placements : the joint search's placements (:func:`.joint.choose_placements`); empty
+        unless ``orient_deform`` deforms more than one
     """
 
     mode: Mode
@@ -225,6 +232,7 @@ class Plan:
     oriented: Oriented | None
     termination: Termination | None
     seed: int
+    placements: tuple = ()
 
     def run(
         self,
@@ -242,8 +250,10 @@ class Plan:
             return Solution(self.mode, self.problem, result, self.oriented, result.nfev, result.seconds)
         if optimizer is None:
             raise ConfigError(f"mode {self.mode.value} optimises a deformation but no optimizer was given", "pass an optimizer")
-        problem = self.problem
         judge = judge if judge is not None else Judge()
+        if self.placements:
+            return self._run_joint(optimizer, callbacks, judge)
+        problem = self.problem
         result = optimizer.minimize(
             problem, problem.lower, problem.upper,
             termination=self.termination, seed=self.seed, callbacks=callbacks, resume=resume,
@@ -267,6 +277,43 @@ class Plan:
             )
         return Solution(self.mode, problem, result, self.oriented, result.nfev + searched[0], result.seconds + searched[1], selection)
 
+    def _run_joint(self, optimizer: Optimizer, callbacks, judge: Judge) -> Solution:
+        """The joint search (:mod:`.joint`): deform every placement, judge them all, keep the best."""
+        from .joint import deform_placements, judge_placements
+
+        outcomes = deform_placements(self.placements, optimizer, self.termination, seed=self.seed, callbacks=callbacks, archive=judge.archive)
+        results = [o.result for o in outcomes if o.result is not None]
+        interrupted = next((r for r in results if r.status in (Status.INTERRUPTED, Status.ERROR)), None)
+        top_k = 0 if interrupted is not None else judge.top_k
+        try:
+            index, selection = judge_placements(outcomes, top_k=top_k, slice_fn=judge.slice_fn, turns=judge.turns, finalists=judge.finalists)
+        except (KeyboardInterrupt, SystemError) as error:
+            if isinstance(error, SystemError) and not interrupt_inside(error):
+                raise
+            for o in outcomes:
+                o.deformed.clear()
+            index, selection = judge_placements(outcomes, top_k=0, slice_fn=None, turns=judge.turns, finalists=judge.finalists)
+            interrupted = dataclasses.replace(
+                results[-1], status=Status.INTERRUPTED, success=False,
+                message=f"interrupted while the final judge sliced the candidates; {results[-1].message}",
+            )
+        chosen = outcomes[index]
+        placement = chosen.placement
+        result = chosen.result if chosen.result is not None else results[-1]
+        if interrupted is not None:
+            result = dataclasses.replace(result, status=interrupted.status, success=False, message=interrupted.message)
+        up = placement.problem.printer.up
+        listed = tuple(o.as_dict(up) for o in outcomes)
+        searched = self.oriented
+        notice = f"placement judged by the slicer: {placement.label} ({listed[index]['turn']})"
+        oriented = Oriented(
+            dataclasses.replace(placement.prepared, notices=placement.prepared.notices + (notice,)),
+            placement.orientation, searched.search, searched.seconds, listed,
+        )
+        evaluations = searched.evaluations + sum(int(r.nfev) for r in results)
+        seconds = searched.seconds + sum(float(r.seconds) for r in results)
+        return Solution(self.mode, placement.problem, result, oriented, evaluations, seconds, selection, listed)
+
 
 def plan(
     prepared: Prepared,
@@ -280,6 +327,7 @@ def plan(
     problem: Problem | None = None,
     oriented: Oriented | None = None,
     judge: "Judge | None" = None,
+    candidates: int = 1,
 ) -> Plan:
     """Run the orientation search the mode needs and split the budget.
 
@@ -297,19 +345,34 @@ def plan(
         again; judged here unless it was judged already)
     judge : with a slicer (``top_k > 0``), the orientation found is kept only when the
         slicer agrees it needs less support than the shape as given (:func:`judge_orientation`)
+    candidates : orient_deform's placements (``orientation.candidates``): 1 deforms the one
+        orientation the judge kept (the sequential search); k > 1 deforms the shape as given
+        and the best k - 1 distinct turns and judges them all (:mod:`.joint`)
     """
     mode = Mode(mode)
     if not mode.orients:
         return Plan(mode, problem if problem is not None else spec.build(prepared), None, budget.termination, seed)
+    if candidates < 1:
+        raise ConfigError(f"orientation.candidates = {candidates} deforms no placement", "give orientation.candidates >= 1, e.g. 3")
     termination = budget.termination
     if oriented is None:
         if orientation_term is None:
             raise ConfigError(f"mode {mode.value} searches an orientation but no energy term was given for it", "pass orientation_term")
         oriented = orient(
             prepared, spec.printer, orientation_term, seed=seed,
-            termination=_search_limits(termination) if budget.shared else None,
+            termination=_search_limits(termination, mode) if budget.shared else None,
             options=orientation_options,
         )
+    if mode.deforms and candidates > 1:
+        from .joint import choose_placements
+
+        given_problem = problem if problem is not None else spec.build(prepared)
+        placements = choose_placements(
+            prepared, oriented.search, oriented.orientation, spec.build, candidates, spec.printer.for_dim(prepared.rig.dim).up, given_problem,
+        )
+        if budget.shared:
+            termination = _after_orientation(termination, oriented)
+        return Plan(mode, given_problem, oriented, termination, seed, placements)
     if not oriented.judged:  # a reused orientation is judged once, like a fresh one
         oriented = judge_orientation(prepared, oriented, judge, spec.printer.up)
     turned = spec.build(oriented.prepared)
@@ -407,12 +470,24 @@ def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | No
     return Oriented(turned, chosen, oriented.search, oriented.seconds, judged)
 
 
-def _search_limits(termination: Termination) -> Termination | None:
+#: In orient_deform the orientation search may spend at most this share of shared limits
+#: (its own size, 561 evaluations in 3D, whenever the budget allows), so a small budget
+#: still leaves the deformation most of it.
+SEARCH_SHARE = 0.5
+
+
+def _search_limits(termination: Termination, mode: Mode = Mode.orient) -> Termination | None:
     """The orientation search's share of shared limits: the evaluations and seconds
-    (None, the search's own bound, when neither is set)."""
+    (None, the search's own bound, when neither is set); in orient_deform at most
+    :data:`SEARCH_SHARE` of them."""
     if termination.max_evaluations is None and termination.max_seconds is None:
         return None
-    return Termination(max_evaluations=termination.max_evaluations, max_seconds=termination.max_seconds)
+    share = SEARCH_SHARE if mode.deforms else 1.0
+    evaluations = termination.max_evaluations
+    if evaluations is not None:
+        evaluations = max(int(share * evaluations), 1)
+    seconds = None if termination.max_seconds is None else share * termination.max_seconds
+    return Termination(max_evaluations=evaluations, max_seconds=seconds)
 
 
 def _after_orientation(termination: Termination, oriented: Oriented) -> Termination:

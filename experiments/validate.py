@@ -44,17 +44,22 @@ class Settings:
     max_translation: float
     seed: int
     resume: Any  # optimizers.checkpoint.Checkpoint or None
-    mode: Mode = Mode.deform
+    mode: Mode = Mode.orient_deform
     orientation_term: Any = None  # framework.pipeline.TermSpec the orientation search minimises
     limits: Any = None  # framework.limits.Limits
     slicer_top_k: int = 0  # the final judge's candidates (0: the optimum is returned)
     archive_size: int = 16
-    size_mm: float = 50.0  # printer.size_mm: the support model's and the judge's print scale
+    size_mm: float | None = 50.0  # printer.size_mm: the support model's and the judge's print scale (None: the file's own, see at_size)
+    orientation_candidates: int = 1  # orientation.candidates: the placements orient_deform deforms
     pivot: str = "centroid"  # handles.pivot: where the handles turn (framework.pivots)
     slicer_turns: int = 1  # select.turns
     slicer_finalists: int = 2  # select.finalists
     slicer_profile: Any = None  # experiments.measure.slicer_profile.SlicerProfile of printer.slicer_config
     alpha_explicit: bool = True  # printer.alpha_max was given (not the profile's or the default)
+
+    def at_size(self, size_mm: float) -> "Settings":
+        """These settings with the print size resolved (printer.size_mm null: the file's own extent)."""
+        return dataclasses.replace(self, size_mm=float(size_mm))
 
     def slicer_settings(self, size_mm: float | None = None):
         """The SlicerSettings of the judge and the slicer outcome (the profile's, if any),
@@ -315,9 +320,15 @@ def validate(cfg: DictConfig) -> Settings:
         alpha_max, "printer.alpha_max", low=0, high=90, open_low=True, open_high=True,
         fix="set printer.alpha_max between 0 and 90 degrees (45 is common)",
     )
-    size_mm = _number(
-        cfg.printer.size_mm, "printer.size_mm", low=0, open_low=True, fix="give the part's printed size in mm (its largest extent), e.g. 50"
-    )
+    size_mm = cfg.printer.size_mm
+    if size_mm is None and builtin is not None:
+        from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
+
+        size_mm = DEFAULT_PRINT_SIZE_MM  # a built-in shape has no units of its own
+    if size_mm is not None:  # None: a file at its own size, known once it is read (Settings.at_size)
+        size_mm = _number(
+            size_mm, "printer.size_mm", low=0, open_low=True, fix="give the part's printed size in mm (its largest extent), e.g. 50"
+        )
     # The cache first: a file read here for its dimension is parsed once, for prepare too.
     cache = Cache(_absolute(cfg.cache.dir) if cfg.cache.dir else None, enabled=bool(cfg.cache.enabled))
     direction = None
@@ -356,6 +367,11 @@ def validate(cfg: DictConfig) -> Settings:
     archive_size = _integer(cfg.select.archive, "select.archive", 1, "keep at least one candidate")
     turns = _integer(cfg.select.turns, "select.turns", 1, "slice at 1 or more turns about the print direction, e.g. 4")
     finalists = _integer(cfg.select.finalists, "select.finalists", 0, "slice 0 or more finalists at every turn, e.g. 2")
+    candidates = _integer(
+        cfg.orientation.candidates, "orientation.candidates", 1,
+        "deform 1 or more placements, e.g. orientation.candidates=3 (1: only the orientation judged best alone)",
+    )
+    mode = Mode(cfg.mode)
 
     # Volume mesh, cache, outputs, resume
     volume = VolumeOptions(**container["volume"])
@@ -375,6 +391,11 @@ def validate(cfg: DictConfig) -> Settings:
             raise ConfigError(f"resume checkpoint {resume} does not exist", "give a checkpoint.pkl or the run directory that holds one")
         if not optimizer.supports_resume:
             raise ConfigError(f"optimizer {cfg.optimizer.name!r} cannot resume from a checkpoint", "resume a pso run, or set resume=null")
+        if mode is Mode.orient_deform and candidates > 1:
+            raise ConfigError(
+                f"resume continues one optimisation, but mode=orient_deform deforms {candidates} placements",
+                "resume with the run's own mode and orientation.candidates=1, or mode=deform",
+            )
         resume = _read_checkpoint(resume, optimizer)
 
     return Settings(
@@ -395,7 +416,8 @@ def validate(cfg: DictConfig) -> Settings:
         max_translation=max_translation,
         seed=seed,
         resume=resume,
-        mode=Mode(cfg.mode),
+        mode=mode,
+        orientation_candidates=candidates,
         orientation_term=orientation_term(terms),
         limits=limits,
         slicer_top_k=top_k,

@@ -11,7 +11,7 @@ defaults:
   - printer: default
   - _self_
 
-mode: deform       # deform | orient (best rigid orientation only) | orient_deform (orient, then deform)
+mode: orient_deform  # orient and deform as one search | deform (keep the placement as given) | orient (a rigid turn only)
 seed: 0            # all randomness derives from it
 budget: 6000       # objective evaluations, the same unit for every optimizer
 max_seconds: null  # optional wall-clock limit on the optimisation (not on loading and meshing)
@@ -37,6 +37,12 @@ select:
   archive: 16            # distinct candidates the run keeps (the judge slices at printer.size_mm)
   turns: 4               # every support figure: the mean over this many turns k*90/turns deg about the print direction (docs/bench/judge.md)
   finalists: 2           # candidates sliced at every turn after a one-turn first pass (only those below the rest pose at it)
+
+# orient_deform deforms the shape as given and the best distinct turns, and the
+# slicer judges them all (experiments/joint.py); 1: deform only the orientation
+# judged best alone (the sequential search).
+orientation:
+  candidates: 3
 
 bounds:
   max_angle_deg: 15.0    # handle rotations within +-15 degrees

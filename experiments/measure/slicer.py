@@ -641,7 +641,9 @@ def slicer_metrics(
     return out
 
 
-def support_judge(up: Sequence[float], alpha_max: float | None, size_mm: float, settings: SlicerSettings | None = None):
+def support_judge(
+    up: Sequence[float], alpha_max: float | None, size_mm: float, settings: SlicerSettings | None = None, reference: np.ndarray | None = None,
+):
     """The final judge's slice function (experiments.select.SliceFunction).
 
     ``support_mm(meshes, angles)`` slices each mesh at each turn in ``angles``
@@ -655,8 +657,17 @@ def support_judge(up: Sequence[float], alpha_max: float | None, size_mm: float, 
     reference scale) is not sliced again, so the orientation judge and the
     deformation judge share the shape as given's slices. Nothing outlives the
     function (a new run makes a new one), so nothing can go stale.
+
+    ``reference`` (the shape as given's vertices) fixes the print scale once:
+    its largest extent is printed at ``size_mm`` whatever mesh comes first in
+    a call, so a turned shape (whose axis-aligned extent differs) is printed
+    at the same scale as the shape as given.
     """
     import hashlib
+
+    fixed_scale = None
+    if reference is not None and len(up) == 3:
+        fixed_scale = common_scale([to_z_up(np.asarray(reference, dtype=float), np.asarray(up, dtype=float))], (0.0, 0.0, 1.0), size_mm)
 
     settings = dataclasses.replace(settings or SlicerSettings(), size_mm=size_mm)
     known: dict[tuple[str, str, float], float] = {}  # (reference, mesh, turn) -> support mm; successes only
@@ -679,7 +690,9 @@ def support_judge(up: Sequence[float], alpha_max: float | None, size_mm: float, 
         if todo:
             up3 = np.asarray(up, dtype=float)
             first = np.asarray(meshes[0][0])
-            if len(up3) == 3 and first.ndim == 2 and first.shape[1] == 3:
+            if fixed_scale is not None:
+                results = slice_meshes([meshes[i] for i in todo], up, alpha_max, settings=settings, angles=angles, scale=fixed_scale)
+            elif len(up3) == 3 and first.ndim == 2 and first.shape[1] == 3:
                 scale = common_scale([to_z_up(first.astype(float), up3)], (0.0, 0.0, 1.0), size_mm)
                 results = slice_meshes([meshes[i] for i in todo], up, alpha_max, settings=settings, angles=angles, scale=scale)
             else:

@@ -6,8 +6,10 @@ direction: null
 # slicer_config gives one (and it is not 0, "automatic"), else 45.
 alpha_max: null
 # size_mm: the rest shape's largest extent as printed, in mm. It sets where the
-# slicer's 0.2 mm layers fall: the support model and the slicer judge use it.
-size_mm: 50.0
+# slicer's 0.2 mm layers fall and what the support weighs: the support model and
+# the slicer judge use it. null: a file at its own size (its units read as mm),
+# a built-in shape at 50 mm.
+size_mm: null
 # slicer_config: your PrusaSlicer profile (.ini, File > Export > Export Config),
 # loaded with --load by the final judge and output.slicer; its layer height,
 # support pattern and spacing, "support on build plate only", bridges and
