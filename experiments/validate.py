@@ -67,7 +67,9 @@ class Settings:
         from supportless.experiments.measure.slicer import SlicerSettings
 
         size_mm = self.size_mm if size_mm is None else size_mm
-        settings = self.slicer_profile.settings(size_mm) if self.slicer_profile is not None else SlicerSettings(size_mm=size_mm)
+        # The bed is only the slicer's canvas: a part at its own size larger than it gets a larger one.
+        bed = max(SlicerSettings.bed_mm, math.ceil(1.25 * size_mm))
+        settings = self.slicer_profile.settings(size_mm, bed_mm=bed) if self.slicer_profile is not None else SlicerSettings(size_mm=size_mm, bed_mm=bed)
         # The slices' figures are kept where the preprocessing is (cache.dir, cache.enabled).
         return dataclasses.replace(settings, cache=bool(self.cache.enabled), cache_dir=str(self.cache.directory))
 
@@ -391,12 +393,12 @@ def validate(cfg: DictConfig) -> Settings:
             raise ConfigError(f"resume checkpoint {resume} does not exist", "give a checkpoint.pkl or the run directory that holds one")
         if not optimizer.supports_resume:
             raise ConfigError(f"optimizer {cfg.optimizer.name!r} cannot resume from a checkpoint", "resume a pso run, or set resume=null")
+        resume = _read_checkpoint(resume, optimizer)
         if mode is Mode.orient_deform and candidates > 1:
             raise ConfigError(
                 f"resume continues one optimisation, but mode=orient_deform deforms {candidates} placements",
-                "resume with the run's own mode and orientation.candidates=1, or mode=deform",
+                "resume with the run's own mode: mode=deform, or mode=orient_deform orientation.candidates=1",
             )
-        resume = _read_checkpoint(resume, optimizer)
 
     return Settings(
         mesh_spec=mesh_spec,

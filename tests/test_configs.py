@@ -375,8 +375,10 @@ def test_printer_and_bounds_defaults_have_one_home():
 
     assert validate(cfg).alpha_max == Printer((0.0, 0.0, 1.0)).alpha_max == DEFAULT_ALPHA_MAX
     # One print size for the support model's layers and the slicer judge.
-    assert cfg.printer.size_mm == PrinterConf.size_mm == Printer((0.0, 0.0, 1.0)).size_mm == DEFAULT_PRINT_SIZE_MM
-    assert "size_mm" not in cfg.select and compose_app(["printer=y_up"]).printer.size_mm == DEFAULT_PRINT_SIZE_MM
+    # null: a file at its own size (known once it is read), a built-in shape at the printer's default.
+    assert cfg.printer.size_mm is None and PrinterConf.size_mm is None
+    assert validate(cfg).size_mm == Printer((0.0, 0.0, 1.0)).size_mm == DEFAULT_PRINT_SIZE_MM
+    assert "size_mm" not in cfg.select and compose_app(["printer=y_up"]).printer.size_mm is None
     assert Printer.default(3).alpha_max == DEFAULT_ALPHA_MAX
     bounds = (DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION)
     assert (cfg.bounds.max_angle_deg, cfg.bounds.max_translation) == bounds

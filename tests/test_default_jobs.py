@@ -50,7 +50,7 @@ def test_the_mushroom_keeps_its_rest_shape(tmp_path, app_env):
     """Every deformation of the mushroom tilts its bridged cap, which the slicer then supports:
     the judge returns the shape as given, and says so."""
     out = tmp_path / "run"
-    done = run_app(["run", "mesh=mushroom", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path)
+    done = run_app(["run", "mesh=mushroom", "mode=deform", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path)
     assert done.returncode == 0, done.stderr[-3000:]
     result = json.loads((out / "result.json").read_text())
     selection = result["selection"]

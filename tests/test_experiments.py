@@ -26,7 +26,7 @@ from supportless.optimizers import load_checkpoint
 
 ROOT = Path(__file__).resolve().parents[1]
 # select.slicer_top_k=0: the final judge is tested in tests/test_limits_app.py and tests/test_select.py.
-TINY = ["budget=40", "mesh=cantilever", "volume.edge_length=0.1", "output.metrics_resolution=64", "select.slicer_top_k=0"]
+TINY = ["mode=deform", "budget=40", "mesh=cantilever", "volume.edge_length=0.1", "output.metrics_resolution=64", "select.slicer_top_k=0"]
 RUN_FILES = [
     "result.json", "history.jsonl", "rest.stl", "deformed.stl", "deformed.obj", "handles.json",
     "convergence.png", "before.png", "after.png",
@@ -397,7 +397,7 @@ def test_orientation_modes_measure_against_the_given_shape(tmp_path):
     assert history[-1]["nfev"] == 1000 - combined["orientation"]["evaluations"]  # the deformation's share
     # A budget the orientation alone spends is refused in one line.
     proc = subprocess.run(
-        [sys.executable, "-m", "supportless.experiments.run", "mesh=cantilever2d", "mode=orient_deform", "budget=5",
+        [sys.executable, "-m", "supportless.experiments.run", "mesh=cantilever2d", "mode=orient_deform", "budget=1",
          "output.renders=false", f"hydra.run.dir={tmp_path / 'tiny'}"],
         capture_output=True, text=True, timeout=300,
     )

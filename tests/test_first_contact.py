@@ -125,7 +125,7 @@ def test_the_ogre_runs_with_its_small_parts_carried(tmp_path):
     says what it did, and every carried part moves as one (affine) piece."""
     ogre = shared_mesh("ogre.obj")
     run_dir = tmp_path / "ogre"
-    done = run([str(ogre), "budget=600"], tmp_path, run_dir)  # enough for the best point to move off the rest pose
+    done = run([str(ogre), "mode=deform", "budget=600"], tmp_path, run_dir)  # one optimisation, long enough for the best point to move off the rest pose
     result = result_of(done, run_dir)
     assert result["mesh"]["spec"] == str(ogre) and result["mesh"]["output_faces"] == 124004
     notice = next(n for n in result["notices"] if "separate parts of the surface are too small" in n)

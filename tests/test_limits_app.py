@@ -21,7 +21,7 @@ def test_the_mushroom_ends_within_a_tighter_limit(tmp_path, app_env, override, m
     # not a slicer pick that could be the untouched rest shape.
     out = tmp_path / "run"
     done = run_app(
-        ["run", override, "budget=3000", "select.slicer_top_k=0", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path
+        ["run", override, "mode=deform", "budget=3000", "select.slicer_top_k=0", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path
     )
     assert done.returncode == 0, done.stderr[-2000:]
     result = json.loads((out / "result.json").read_text())
@@ -39,7 +39,7 @@ def test_the_mushroom_ends_within_a_tighter_limit(tmp_path, app_env, override, m
 
 def test_the_default_run_is_judged_by_the_slicer_and_never_worse_than_the_rest(tmp_path, app_env, prusa_slicer):
     out = tmp_path / "run"
-    done = run_app(["run", "budget=1500", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path)
+    done = run_app(["run", "mode=deform", "budget=1500", "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path)
     assert done.returncode == 0, done.stderr[-2000:]
     result = json.loads((out / "result.json").read_text())
     selection = result["selection"]

@@ -204,7 +204,7 @@ def test_the_app_turns_bones_about_their_joints(tmp_path, app_env, monkeypatch, 
     out = tmp_path / "run"
     done = run_app(
         [
-            "run", "mesh=cantilever", "handles=file", f"handles.path={rig}", f"handles.pivot={pivot}", "budget=60",
+            "run", "mesh=cantilever", "mode=deform", "handles=file", f"handles.path={rig}", f"handles.pivot={pivot}", "budget=60",
             "volume.edge_length=0.1", "output.metrics_resolution=64", "select.slicer_top_k=0", "output.renders=false",
             "limits.hausdorff=null", "limits.stretch=null", f"hydra.run.dir={out}",
         ],

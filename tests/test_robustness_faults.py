@@ -37,9 +37,15 @@ from test_robustness import app_environment, supportless_command
 SIGNAL_RUN = ["mesh=cantilever2d", "budget=15000", "output.renders=false", "output.metrics=false", "output.progress=log"]
 
 
+def _deform(args: list[str]) -> list[str]:
+    """mode=deform unless a mode is given: these tests are of one optimisation (its signals,
+    checkpoints and resume), not of the joint search's several."""
+    return [] if any(a.startswith("mode=") for a in args) else ["mode=deform"]
+
+
 def run(args: list[str], cwd: Path, env: dict[str, str] | None = None, timeout: float = 300) -> subprocess.CompletedProcess:
     return subprocess.run(
-        [*supportless_command(), "run", *args], env=env or app_environment(), cwd=cwd, capture_output=True, text=True, timeout=timeout
+        [*supportless_command(), "run", *args, *_deform(args)], env=env or app_environment(), cwd=cwd, capture_output=True, text=True, timeout=timeout
     )
 
 
@@ -51,7 +57,7 @@ def _default_signals() -> None:
 
 def start(args: list[str], cwd: Path, env: dict[str, str] | None = None) -> subprocess.Popen:
     return subprocess.Popen(
-        [*supportless_command(), "run", *args], env=env or app_environment(), cwd=cwd,
+        [*supportless_command(), "run", *args, *_deform(args)], env=env or app_environment(), cwd=cwd,
         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=_default_signals,
     )
 

@@ -308,19 +308,14 @@ def test_the_app_slices_with_ninety_minus_its_alpha_max(tmp_path):
 
 @needs_slicer
 @pytest.mark.slow
-@pytest.mark.xfail(
-    strict=True, raises=AssertionError,
-    reason="within the default limits the default energy finds no deformation of the T (the mushroom) that PrusaSlicer prefers, "
-    "so the judge returns the rest shape; the layer-based support energy finds none either (measured in issue 15: +33 %)",
-)
 def test_end_to_end_with_the_app_defaults_needs_less_support_within_the_distortion_limits(tmp_path):
     """``supportless run`` with nothing but its defaults (the built-in T, the default
     energy, bounds, budget and seed) must lower the support PrusaSlicer prints and keep
     the part: aligned Hausdorff distance at most 5 % of the diagonal and volume within
-    1 %. The limits hold now (issue 12); but every candidate the default energy finds
-    needs more support by the slicer than the T as given (its bridged cap), so the
-    final judge returns the rest shape and the support does not fall: xfail, strict,
-    until an energy finds such a deformation (docs/bench/support_model.md)."""
+    1 %. Deformation alone cannot (every candidate the default energy finds within
+    the default limits needs more support by the slicer than the T as given, its
+    bridged cap: test_default_jobs); the default mode orients and deforms as one
+    search, and the T turned onto its cap needs less (issue 26)."""
     import json
     import subprocess
 

@@ -110,7 +110,7 @@ def test_a_shared_budget_counts_the_orientation_search(mushroom2d):
     assert alone.result.nfev == budget and alone.evaluations == budget + oriented.evaluations
     # A budget the search spends alone is refused in one line.
     with pytest.raises(ConfigError, match="spent by the orientation search alone"):
-        plan(prepared, spec, "orient_deform", Budget(Termination(max_evaluations=5)), seed=0,
+        plan(prepared, spec, "orient_deform", Budget(Termination(max_evaluations=1)), seed=0,
              orientation_term=AREA, orientation_options=SMALL_SEARCH)
 
 

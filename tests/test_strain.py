@@ -173,7 +173,7 @@ def test_the_app_bounds_the_strain_quantile_and_records_the_percentiles(tmp_path
     out = tmp_path / "run"
     done = run_app(
         [
-            "run", "budget=600", "volume.edge_length=0.1", "output.metrics_resolution=64",
+            "run", "mode=deform", "budget=600", "volume.edge_length=0.1", "output.metrics_resolution=64",
             "select.slicer_top_k=0", "output.renders=false", "limits.hausdorff=null", "limits.stretch=null",
             "limits.strain=0.02", f"hydra.run.dir={out}",
         ],
