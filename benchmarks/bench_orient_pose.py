@@ -37,8 +37,11 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-from benchmarks.bench_pose import CASES, SHARED_CASES, judge
+from benchmarks.bench_pose import CASES as POSE_CASES, SHARED_CASES, PoseCase, _shared, judge
 from benchmarks.common import machine
+
+# The pose table's shapes and the one mechanical part (a CAD surface, printed +z up as modelled).
+CASES = {**POSE_CASES, "fandisk": PoseCase("fandisk", (_shared("fandisk.obj"),), "z")}
 
 PRESETS = {"default": (), "pose": ("+experiment=pose",)}
 MODES = ("deform", "sequential", "joint")
@@ -174,7 +177,8 @@ def main(argv=None) -> int:
     parser.add_argument("--presets", nargs="+", default=list(PRESETS), choices=list(PRESETS))
     parser.add_argument("--modes", nargs="+", default=list(MODES), choices=list(MODES))
     parser.add_argument("--candidates", type=int, default=3)
-    parser.add_argument("--spins", type=int, default=0, help="also judge each run with evaluate_outcome.py at this many turns (0: off)")
+    parser.add_argument("--spins", type=int, default=0, help="also judge runs with evaluate_outcome.py at this many turns (0: off)")
+    parser.add_argument("--judge-modes", nargs="+", default=list(MODES), choices=list(MODES), help="the modes --spins judges")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", type=Path)
     parser.add_argument("--markdown", type=Path)
@@ -189,7 +193,8 @@ def main(argv=None) -> int:
         for case in args.cases:
             for preset in args.presets:
                 for mode in args.modes:
-                    for row in run_row(case, preset, mode, workdir, args.candidates, args.spins, args.seed):
+                    spins = args.spins if mode in args.judge_modes else 0
+                    for row in run_row(case, preset, mode, workdir, args.candidates, spins, args.seed):
                         data["rows"].append(asdict(row))
                         print(json.dumps({k: v for k, v in asdict(row).items() if k != "placements"}), flush=True)
                     if args.json:

@@ -15,7 +15,12 @@ The skinning transform of handle j rotates about its pivot c_j
     the exact coordinates). Each connected component (there may be several
     skeletons) has a root: the bone nearest the plate, i.e. the bone whose
     lower end is lowest along the print direction (ties: the first such bone).
-    Its root joint is that lower end (ties: the bone's start). Every bone of
+    Its root joint is that lower end (ties: the bone's start). A skeleton that
+    rests on several ends (a figure on two feet: leaf joints within 3 % of its
+    height of its lowest) is rooted where it rests as a whole instead: at the
+    joint whose farthest resting end is the fewest bones away (where the legs
+    meet), its lowest bone there being the root bone, so no one foot carries
+    the whole body and a leg hangs from the hips as a person's does. Every bone of
     the component pivots about its end nearer the root joint, counted in
     bones along the skeleton (breadth-first search); the root bone itself
     therefore pivots about the root joint, the end nearest the plate, so
@@ -100,9 +105,61 @@ def skeleton_graph(handles: Handles, up: np.ndarray) -> Skeleton:
         members = np.flatnonzero(component == c)
         root = int(members[np.argmin(lowest[members])])  # argmin: the first of equals
         s, e = bone_joints[root]
+        root_joint = int(e if heights[e] < heights[s] else s)
+        hub = _resting_hub(joints, bone_joints, members, heights)
+        if hub is not None:
+            # Several ends rest on the plate (a figure on two feet): the root is where the
+            # part rests as a whole, the joint between them; its lowest bone is the root bone.
+            root_joint = hub
+            touching = [k for k in members if hub in bone_joints[k]]
+            root = int(min(touching, key=lambda k: (float(heights[bone_joints[k]].min()), k)))
         roots.append(root)
-        root_joints.append(int(e if heights[e] < heights[s] else s))
+        root_joints.append(root_joint)
     return Skeleton(bones, joints, bone_joints, component, np.array(roots, dtype=np.int64), np.array(root_joints, dtype=np.int64))
+
+
+#: Bone ends within this fraction of their skeleton's height of its lowest end rest on the plate.
+RESTING_TOLERANCE = 0.03
+
+
+def _resting_hub(joints: np.ndarray, bone_joints: np.ndarray, members: np.ndarray, heights: np.ndarray) -> int | None:
+    """The joint where a skeleton resting on several ends rests as a whole, or None when one end
+    (or one bone) carries it.
+
+    The resting ends are the leaf joints (one bone) within :data:`RESTING_TOLERANCE` of the
+    skeleton's height of its lowest joint. The hub is the joint whose farthest resting end is
+    the fewest bones away (ties: the smaller sum of bones to them, then the lower joint, then
+    the first): for a figure on two feet, the joint where the legs meet.
+    """
+    used = np.unique(bone_joints[members])
+    span = float(heights[used].max() - heights[used].min())
+    if span <= 0:
+        return None
+    degree = np.bincount(bone_joints[members].ravel(), minlength=len(joints))
+    low = float(heights[used].min())
+    resting = [int(j) for j in used if degree[j] == 1 and heights[j] - low <= RESTING_TOLERANCE * span]
+    if len(resting) < 2:
+        return None
+    neighbours: dict[int, list[int]] = {int(j): [] for j in used}
+    for k in members:
+        s, e = (int(v) for v in bone_joints[k])
+        neighbours[s].append(e)
+        neighbours[e].append(s)
+    hops = {}
+    for start in resting:
+        seen = {start: 0}
+        queue = deque([start])
+        while queue:
+            joint = queue.popleft()
+            for other in neighbours[joint]:
+                if other not in seen:
+                    seen[other] = seen[joint] + 1
+                    queue.append(other)
+        hops[start] = seen
+    return min(
+        (int(j) for j in used),
+        key=lambda j: (max(hops[r][j] for r in resting), sum(hops[r][j] for r in resting), float(heights[j]), j),
+    )
 
 
 def joint_pivots(handles: Handles, up: np.ndarray) -> np.ndarray:

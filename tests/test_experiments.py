@@ -350,7 +350,7 @@ def test_an_energy_that_raises_mid_run_keeps_the_best_so_far(tmp_path, monkeypat
     (conf / "exploding.yaml").write_text("defaults:\n  - default\n  - _self_\nterms:\n  exploding:\n    weight: 1.0\n")
     run_dir = tmp_path / "run"
     with pytest.raises(RuntimeError, match="boom in the third batch"):
-        cli.main(["run", f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "energy=exploding", "mesh=cantilever2d",
+        cli.main(["run", f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "energy=exploding", "mesh=cantilever2d", "mode=deform",
                   "budget=1000", "output.progress=off", f"hydra.run.dir={run_dir}"])
     result = json.loads((run_dir / "result.json").read_text())
     error = json.loads((run_dir / "error.json").read_text())

@@ -74,6 +74,30 @@ def test_a_hand_built_skeleton_has_its_components_roots_and_joints():
     np.testing.assert_array_equal(joint_pivots(handles, [0, 0, -1]), flipped)
 
 
+def test_a_figure_on_two_feet_is_rooted_where_its_legs_meet():
+    """A figure standing on two feet is rooted at the joint between them (the hips), not at one
+    foot: each leg hangs from the hips, so no foot carries the whole body in a chain."""
+    # Legs: feet (+-1,0,0) -> knees (+-1,0,1) -> hips (0,0,2); spine (0,0,2) -> (0,0,3); an arm (0,0,3) -> (1,0,3).
+    starts = [[1, 0, 0], [1, 0, 1], [-1, 0, 0], [-1, 0, 1], [0, 0, 2], [0, 0, 3]]
+    ends = [[1, 0, 1], [0, 0, 2], [-1, 0, 1], [0, 0, 2], [0, 0, 3], [1, 0, 3]]
+    handles = Handles(np.array(starts, float), np.array(ends, float))
+    skeleton = skeleton_graph(handles, [0, 0, 1])
+    np.testing.assert_array_equal(skeleton.joints[skeleton.root_joints], [[0, 0, 2]])
+    assert skeleton.bones[skeleton.roots].tolist() == [1]  # the lowest bone at the hips (ties: the first)
+    # Every bone turns about its end nearer the hips: the thighs and the spine at the hips, the shins at the knees.
+    expected = [[1, 0, 1], [0, 0, 2], [-1, 0, 1], [0, 0, 2], [0, 0, 2], [0, 0, 3]]
+    np.testing.assert_array_equal(joint_pivots(handles, [0, 0, 1]), expected)
+    parents, order = joint_parents(handles, [0, 0, 1])
+    # The thighs and the spine hang from nothing; each shin from its own thigh, the arm from the spine.
+    assert parents.tolist() == [1, -1, 3, -1, -1, 4]
+    assert set(order[:3].tolist()) == {1, 3, 4}
+    # One foot on the plate (the other lifted 10 % of the height): rooted at that foot, as before.
+    lifted_starts = np.array(starts, float)
+    lifted_starts[2, 2] = 0.3
+    lifted = skeleton_graph(Handles(lifted_starts, np.array(ends, float)), [0, 0, 1])
+    np.testing.assert_array_equal(lifted.joints[lifted.root_joints], [[1, 0, 0]])
+
+
 def test_ends_within_the_tolerance_are_one_joint_and_farther_ones_are_not():
     near = Handles(np.array([[0.0, 0, 0], [0, 0, 1 + 1e-9]]), np.array([[0.0, 0, 1], [1, 0, 1]]))
     assert len(skeleton_graph(near, [0, 0, 1]).roots) == 1
