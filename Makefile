@@ -14,11 +14,13 @@ $(STAMP): $(BIN)/python pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[test]"
 	touch $(STAMP)
 
-# The default job: the built-in cantilever (a column with an arm held out) re-posed
-# through its own automatic skeleton under the pose preset, judged by the slicer
-# when installed (docs/bench/pose.md: why the cantilever and not the figure).
+# The default job: the built-in figure (arms held out) oriented and re-posed as one
+# search under the pose preset, judged by the slicer when installed: the summary
+# line splits the change into the turn's share and the deformation's share
+# (docs/bench/orient_pose.md; the cantilever, which lies flat on its side, would
+# show no deformation at all).
 run: $(STAMP)
-	$(BIN)/supportless run mesh=cantilever +experiment=pose
+	$(BIN)/supportless run mesh=figure +experiment=pose
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q

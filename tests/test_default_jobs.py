@@ -42,6 +42,9 @@ def test_make_run_re_poses_a_built_in_shape_and_the_slicer_agrees(tmp_path, app_
     assert all(v["value"] <= v["limit"] * (1 + 1e-9) + 1e-12 for v in values.values())
     summary = next(line for line in done.stdout.splitlines() if " / pso / " in line)
     assert "slicer support -" in summary and "within " in summary
+    # The deformation at work: its own share of the change, beyond the turn's, over the same turns.
+    assert slicer["deformation_share"] >= 0.05 and "the deformation -" in summary
+    assert slicer["orientation_share"] + slicer["deformation_share"] == pytest.approx(slicer["slicer_support_reduction"])
 
 
 @needs_slicer
