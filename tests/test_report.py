@@ -325,3 +325,26 @@ def test_the_strain_percentiles_and_the_strain_limit_are_columns(sweep, tmp_path
     ]
     assert rows[1]["strain_p99"] == ""  # not measured: empty, not zero
     assert "strain_p99" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_the_report_lists_each_placement_of_a_joint_search(tmp_path):
+    """result.json's placements become one line each: support alone and after deformation,
+    a one-turn figure marked as such, and the placement returned starred."""
+    from supportless.experiments.report.load import RunRow
+    from supportless.experiments.report.tables import placements_table
+
+    def figure(mm, turns):
+        return {"slicer_support_mm": mm, "turns_sliced": turns}
+
+    placements = [
+        {"label": "as given", "turn": "kept upright", "energy": 1.5, "alone": figure(1849.0, 4), "deformed": figure(1328.0, 1), "evaluations": 100},
+        {"label": "turn 1", "turn": "turned upside down", "energy": 0.1, "alone": figure(349.0, 4), "deformed": figure(45.0, 4), "evaluations": 100},
+    ]
+    joint = RunRow(tmp_path / "a", "max_evaluations", None, {}, {"placements": placements, "orientation": {"turn": "turned upside down"},
+                                                                   "mesh": {"name": "figure"}})
+    plain = RunRow(tmp_path / "b", "max_evaluations", None, {}, {"placements": None, "mesh": {"name": "figure"}})
+    header, body = placements_table([joint, plain], tmp_path)
+    assert len(body) == 2 and header[5:7] == ["support alone mm", "after deformation mm"]
+    assert body[0][5:7] == ["1849", "1328 (1 turn)"] and body[0][-1] == ""
+    assert body[1][2:4] == ["turn 1", "turned upside down"] and body[1][5:7] == ["349", "45"] and body[1][-1] == "*"
+    assert placements_table([plain], tmp_path) is None

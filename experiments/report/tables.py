@@ -213,7 +213,7 @@ def summary_table(groups: Sequence[Group]) -> tuple[list[str], list[list[str]]]:
 
 
 #: Each mode (named once, by :class:`experiments.schema.Mode`) and its column heading, in column order.
-MODES = ((Mode.orient.value, "orientation only"), (Mode.deform.value, "deformation only"), (Mode.orient_deform.value, "orient, then deform"))
+MODES = ((Mode.orient.value, "orientation only"), (Mode.deform.value, "deformation only"), (Mode.orient_deform.value, "orient and deform"))
 
 
 def modes_table(rows: Sequence[RunRow]) -> tuple[list[str], list[list[str]]] | None:
@@ -279,3 +279,35 @@ def gallery(rows: Sequence[RunRow]) -> list[tuple[str, Path, Path]]:
         best = max(candidates, key=lambda r: np.nan_to_num(r.number("metrics", "after", "support_reduction"), nan=-math.inf))
         picks.append((f"{mesh}: {best.optimizer}, {best.energy}, seed {best.seed}", best.path / BEFORE_PNG, best.path / AFTER_PNG))
     return picks
+
+
+PLACEMENTS_CAPTION = (
+    "orient_deform's joint search: each placement a run deformed from (the part as given and the best distinct turns), "
+    "its slicer support alone and after its deformation in mm (the mean over the judge's turns; '(1 turn)': only its first "
+    "turn was sliced, it did not reach the finalists), and the one the run returned (*)."
+)
+
+
+def placements_table(rows: Sequence[RunRow], base: Path) -> tuple[list[str], list[list[str]]] | None:
+    """One line per placement of every run that searched several (result.json's ``placements``); None when none did."""
+    header = ["run", "mesh", "placement", "turn", "proxy", "support alone mm", "after deformation mm", "evaluations", "returned"]
+    body: list[list[str]] = []
+    for row in rows:
+        placements = row.get("placements")
+        if not isinstance(placements, list) or not placements:
+            continue
+        chosen = row.get("orientation", "turn")
+
+        def support(figure: Any) -> str:
+            if not isinstance(figure, dict) or figure.get("slicer_support_mm") is None:
+                return ""
+            value = f"{float(figure['slicer_support_mm']):.0f}"
+            return value if figure.get("turns_sliced") != 1 else f"{value} (1 turn)"
+
+        for p in placements:
+            body.append([
+                relative(row.path, base), row.mesh, str(p.get("label", "")), str(p.get("turn", "")), fmt(p.get("energy")),
+                support(p.get("alone")), support(p.get("deformed")), fmt(p.get("evaluations")),
+                "*" if p.get("turn") == chosen else "",
+            ])
+    return (header, body) if body else None

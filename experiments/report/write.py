@@ -19,7 +19,9 @@ from supportless.framework.errors import ConfigError
 
 from .load import OK_STATUSES, RunRow, find_runs, load_run
 from .plots import ReferencePoint, report_plots
-from .tables import MODES_CAPTION, compact_table, fmt, gallery, modes_table, relative, summarise, summary_table, table
+from .tables import (
+    MODES_CAPTION, PLACEMENTS_CAPTION, compact_table, fmt, gallery, modes_table, placements_table, relative, summarise, summary_table, table,
+)
 
 __all__ = ["Report", "Contents", "write_report", "write_csv", "write_markdown", "write_html", "main"]
 
@@ -48,6 +50,7 @@ class Contents:
     compact: tuple[list[str], list[list[Any]]]  # the pages' run table
     summary: tuple[list[str], list[list[str]]]
     modes: tuple[list[str], list[list[str]]] | None
+    placements: tuple[list[str], list[list[str]]] | None  # the joint search's placements, per run
     plots: dict[str, tuple[str, bytes | None]]
     gallery: list[tuple[str, Path, Path]]
 
@@ -73,6 +76,7 @@ class Contents:
             compact=compact_table(rows, base),
             summary=summary_table(groups),
             modes=modes_table(rows),
+            placements=placements_table(rows, base),
             plots=report_plots(rows, groups, references),
             gallery=gallery(rows),
         )
@@ -148,6 +152,8 @@ def write_markdown(contents: Contents) -> Path:
     md += ["## Groups (mean ± standard deviation over seeds)", "", _markdown_table(*c.summary), ""]
     if c.modes is not None:
         md += ["## Rest, orientation and deformation side by side", "", MODES_CAPTION, "", _markdown_table(*c.modes), ""]
+    if c.placements is not None:
+        md += ["## Placements of the joint search", "", PLACEMENTS_CAPTION, "", _markdown_table(*c.placements), ""]
     if c.failed:
         md += ["## Failed runs", ""] + [f"- `{relative(r.path, c.base)}` ({r.status}): {r.error}" for r in c.failed] + [""]
     md += ["## Runs", "", _markdown_table(*c.compact), "", "All columns: `report.csv`.", ""]
@@ -208,6 +214,9 @@ def write_html(contents: Contents) -> Path:
     ]
     if c.modes is not None:
         parts += ["<h2>Rest, orientation and deformation side by side</h2>", f"<p>{html.escape(MODES_CAPTION)}</p>", _html_table(*c.modes)]
+    if c.placements is not None:
+        parts += ["<h2>Placements of the joint search</h2>", f"<p>{html.escape(PLACEMENTS_CAPTION)}</p>", '<div class="wide">',
+                  _html_table(*c.placements), "</div>"]
     if c.failed:
         parts.append("<h2>Failed runs</h2><ul>")
         parts += [
