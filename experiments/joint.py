@@ -10,9 +10,12 @@ deforms only the orientation it kept. ``mode=orient_deform`` with
    and the best ``k - 1`` distinct turns (:func:`optimizers.orientation.distinct_orientations`,
    10 degrees apart in the direction they turn up, none within 10 degrees of
    the shape as given).
-2. **Budget.** What the orientation search left of ``budget`` is split equally
-   between the placements (:func:`split_budget`); each deformation is one
-   batched optimizer run on its turned rig, with the same seed.
+2. **Budget.** Half of what the orientation search left of ``budget`` is
+   split equally between the placements (:func:`split_budget`), each
+   deformation one batched optimizer run on its turned rig with the same
+   seed; the other half continues the run of the placement whose deformation
+   has the least objective after that (:data:`FOCUS_SHARE`, PSO resumed from
+   its swarm; an optimizer that cannot resume gets the whole split equally).
 3. **One judge.** Every placement's best stepped-back candidates (each
    placement's best by the objective, then the best of all of them up to
    ``select.slicer_top_k``) and every turned placement alone are judged
@@ -219,41 +222,87 @@ def _plain(v: float) -> float | None:
     return float(v) if isinstance(v, (int, float, np.floating)) and math.isfinite(v) else None
 
 
+#: The share of the deformation's budget that continues the most promising placement (step 2).
+FOCUS_SHARE = 0.5
+
+
+def _scaled(termination: Termination, share: float) -> Termination:
+    """``termination`` with its evaluations and seconds scaled by ``share`` (at least one evaluation)."""
+    changes: dict[str, Any] = {}
+    if termination.max_evaluations is not None:
+        changes["max_evaluations"] = max(int(round(share * termination.max_evaluations)), 1)
+    if termination.max_seconds is not None:
+        changes["max_seconds"] = share * termination.max_seconds
+    return dataclasses.replace(termination, **changes)
+
+
 def deform_placements(
     placements: Sequence[Placement], optimizer: Optimizer, termination: Termination, *, seed: int,
-    callbacks: Iterable[Callable[[IterationInfo], Any]] = (), archive: int = 16,
+    callbacks: Iterable[Callable[[IterationInfo], Any]] = (), archive: int = 16, focus: float = FOCUS_SHARE,
 ) -> list[PlacementOutcome]:
-    """One optimizer run per placement on its share of ``termination`` (module docstring, step 2).
+    """Deform every placement on its share of ``termination`` (module docstring, step 2).
 
-    The callbacks see one run: evaluations and seconds go on from the placements
+    Two rounds when there are several placements and the optimizer can resume
+    (PSO): first ``1 - focus`` of the budget is split equally, one run per
+    placement; then the rest continues the run (its swarm resumed) of the
+    placement whose deformation has the least objective, feasible first, so the
+    proxy's most promising placement gets the most and every placement still
+    has a result for the slicer to judge. Otherwise (one placement, or an
+    optimizer that cannot resume) the whole budget is split equally.
+
+    The callbacks see one run: evaluations and seconds go on from the runs
     before. A run that stops for an interrupt or an error ends the loop; the
     placements after it are not deformed (their outcome's ``result`` is None).
     """
     callbacks = list(callbacks)
     outcomes: list[PlacementOutcome] = []
-    done_evaluations, done_seconds = 0, 0.0
+    done = [0, 0.0]  # evaluations and seconds of the runs so far, for the callbacks
+    two_rounds = len(placements) > 1 and optimizer.supports_resume and 0 < focus < 1 and termination.max_evaluations is not None
+    first = _scaled(termination, 1 - focus) if two_rounds else termination
     stopped = False
-    for placement, share in zip(placements, split_budget(termination, len(placements))):
+
+    def shifted(offset: tuple[int, float]):
+        def callback(info: IterationInfo) -> None:
+            moved = dataclasses.replace(info, nfev=info.nfev + offset[0], seconds=info.seconds + offset[1])
+            for c in callbacks:
+                c(moved)
+        return callback
+
+    for placement, share in zip(placements, split_budget(first, len(placements))):
         problem = placement.problem
         alone = Candidate("rest" if placement.is_given else f"{placement.label}", problem.rest_point(), math.nan)
         if stopped:
             outcomes.append(PlacementOutcome(placement, None, alone))
             continue
-
-        def shifted(info: IterationInfo, offset=(done_evaluations, done_seconds)) -> None:
-            moved = dataclasses.replace(info, nfev=info.nfev + offset[0], seconds=info.seconds + offset[1])
-            for callback in callbacks:
-                callback(moved)
-
         started = time.perf_counter()
         result = optimizer.minimize(
-            problem, problem.lower, problem.upper, termination=share, seed=seed, callbacks=[shifted],
+            problem, problem.lower, problem.upper, termination=share, seed=seed, callbacks=[shifted((done[0], done[1]))],
             archive=Archive(problem.lower, problem.upper, size=archive),
         )
         outcomes.append(PlacementOutcome(placement, result, alone, seconds=time.perf_counter() - started))
-        done_evaluations += int(result.nfev)
-        done_seconds += float(result.seconds)
+        done[0] += int(result.nfev)
+        done[1] += float(result.seconds)
         stopped = result.status in (Status.INTERRUPTED, Status.ERROR)
+    if not two_rounds or stopped:
+        return outcomes
+    left = termination.max_evaluations - done[0]
+    ran = [o for o in outcomes if o.result is not None and o.result.checkpoint is not None]
+    if left < 1 or not ran:
+        return outcomes
+    best = min(ran, key=lambda o: (o.result.violation > 0, o.result.violation, o.result.fun))
+    before = best.result
+    limits: dict[str, Any] = {"max_evaluations": int(before.nfev) + left}
+    if termination.max_seconds is not None:
+        limits["max_seconds"] = float(before.seconds) + max(termination.max_seconds - done[1], 1e-9)
+    problem = best.placement.problem
+    started = time.perf_counter()
+    result = optimizer.minimize(
+        problem, problem.lower, problem.upper, termination=dataclasses.replace(termination, **limits), seed=seed,
+        callbacks=[shifted((done[0] - int(before.nfev), done[1] - float(before.seconds)))], resume=before.checkpoint,
+        archive=Archive(problem.lower, problem.upper, size=archive),
+    )
+    best.result = result
+    best.seconds += time.perf_counter() - started
     return outcomes
 
 

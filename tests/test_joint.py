@@ -115,7 +115,11 @@ def _solved_placements(mushroom, count=3, budget=900):
 def test_each_placement_is_deformed_on_its_share(mushroom):
     solving, outcomes = _solved_placements(mushroom)
     assert len(outcomes) == 3 and outcomes[0].placement.is_given
-    assert [o.result.nfev for o in outcomes] == [300, 300, 300]
+    # Half split equally (150 each), the other half continues the placement of least objective.
+    evaluations = [o.result.nfev for o in outcomes]
+    assert sum(evaluations) == 900 and sorted(evaluations) == [150, 150, 600]
+    best = min(outcomes, key=lambda o: (o.result.violation > 0, o.result.violation, o.result.fun))
+    assert best.result.nfev == 600
     # Seen by the callbacks as one run: the evaluations go on from the placements before.
     seen = []
     deform_placements(solving.placements[:2], OPTIMIZERS.create("pso"), Termination(max_evaluations=200), seed=0,
@@ -139,7 +143,10 @@ def test_a_turn_worse_alone_but_best_once_deformed_is_found(mushroom):
     listed = [o.as_dict(UP) for o in outcomes]
     assert [p["label"] for p in listed] == ["as given", "turn 1", "turn 2"]
     assert [p["alone"]["slicer_support_mm"] for p in listed] == [10.0, 5.0, 6.0]
-    assert [p["deformed"]["slicer_support_mm"] for p in listed] == [9.0, 4.0, 1.0]
+    assert [p["deformed"]["slicer_support_mm"] for p in listed][1:] == [4.0, 1.0]
+    # The shape as given's best deformation may have been stepped back to its rest (then it reads as alone).
+    given_best = outcomes[0].best_deformed()
+    assert listed[0]["deformed"]["slicer_support_mm"] == slicer.value(outcomes[0].placement.problem.deform(given_best.x)[0])
     # Every candidate stayed within its placement's limits.
     from supportless.framework.limits import within
 
