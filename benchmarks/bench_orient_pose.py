@@ -148,7 +148,7 @@ def markdown(rows: list[dict], info: dict) -> str:
         cells = [
             r["case"], r["preset"], r["mode"], _num(r["given_mm"], "{:.0f}"), _num(r["after_mm"], "{:.0f}"), _pct(r["reduction"]),
             _num(r["noise"], "{:.1%}"), _pct(r["orientation_share"]), _pct(r["deformation_share"]), r["placement"] or "",
-            _pct(independent), _num(o.get("hausdorff_aligned_rel"), "{:.1%}"), _num(o.get("volume_change_rel"), "{:+.2%}"),
+            _pct(independent), _num(o.get("hausdorff_rel_aligned"), "{:.1%}"), _num(o.get("volume_change"), "{:+.2%}"),
             _num(r["wall_s"], "{:.0f}"), _num(r["judge_s"], "{:.0f}"),
         ]
         lines.append("| " + " | ".join(cells) + " |")

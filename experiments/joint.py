@@ -13,9 +13,10 @@ deforms only the orientation it kept. ``mode=orient_deform`` with
 2. **Budget.** Half of what the orientation search left of ``budget`` is
    split equally between the placements (:func:`split_budget`), each
    deformation one batched optimizer run on its turned rig with the same
-   seed; the other half continues the run of the placement whose deformation
-   has the least objective after that (:data:`FOCUS_SHARE`, PSO resumed from
-   its swarm; an optimizer that cannot resume gets the whole split equally).
+   seed; the other half continues the run of the placement that
+   needs the least support by the slicer at its first turn after that (by the
+   objective without a slicer; :data:`FOCUS_SHARE`, PSO resumed from its swarm;
+   an optimizer that cannot resume gets the whole split equally).
 3. **One judge.** Every placement's best stepped-back candidates (each
    placement's best by the objective, then the best of all of them up to
    ``select.slicer_top_k``) and every turned placement alone are judged
@@ -239,15 +240,19 @@ def _scaled(termination: Termination, share: float) -> Termination:
 def deform_placements(
     placements: Sequence[Placement], optimizer: Optimizer, termination: Termination, *, seed: int,
     callbacks: Iterable[Callable[[IterationInfo], Any]] = (), archive: int = 16, focus: float = FOCUS_SHARE,
+    slice_fn=None,
 ) -> list[PlacementOutcome]:
     """Deform every placement on its share of ``termination`` (module docstring, step 2).
 
     Two rounds when there are several placements and the optimizer can resume
     (PSO): first ``1 - focus`` of the budget is split equally, one run per
-    placement; then the rest continues the run (its swarm resumed) of the
-    placement whose deformation has the least objective, feasible first, so the
-    proxy's most promising placement gets the most and every placement still
-    has a result for the slicer to judge. Otherwise (one placement, or an
+    placement; then the rest continues the run (its swarm resumed) of the most
+    promising placement, so it gets the most and every placement still has a
+    result for the final judge. The most promising is the slicer's pick when
+    ``slice_fn`` is given (each placement's better of itself alone and its
+    optimum so far, at the first turn: :func:`most_promising`; the proxy ranks
+    a part's turns wrongly often enough, the bunny's by a factor of two), else
+    the least objective, feasible first. Otherwise (one placement, or an
     optimizer that cannot resume) the whole budget is split equally.
 
     The callbacks see one run: evaluations and seconds go on from the runs
@@ -289,7 +294,9 @@ def deform_placements(
     ran = [o for o in outcomes if o.result is not None and o.result.checkpoint is not None]
     if left < 1 or not ran:
         return outcomes
-    best = min(ran, key=lambda o: (o.result.violation > 0, o.result.violation, o.result.fun))
+    best = most_promising(ran, slice_fn) if slice_fn is not None else min(
+        ran, key=lambda o: (o.result.violation > 0, o.result.violation, o.result.fun)
+    )
     before = best.result
     limits: dict[str, Any] = {"max_evaluations": int(before.nfev) + left}
     if termination.max_seconds is not None:
@@ -304,6 +311,31 @@ def deform_placements(
     best.result = result
     best.seconds += time.perf_counter() - started
     return outcomes
+
+
+def most_promising(outcomes: Sequence[PlacementOutcome], slice_fn) -> PlacementOutcome:
+    """The placement whose better of itself alone and its optimum so far needs the least
+    support at the slicer's first turn (ties: the earlier placement). The shape as given
+    comes first in the slices (the reference); the final judge's slice function keeps
+    every slice for the run, so the placements alone are not sliced again later."""
+    given = next((o for o in outcomes if o.placement.is_given), outcomes[0])
+    meshes = [given.placement.problem.deform(given.alone.x)]
+    owners: list[int] = [outcomes.index(given)]
+    for i, o in enumerate(outcomes):
+        if o is not given:
+            meshes.append(o.placement.problem.deform(o.alone.x))
+            owners.append(i)
+    for i, o in enumerate(outcomes):
+        meshes.append(o.placement.problem.deform(np.asarray(o.result.x, dtype=float)))
+        owners.append(i)
+    first = np.asarray(slice_fn(meshes, [0.0]), dtype=float).reshape(len(meshes))
+    least = np.full(len(outcomes), math.inf)
+    for owner, value in zip(owners, first):
+        if math.isfinite(value):
+            least[owner] = min(least[owner], value)
+    if not np.isfinite(least).any():
+        return min(outcomes, key=lambda o: (o.result.violation > 0, o.result.violation, o.result.fun))
+    return outcomes[int(np.argmin(least))]
 
 
 def judge_placements(

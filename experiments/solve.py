@@ -281,7 +281,10 @@ class Plan:
         """The joint search (:mod:`.joint`): deform every placement, judge them all, keep the best."""
         from .joint import deform_placements, judge_placements
 
-        outcomes = deform_placements(self.placements, optimizer, self.termination, seed=self.seed, callbacks=callbacks, archive=judge.archive)
+        outcomes = deform_placements(
+            self.placements, optimizer, self.termination, seed=self.seed, callbacks=callbacks, archive=judge.archive,
+            slice_fn=judge.slice_fn if judge.top_k > 0 else None,
+        )
         results = [o.result for o in outcomes if o.result is not None]
         interrupted = next((r for r in results if r.status in (Status.INTERRUPTED, Status.ERROR)), None)
         top_k = 0 if interrupted is not None else judge.top_k

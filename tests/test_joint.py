@@ -127,6 +127,21 @@ def test_each_placement_is_deformed_on_its_share(mushroom):
     assert seen == sorted(seen) and seen[-1] == 200 and any(n <= 100 for n in seen) and any(n > 100 for n in seen)
 
 
+def test_the_slicer_picks_the_placement_that_gets_the_second_half(mushroom):
+    """With a slicer the budget's second half goes to the placement the slicer prefers at its
+    first turn, not the proxy's: here the last placement, whatever the objective says."""
+    from supportless.experiments.joint import most_promising
+
+    solving, outcomes = _solved_placements(mushroom)
+    rests = [o.placement.problem.deform(o.alone.x)[0] for o in outcomes]
+    slicer = PlacementSlicer(rests, alone=[10.0, 9.0, 8.0], deformed=[7.0, 6.0, 2.0])
+    assert most_promising(outcomes, slicer) is outcomes[2]
+    assert slicer.calls == [(6, 1)]  # the shape as given, the two turns alone, the three optima: one turn
+    evaluations = [o.result.nfev for o in deform_placements(
+        solving.placements, OPTIMIZERS.create("pso"), solving.termination, seed=0, archive=8, slice_fn=slicer)]
+    assert evaluations == [150, 150, 600]
+
+
 def test_a_turn_worse_alone_but_best_once_deformed_is_found(mushroom):
     """The case the sequential search misses: turn 2 needs more support alone than turn 1,
     and less than anything once deformed."""
@@ -231,7 +246,7 @@ def _box_stl(path, size):
     return path
 
 
-def test_a_file_is_printed_at_its_own_size_and_a_built_in_at_50_mm(tmp_path, app_env):
+def test_a_file_is_printed_at_its_own_size(tmp_path, app_env):
     part = _box_stl(tmp_path / "block.stl", 20.0)
     out = tmp_path / "own"
     done = run_app(["run", str(part), "mode=deform", "budget=200", "select.slicer_top_k=0", "output.renders=false",
@@ -240,15 +255,11 @@ def test_a_file_is_printed_at_its_own_size_and_a_built_in_at_50_mm(tmp_path, app
     result = json.loads((out / "result.json").read_text())
     assert result["config"]["printer"]["size_mm"] is None and result["printer"]["size_mm"] == pytest.approx(20.0)
     assert "printer.size_mm=" not in done.stdout + done.stderr
-    # An explicit size wins; a built-in shape prints at 50 mm.
+    # An explicit size wins (a built-in shape prints at 50 mm: test_configs).
     out = tmp_path / "given"
     done = run_app(["run", str(part), "printer.size_mm=35", "mode=deform", "budget=200", "select.slicer_top_k=0",
                     "output.renders=false", f"hydra.run.dir={out}"], app_env, tmp_path)
     assert done.returncode == 0 and json.loads((out / "result.json").read_text())["printer"]["size_mm"] == 35.0
-    out = tmp_path / "builtin"
-    done = run_app(["run", "mesh=arch", "mode=deform", "budget=200", "select.slicer_top_k=0", "output.renders=false",
-                    "output.metrics=false", f"hydra.run.dir={out}"], app_env, tmp_path)
-    assert done.returncode == 0 and json.loads((out / "result.json").read_text())["printer"]["size_mm"] == 50.0
 
 
 @pytest.mark.parametrize("size", [0.05, 2000.0])
