@@ -179,7 +179,8 @@ class PlacementOutcome:
     result: OptimizeResult | None  # None: not deformed (the run was stopped before it)
     alone: Candidate  # the placement itself, x = 0 on its rig
     deformed: list[Candidate] = field(default_factory=list)  # stepped back, best objective first
-    seconds: float = 0.0
+    seconds: float = 0.0  # its optimizer runs
+    ranking_seconds: float = 0.0  # the slices that chose it for the budget's second half
 
     def best_deformed(self) -> Candidate | None:
         """The deformed candidate with the least support (mean over every turn, else the first turn)."""
@@ -294,9 +295,11 @@ def deform_placements(
     ran = [o for o in outcomes if o.result is not None and o.result.checkpoint is not None]
     if left < 1 or not ran:
         return outcomes
+    ranking = time.perf_counter()
     best = most_promising(ran, slice_fn) if slice_fn is not None else min(
         ran, key=lambda o: (o.result.violation > 0, o.result.violation, o.result.fun)
     )
+    best.ranking_seconds = time.perf_counter() - ranking
     before = best.result
     limits: dict[str, Any] = {"max_evaluations": int(before.nfev) + left}
     if termination.max_seconds is not None:

@@ -300,6 +300,8 @@ class Plan:
                 results[-1], status=Status.INTERRUPTED, success=False,
                 message=f"interrupted while the final judge sliced the candidates; {results[-1].message}",
             )
+        # The judge's slicing time includes the slices that chose the placement for the budget's second half.
+        selection.seconds += sum(o.ranking_seconds for o in outcomes)
         chosen = outcomes[index]
         placement = chosen.placement
         result = chosen.result if chosen.result is not None else results[-1]
