@@ -63,6 +63,13 @@ OUTCOME = {
     "judge-noise": [["benchmarks.bench_judge"]],
     "judge-check": [["benchmarks.bench_outcome", "--meshes", "all", "--measure-turns", "8"]],
     "judge-cost": [["benchmarks.bench_judge_cost"]],
+    # Orient and pose as one search (issue 26, docs/bench/orient_pose.md): every mode on the shared
+    # meshes under both presets, then the brute-force orientation anchor on the same run folders.
+    "orient-pose": [
+        ["benchmarks.bench_orient_pose", "--cases", "bunny", "cow", "fandisk", "ogre", "suzanne", "teapot", "beetle",
+         "--spins", "4", "--judge-modes", "joint", "--workdir", "outputs/orient_pose", "--json", "docs/bench/orient_pose.json"],
+        ["benchmarks.bench_orient_anchor", "--runs", "outputs/orient_pose", "--json", "docs/bench/orient_anchor.json"],
+    ],
 }
 EVERYTHING = {**SUITE, **OUTCOME}
 
