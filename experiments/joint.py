@@ -107,7 +107,6 @@ def choose_placements(
     as given's, when the caller has it already.
     """
     up = np.asarray(up, dtype=float)
-    dim = up.size
     identity = identity_of(found)
     given = Placement(AS_GIVEN, identity, prepared, given_problem if given_problem is not None else build(prepared), found.energy_before)
     chosen = [given]
@@ -125,7 +124,6 @@ def choose_placements(
             prepared.notices, prepared.seconds,
         )
         chosen.append(Placement(f"turn {len(chosen)}", turn, turned, build(turned), float(energy)))
-    del dim
     return tuple(chosen)
 
 

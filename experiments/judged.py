@@ -134,7 +134,7 @@ def shares_text(slicer: dict[str, Any] | None, turn: str | None) -> str:
     -41.0% (-2.29 g), the deformation -23.0% (-1.24 g)"; empty when not known."""
     if not slicer or AFTER not in slicer:
         return ""
-    b, o, a = slicer[BEFORE], slicer.get(ORIENTED, slicer[BEFORE]), slicer[AFTER]
+    b, a = slicer[BEFORE], slicer[AFTER]
     if not (math.isfinite(b["slicer_support_mm"]) and math.isfinite(a["slicer_support_mm"])):
         return ""
     text = (
@@ -149,5 +149,4 @@ def shares_text(slicer: dict[str, Any] | None, turn: str | None) -> str:
         parts.append(f"the turn {-100 * turn_share + 0.0:+.1f}% ({-a['orientation_share_g'] + 0.0:+.2f} g)")
     if slicer.get("source") != "orientation":  # mode=orient deforms nothing
         parts.append(f"the deformation {-100 * deform_share + 0.0:+.1f}% ({-a['deformation_share_g'] + 0.0:+.2f} g)")
-    del o
     return text + (": " + ", ".join(parts) if parts else "")

@@ -453,10 +453,9 @@ def judge_orientation(prepared: Prepared, oriented: Oriented, judge: "Judge | No
     best = verdict.chosen
     given_mm = verdict.mean(0)
     if best == 0:
-        identity = dataclasses.replace(
-            found, rotation=np.eye(len(found.center)), angles=np.zeros_like(found.angles),
-            energy_after=found.energy_before, parameters=np.zeros_like(found.parameters),
-        )
+        from .joint import identity_of
+
+        identity = identity_of(found)
         notice = f"orientation judged by the slicer: {verdict.note}; the shape is kept as given ({given_mm:.0f} mm of support filament over {len(verdict.turns_deg)} turns)"
         kept = Prepared(prepared.name, prepared.rig, prepared.output, oriented.prepared.notices + (notice,))
         return Oriented(kept, identity, oriented.search, oriented.seconds, judged)
