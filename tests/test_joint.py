@@ -290,7 +290,10 @@ def test_the_slicer_reaches_a_file_at_its_own_size(tmp_path, prusa_slicer):
     try:
         slicer_module.slice_meshes = spy
         fn = slicer_module.support_judge(UP, 45.0, 20.0, reference=V)
-        turned = V @ _rotation_x(90.0).T
+        # Turned 45 degrees about z its axis-aligned extent grows (about 21.4 against 20): first in
+        # the call, it would set a scale below 1 without the reference.
+        turned = V @ rotation_matrices(np.radians([[0.0, 0.0, 45.0]]), 3)[0].T
+        assert np.ptp(turned, axis=0).max() > 21.0
         fn([(turned, F), (V, F)], [0.0])
     finally:
         slicer_module.slice_meshes = original
