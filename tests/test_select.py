@@ -263,30 +263,33 @@ def test_a_reused_orientation_is_judged_once():
     assert calls == [5] and again.oriented is solving.oriented
 
 
-def test_a_candidate_that_grows_the_part_past_the_volume_limit_is_stepped_back(mushroom_run):
-    """Every handle moved away from the part's centre: the written surface grows
-    (by trimesh's own volume, a second library) past the 1 % limit. The judge must
-    find that on the written surface (a signed volume change: growth counts) and
-    return the candidate scaled back (t < 1) to keep every limit."""
+@pytest.mark.parametrize("direction", [1.0, -1.0], ids=["grown", "shrunk"])
+def test_a_candidate_that_changes_the_volume_past_the_limit_is_stepped_back(mushroom_run, direction):
+    """Every handle moved away from (grown) or towards (shrunk) the part's centre:
+    the written surface's volume changes (by trimesh's own volume, a second library)
+    past the 1 % limit. The judge must find that on the written surface (the
+    absolute change: growth and shrinkage both count) and return the candidate
+    scaled back (t < 1) to keep every limit."""
     import trimesh
 
     problem, _ = mushroom_run
     LIMIT_VOLUME = Limits().volume  # the mushroom_run problem's (the default limits)
     centroids = np.asarray(problem.rig.handles.centroids, float)
-    outward = 0.08 * (centroids - centroids.mean(axis=0))
-    grown = np.hstack([outward, np.zeros_like(outward)]).ravel()
-    assert np.all(grown >= problem.lower) and np.all(grown <= problem.upper)
+    outward = direction * 0.08 * (centroids - centroids.mean(axis=0))
+    moved = np.hstack([outward, np.zeros_like(outward)]).ravel()
+    assert np.all(moved >= problem.lower) and np.all(moved <= problem.upper)
 
     def volume(x):
         V, F = problem.deform(x)
         return trimesh.Trimesh(V, F, process=False).volume
 
     rest_volume = volume(problem.rest_point())
-    assert volume(grown) / rest_volume - 1 > LIMIT_VOLUME  # it grows the part past the limit
-    assert measure_result(problem, grown)["volume"] > LIMIT_VOLUME
-    selection = select(problem, [Candidate("grown", grown.copy(), float(problem.evaluate(grown[None])[0]))], top_k=1, slice_fn=None)
+    change = volume(moved) / rest_volume - 1
+    assert direction * change > LIMIT_VOLUME  # it grows (or shrinks) the part past the limit
+    assert measure_result(problem, moved)["volume"] == pytest.approx(abs(change), rel=1e-6)
+    selection = select(problem, [Candidate("moved", moved.copy(), float(problem.evaluate(moved[None])[0]))], top_k=1, slice_fn=None)
     chosen = selection.chosen
-    assert chosen.source == "grown" and 0.0 < chosen.t < 1.0
-    np.testing.assert_allclose(chosen.x, chosen.t * grown)
+    assert chosen.source == "moved" and 0.0 < chosen.t < 1.0
+    np.testing.assert_allclose(chosen.x, chosen.t * moved)
     assert within(problem.limits, measure_result(problem, chosen.x))
     assert abs(volume(chosen.x) / rest_volume - 1) <= LIMIT_VOLUME * 1.001
