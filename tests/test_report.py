@@ -125,9 +125,11 @@ def test_markdown_lists_failures_and_summaries(sweep, tmp_path):
     markdown = written.files["md"].read_text()
     assert "6 runs, 3 failed" in markdown
     assert "- `3` (failed): mesh file x.stl is empty" in markdown
-    # The slicer's column leads (no run of this sweep sliced: a dash), then the column-cast proxy.
-    assert "| optimizer=pso | 2 | 0 | 2 ± 1.414 | – | 40.0% ± 14.1% | 3.0% ± 1.4% |" in markdown
-    assert "| support reduction (slicer) | support reduction (column-cast) | distortion (Hausdorff) |" in markdown
+    # The leading outcome comes first: no run of this sweep sliced, so the column-cast proxy
+    # (and no column of dashes for the slicer); the objective after the distortion.
+    assert "| optimizer=pso | 2 | 0 | 40.0% ± 14.1% | 3.0% ± 1.4% | – | 2 ± 1.414 |" in markdown
+    assert "| group | runs | failed | support reduction (column-cast) | distortion (Hausdorff) |" in markdown
+    assert "support reduction (slicer)" not in markdown
     import matplotlib.image
 
     for plot in ("report_convergence.png", "report_pareto.png", "report_meshes.png"):
@@ -348,3 +350,192 @@ def test_the_report_lists_each_placement_of_a_joint_search(tmp_path):
     assert body[0][5:7] == ["1849", "1328 (1 turn)"] and body[0][-1] == ""
     assert body[1][2:4] == ["turn 1", "turned upside down"] and body[1][5:7] == ["349", "45"] and body[1][-1] == "*"
     assert placements_table([plain], tmp_path) is None
+
+
+# --------------------------------------------------------------------------- comparison
+
+
+def test_a_constant_paired_difference_is_found_exactly():
+    """first = second + 5 on every pair: every resample's mean is 5, so the interval is [5, 5]."""
+    from supportless.experiments.report.compare import LARGER_THAN_NOISE, paired_difference, verdict_line
+
+    second = np.array([1.0, 4.0, 2.0, 8.0, 5.0, 7.0])
+    found = paired_difference(second + 5.0, second)
+    assert (found.n, found.mean, found.median, found.low, found.high) == (6, 5.0, 5.0, 5.0, 5.0)
+    assert found.larger_than_noise and not found.inside_noise and found.verdict == LARGER_THAN_NOISE
+    # A missing run (NaN on either side) drops its pair, not the comparison.
+    assert paired_difference([6.0, math.nan, 13.0], [1.0, 3.0, 8.0]).n == 2
+    # The other way round, in words: more support, by 12.5 points (fractions 0.125 exactly).
+    reductions = np.array([0.25, 0.5, 0.75])
+    assert verdict_line("A", "B", paired_difference(reductions - 0.125, reductions)) == (
+        "A needs 12.5 points more support than B on the same 3 mesh/seed pairs (95 % interval 12.5 to 12.5): larger than the noise"
+    )
+
+
+def test_identical_values_are_inside_the_noise():
+    from supportless.experiments.report.compare import INSIDE_NOISE, paired_difference, verdict_line
+
+    values = [0.3, 0.1, 0.45, 0.2]
+    found = paired_difference(values, values)
+    assert (found.n, found.mean, found.low, found.high) == (4, 0.0, 0.0, 0.0)
+    assert found.inside_noise and not found.larger_than_noise and found.verdict == INSIDE_NOISE
+    assert verdict_line("A", "B", found) == (
+        "A and B need the same support on the same 4 mesh/seed pairs (95 % interval 0.0 to 0.0): inside the noise, no difference shown"
+    )
+    # Differences of both signs around a small mean (1.5 points): the interval holds zero.
+    mixed = paired_difference([0.0, 0.22, 0.06, 0.18], [0.1, 0.1, 0.1, 0.1])
+    assert mixed.mean == pytest.approx(0.015) and mixed.low < 0 < mixed.high and mixed.inside_noise
+    assert re.fullmatch(r"A needs 1\.5 points less support than B on the same 4 mesh/seed pairs "
+                        r"\(95 % interval -[\d.]+ to [\d.]+\): inside the noise, no difference shown", verdict_line("A", "B", mixed))
+
+
+def test_the_bootstrap_interval_matches_the_enumerated_bootstrap():
+    """Differences -1, 0, 2, 5 (mean 1.5, median 1 by hand): the 4**4 = 256 equally likely
+    resamples are enumerated here, and the sampled interval's ends must fall between the
+    exact distribution's 2 % and 3 % (97 % and 98 %) quantiles."""
+    import itertools
+
+    from supportless.experiments.report.compare import paired_difference
+
+    differences = np.array([-1.0, 0.0, 2.0, 5.0])
+    second = np.array([10.0, 20.0, 30.0, 40.0])
+    found = paired_difference(second + differences, second, resamples=20000, seed=3)
+    assert (found.n, found.mean, found.median) == (4, 1.5, 1.0)
+    means = np.sort([np.mean(pick) for pick in itertools.product(differences, repeat=4)])
+
+    def exact_quantile(p: float) -> float:  # the smallest mean whose share of resamples at or below it reaches p
+        return float(means[math.ceil(p * means.size) - 1])
+
+    assert means.size == 256 and exact_quantile(0.02) > -1.0  # not simply the smallest mean
+    assert exact_quantile(0.02) - 1e-12 <= found.low <= exact_quantile(0.03) + 1e-12
+    assert exact_quantile(0.97) - 1e-12 <= found.high <= exact_quantile(0.98) + 1e-12
+    # The same seed gives the same interval: the report is reproducible.
+    assert paired_difference(second + differences, second, resamples=20000, seed=3) == found
+
+
+def test_fewer_than_two_matched_pairs_say_so():
+    from supportless.experiments.report.compare import TOO_FEW_PAIRS, paired_difference, verdict_line
+
+    one = paired_difference([0.5, math.nan], [0.2, 0.1])
+    assert one.n == 1 and one.mean == pytest.approx(0.3) and math.isnan(one.low) and one.verdict == TOO_FEW_PAIRS
+    assert not one.inside_noise and not one.larger_than_noise
+    assert verdict_line("A", "B", one) == "A and B share only 1 mesh/seed pair: too few to compare (2 needed)."
+    assert verdict_line("A", "B", paired_difference([], [])) == "A and B share no mesh/seed pair: nothing to compare."
+
+
+#: (bobyqa's reduction, pso's lead over it) per (mesh, seed); cobyla equals bobyqa exactly.
+COMPARED = {
+    ("arch", 0): (0.10, 0.10), ("arch", 1): (0.12, 0.12), ("arch", 2): (0.14, 0.11),
+    ("cantilever", 0): (0.30, 0.09), ("cantilever", 1): (0.28, 0.13), ("cantilever", 2): (0.35, 0.11),
+}
+
+
+def compared_sweep(root: Path) -> Path:
+    """Three configurations x two meshes x three seeds, and one pso run that no other
+    configuration has (seed 3 on the arch, with a large reduction): matched runs only."""
+    job = 0
+    for optimizer in ("bobyqa", "pso", "cobyla"):
+        for (mesh, seed), (base, lead) in COMPARED.items():
+            reduction = base + lead if optimizer == "pso" else base
+            make_run(root / str(job), optimizer=optimizer, seed=seed, objective=1.0, reduction=reduction, hausdorff=0.01,
+                     mesh=mesh, extra_overrides=(f"mesh={mesh}",))
+            job += 1
+    make_run(root / str(job), optimizer="pso", seed=3, objective=1.0, reduction=0.9, hausdorff=0.01, mesh="arch", extra_overrides=("mesh=arch",))
+    return root
+
+
+def test_the_report_says_which_configuration_needs_less_support(tmp_path):
+    """pso leads bobyqa by 0.10, 0.12, 0.11, 0.09, 0.13, 0.11 on the six shared pairs: a mean of
+    11.0 points, every resample's mean within 9 to 13; cobyla and bobyqa are identical."""
+    written = report.write_report([compared_sweep(tmp_path / "sweep")], tmp_path / "out")
+    md = written.files["md"].read_text()
+    assert "## Comparison" in md
+    line = next(text for text in md.splitlines() if text.startswith("- optimizer=pso needs") and "optimizer=bobyqa" in text)
+    match = re.fullmatch(
+        r"- optimizer=pso needs 11\.0 points less support than optimizer=bobyqa on the same 6 mesh/seed pairs "
+        r"\(95 % interval (-?[\d.]+) to (-?[\d.]+)\): larger than the noise", line,
+    )
+    assert match, line
+    low, high = float(match.group(1)), float(match.group(2))
+    assert 9.0 <= low < 11.0 < high <= 13.0
+    assert ("- optimizer=bobyqa and optimizer=cobyla need the same support on the same 6 mesh/seed pairs "
+            "(95 % interval 0.0 to 0.0): inside the noise, no difference shown") in md
+    # The configurations' medians over meshes and seeds, pso's unmatched run included:
+    # 0.20, 0.24, 0.25, 0.39, 0.41, 0.46, 0.90 -> 0.39.
+    assert "| optimizer=pso | 7 | 0 | 2 | 39.0% | 20.0% .. 90.0% |" in md
+    assert "| optimizer=bobyqa | 6 | 0 | 2 | 21.0% | 10.0% .. 35.0% |" in md  # (0.14 + 0.28) / 2
+    html_text = written.files["html"].read_text()
+    assert "<h2>Comparison</h2>" in html_text and line[2:] in html_text
+    configurations = {r["configuration"]: r for r in read_csv(written.files["configurations_csv"])}
+    assert float(configurations["optimizer=pso"]["median"]) == pytest.approx(0.39) and configurations["optimizer=pso"]["values"] == "7"
+    pairs = read_csv(written.files["comparison_csv"])
+    assert len(pairs) == 3  # every pair of three configurations
+    pso = next(r for r in pairs if r["first"] == "optimizer=pso" and r["second"] == "optimizer=bobyqa")
+    assert (pso["pairs"], pso["larger_than_noise"], pso["quantity"]) == ("6", "True", "support_reduction")
+    assert float(pso["mean_difference"]) == pytest.approx(0.11)
+    # The same runs give the same report, interval and all.
+    assert report.write_report([tmp_path / "sweep"], tmp_path / "again").files["md"].read_text().replace(
+        str(tmp_path / "again"), str(tmp_path / "out")) == md
+
+
+def test_the_slicer_leads_the_summary_and_the_comparison(tmp_path):
+    """Where a slicer judged every run its figure is the first metric column and the compared
+    quantity, even where the column-cast proxy says the opposite."""
+    root = tmp_path / "sweep"
+    for job, (optimizer, seed, column_cast, slicer) in enumerate(
+        [("pso", 0, 0.5, 0.10), ("pso", 1, 0.6, 0.12), ("bobyqa", 0, 0.2, 0.30), ("bobyqa", 1, 0.1, 0.31)]
+    ):
+        run = make_run(root / str(job), optimizer=optimizer, seed=seed, objective=1.0, reduction=column_cast, hausdorff=0.01)
+        data = json.loads((run / "result.json").read_text())
+        data["slicer"] = {"before": {"slicer_support_mm": 100.0}, "after": {"slicer_support_mm": 100.0 * (1 - slicer), "slicer_support_reduction": slicer}}
+        (run / "result.json").write_text(json.dumps(data))
+    md = report.write_report([root], tmp_path / "out").files["md"].read_text()
+    assert "| group | runs | failed | support reduction (slicer) | support reduction (column-cast) |" in md
+    assert "| configuration | runs | failed | meshes | support reduction (slicer): median | min .. max |" in md
+    # bobyqa - pso by the slicer: 0.20 and 0.19, a mean of 19.5 points.
+    assert "- optimizer=bobyqa needs 19.5 points less support than optimizer=pso on the same 2 mesh/seed pairs" in md
+    assert "Support reduction (slicer), the report's leading outcome" in md
+
+
+def test_runs_that_all_kept_their_rest_shape_say_so_instead_of_a_plot(tmp_path):
+    """A 2 x 2 sweep whose judge kept the rest shape in every run: support 0, distortion at
+    rounding noise (7e-14). The two support plots are a sentence, not an axis of noise."""
+    from supportless.experiments.report.plots import REST_SHAPE_NOTE
+
+    root = tmp_path / "sweep"
+    for job, (optimizer, seed) in enumerate([("pso", 0), ("pso", 1), ("cmaes", 0), ("cmaes", 1)]):
+        run = make_run(root / str(job), optimizer=optimizer, seed=seed, objective=1.0, reduction=0.0, hausdorff=6.8e-14 + 1e-15 * job)
+        data = json.loads((run / "result.json").read_text())
+        data["selection"] = {"judged_by": "slicer", "chosen": 1, "candidates": [{"source": "optimum"}, {"source": "rest"}]}
+        data["slicer"] = {"before": {"slicer_support_mm": 80.0}, "after": {"slicer_support_mm": 80.0, "slicer_support_reduction": 0.0}}
+        (run / "result.json").write_text(json.dumps(data))
+    written = report.write_report([root], tmp_path / "out")
+    md = written.files["md"].read_text()
+    assert REST_SHAPE_NOTE == "Every run kept its rest shape: no candidate needed less support within the limits; nothing to plot."
+    assert md.count(REST_SHAPE_NOTE) == 2  # the Pareto view and the bars per mesh
+    assert "## Support reduction against distortion (Pareto view)\n\n" + REST_SHAPE_NOTE in md
+    assert "report_pareto.png" not in md and "report_meshes.png" not in md and "pareto" not in written.files
+    assert not (tmp_path / "out" / "report_pareto.png").exists()
+    html_text = written.files["html"].read_text()
+    assert html_text.count(REST_SHAPE_NOTE) == 2
+    assert len(embedded_images(html_text)) == 1 + 2  # convergence (the search did run) and the best run's pictures
+    assert "inside the noise, no difference shown" in md
+
+
+def test_which_runs_kept_their_rest_shape(tmp_path):
+    """The judge's "rest" pick, or no change in shape and support; a turn alone (support
+    changed, shape not) or a deformation did not keep the rest shape."""
+    from supportless.experiments.report.load import RunRow
+    from supportless.experiments.report.plots import all_kept_rest_shape, kept_rest_shape
+
+    def row(reduction, hausdorff, chosen=None, status="max_evaluations"):
+        result = {"metrics": {"after": {"support_reduction": reduction, "hausdorff_rel": hausdorff, "volume_change_rel": 0.0}}}
+        if chosen is not None:
+            result["selection"] = {"chosen": 0, "candidates": [{"source": chosen}]}
+        return RunRow(tmp_path, status, None, {}, result)
+
+    assert kept_rest_shape(row(0.0, 7e-14)) and kept_rest_shape(row(0.0, 0.03, chosen="rest"))
+    assert not kept_rest_shape(row(0.2, 0.0))  # a turn alone
+    assert not kept_rest_shape(row(0.0, 0.02, chosen="optimum")) and not kept_rest_shape(row(0.1, 0.02))
+    assert all_kept_rest_shape([row(0.0, 1e-13), row(0.3, 0.02, status="failed")])  # finished runs only
+    assert not all_kept_rest_shape([row(0.0, 1e-13), row(0.3, 0.02)]) and not all_kept_rest_shape([])

@@ -13,9 +13,26 @@ from supportless.framework.errors import ConfigError
 from supportless.experiments.schema import Mode
 
 from .load import RunRow
-from .tables import Group
+from .tables import SUMMARY_SOURCES, Group, leading_column
 
-__all__ = ["ReferencePoint", "plot_convergence", "pareto_front", "plot_pareto", "plot_mesh_bars", "report_plots"]
+__all__ = [
+    "REST_SHAPE_NOTE",
+    "Figure",
+    "ReferencePoint",
+    "kept_rest_shape",
+    "all_kept_rest_shape",
+    "plot_convergence",
+    "pareto_front",
+    "plot_pareto",
+    "plot_mesh_bars",
+    "report_plots",
+]
+
+#: What the report says in place of a support plot when no run changed anything.
+REST_SHAPE_NOTE = "Every run kept its rest shape: no candidate needed less support within the limits; nothing to plot."
+#: Below this (a fraction: of the diagonal, the volume, the rest's support) a figure counts as
+#: unchanged: the rest shape measured against itself comes out at ~1e-13, not 0.
+REST_TOLERANCE = 1e-9
 
 
 def _series(row: RunRow) -> str:
@@ -89,12 +106,38 @@ def pareto_front(distortion: np.ndarray, reduction: np.ndarray) -> np.ndarray:
 
 
 def _reduction_source(rows: Sequence[RunRow]) -> tuple[tuple[str, ...], str]:
-    """Where the support reduction is read: the slicer's when every finished run has it, else the column-cast proxy's."""
-    slicer = ("slicer", "after", "slicer_support_reduction")
+    """Where the support reduction is read (:func:`tables.leading_column`: the slicer's when
+    every finished run has it, else the column-cast proxy's) and its axis label."""
+    column = leading_column(rows)
+    label = "support reduction, PrusaSlicer (%)" if column == "slicer_support_reduction" else "support reduction, column-cast (%)"
+    return SUMMARY_SOURCES[column], label
+
+
+def _chosen_source(row: RunRow) -> str | None:
+    """The source of the candidate the run's judge returned (result.json's selection), e.g. "rest"; None when unknown."""
+    candidates, chosen = row.get("selection", "candidates"), row.get("selection", "chosen")
+    if isinstance(candidates, list) and isinstance(chosen, int) and 0 <= chosen < len(candidates) and isinstance(candidates[chosen], dict):
+        return candidates[chosen].get("source")
+    return None
+
+
+def kept_rest_shape(row: RunRow) -> bool:
+    """Whether a run returned the shape as given: its judge chose the rest candidate, or its
+    distortion and volume change are (within :data:`REST_TOLERANCE`) zero; and its support,
+    by every measure it has, did not change either (a turn alone changes the support but
+    not the shape: that run did not keep its rest shape in the sense that matters here)."""
+    near_zero = lambda values: all(abs(v) <= REST_TOLERANCE for v in values if math.isfinite(v))  # noqa: E731
+    distortion = [row.number("metrics", "after", "hausdorff_rel"), row.number("metrics", "after", "volume_change_rel")]
+    shape_kept = _chosen_source(row) == "rest" or (any(math.isfinite(v) for v in distortion) and near_zero(distortion))
+    support = [row.number(*SUMMARY_SOURCES["slicer_support_reduction"]), row.number(*SUMMARY_SOURCES["support_reduction"])]
+    return shape_kept and near_zero(support)
+
+
+def all_kept_rest_shape(rows: Sequence[RunRow]) -> bool:
+    """Whether there are finished runs and every one kept its rest shape (:func:`kept_rest_shape`):
+    a support plot of them would only draw the numerical noise of zero."""
     ok = [r for r in rows if r.ok]
-    if ok and all(math.isfinite(r.number(*slicer)) for r in ok):
-        return slicer, "support reduction, PrusaSlicer (%)"
-    return ("metrics", "after", "support_reduction"), "support reduction, column-cast (%)"
+    return bool(ok) and all(kept_rest_shape(r) for r in ok)
 
 
 @dataclass(frozen=True)
@@ -219,13 +262,25 @@ def plot_mesh_bars(rows: Sequence[RunRow]) -> bytes | None:
     return figure_png_bytes(figure, dpi=100)
 
 
-def report_plots(
-    rows: Sequence[RunRow], groups: Sequence[Group], references: Sequence[ReferencePoint] = ()
-) -> dict[str, tuple[str, bytes | None]]:
-    """Every figure of the report, ``{key: (caption, PNG bytes or None when there is nothing to draw)}``,
-    in page order; the key names the file ``report_<key>.png``."""
-    return {
-        "convergence": ("Convergence per optimizer", plot_convergence(rows)),
-        "pareto": ("Support reduction against distortion (Pareto view)", plot_pareto(rows, groups, references)),
-        "meshes": ("Support reduction per mesh", plot_mesh_bars(rows)),
-    }
+@dataclass(frozen=True)
+class Figure:
+    """One figure of the report: its caption, the PNG (None: nothing drawn) and, in place
+    of a drawing that would mislead, a sentence that says why there is none."""
+
+    caption: str
+    png: bytes | None
+    note: str | None = None
+
+
+def report_plots(rows: Sequence[RunRow], groups: Sequence[Group], references: Sequence[ReferencePoint] = ()) -> dict[str, Figure]:
+    """Every figure of the report, ``{key: Figure}`` in page order; the key names the file
+    ``report_<key>.png``. When every run kept its rest shape the two support plots are
+    replaced by :data:`REST_SHAPE_NOTE` (their axes would span only rounding noise, e.g.
+    6.8e-14 to 7.5e-14); the convergence plot is still drawn: the search did run."""
+    figures = {"convergence": Figure("Convergence per optimizer", plot_convergence(rows))}
+    support = {"pareto": "Support reduction against distortion (Pareto view)", "meshes": "Support reduction per mesh"}
+    if all_kept_rest_shape(rows):
+        return figures | {key: Figure(caption, None, REST_SHAPE_NOTE) for key, caption in support.items()}
+    figures["pareto"] = Figure(support["pareto"], plot_pareto(rows, groups, references))
+    figures["meshes"] = Figure(support["meshes"], plot_mesh_bars(rows))
+    return figures

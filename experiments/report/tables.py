@@ -17,6 +17,8 @@ from .load import RunRow
 __all__ = [
     "METRIC_COLUMNS",
     "SUMMARY_COLUMNS",
+    "SUMMARY_SOURCES",
+    "SUMMARY_HEADINGS",
     "MODES_CAPTION",
     "table",
     "compact_table",
@@ -24,6 +26,8 @@ __all__ = [
     "swept_keys",
     "Group",
     "summarise",
+    "leading_column",
+    "summary_columns",
     "summary_table",
     "modes_table",
     "fmt",
@@ -63,8 +67,17 @@ METRIC_COLUMNS = (
     ("limit_strain", ("limits", "values", "strain", "value"), "the strain limit's quantile of the surface edge strain, as it measures it"),
     ("step_back", ("limits", "step_back"), "scale t of the optimizer's point kept (1: as found)"),
 )
-#: The summary leads with the slicer's figure (where a run measured it), then the column-cast proxy.
+#: Every column the summary can show, in its default order (:func:`summary_columns` puts the leading one first).
 SUMMARY_COLUMNS = ("objective", "slicer_support_reduction", "support_reduction", "hausdorff_rel", "volume_change_rel", "seconds")
+#: Where each summary column is read in result.json.
+SUMMARY_SOURCES = {
+    "objective": ("objective", "after"),
+    "slicer_support_reduction": ("slicer", "after", "slicer_support_reduction"),
+    "support_reduction": ("metrics", "after", "support_reduction"),
+    "hausdorff_rel": ("metrics", "after", "hausdorff_rel"),
+    "volume_change_rel": ("metrics", "after", "volume_change_rel"),
+    "seconds": ("seconds",),
+}
 SUMMARY_HEADINGS = {
     "objective": "objective",
     "slicer_support_reduction": "support reduction (slicer)",
@@ -151,15 +164,8 @@ class Group:
         return [r for r in self.rows if r.ok]
 
     def values(self, column: str) -> np.ndarray:
-        picks = {
-            "objective": ("objective", "after"),
-            "slicer_support_reduction": ("slicer", "after", "slicer_support_reduction"),
-            "support_reduction": ("metrics", "after", "support_reduction"),
-            "hausdorff_rel": ("metrics", "after", "hausdorff_rel"),
-            "volume_change_rel": ("metrics", "after", "volume_change_rel"),
-            "seconds": ("seconds",),
-        }[column]
-        data = np.array([r.number(*picks) for r in self.ok_rows], float)
+        """A summary column's finite values over the group's finished runs."""
+        data = np.array([r.number(*SUMMARY_SOURCES[column]) for r in self.ok_rows], float)
         return data[np.isfinite(data)]
 
     def stats(self, column: str) -> tuple[float, float, int]:
@@ -198,12 +204,34 @@ def percent(value: float) -> str:
     return "–" if not math.isfinite(value) else f"{100 * value:.1f}%"
 
 
-def summary_table(groups: Sequence[Group]) -> tuple[list[str], list[list[str]]]:
-    header = ["group", "runs", "failed"] + [SUMMARY_HEADINGS[c] for c in SUMMARY_COLUMNS]
+def leading_column(rows: Sequence[RunRow]) -> str:
+    """The outcome the report leads with (summary, comparison, plots): the slicer's support
+    reduction when every finished run has it (a slicer judged them), else the column-cast
+    proxy's. One source for the whole report, so that no table mixes the two."""
+    slicer = SUMMARY_SOURCES["slicer_support_reduction"]
+    ok = [r for r in rows if r.ok]
+    if ok and all(math.isfinite(r.number(*slicer)) for r in ok):
+        return "slicer_support_reduction"
+    return "support_reduction"
+
+
+def summary_columns(rows: Sequence[RunRow]) -> list[str]:
+    """The summary's columns: the leading outcome first, then the other support figure
+    (left out when no run has it: a column of dashes says nothing), the distortion, the
+    objective and the time."""
+    leading = leading_column(rows)
+    other = "support_reduction" if leading == "slicer_support_reduction" else "slicer_support_reduction"
+    measured = any(math.isfinite(r.number(*SUMMARY_SOURCES[other])) for r in rows if r.ok)
+    return [leading, *([other] if measured else []), "hausdorff_rel", "volume_change_rel", "objective", "seconds"]
+
+
+def summary_table(groups: Sequence[Group], columns: Sequence[str] = SUMMARY_COLUMNS) -> tuple[list[str], list[list[str]]]:
+    """One line per group: runs, failures and each column's mean ± sample standard deviation."""
+    header = ["group", "runs", "failed"] + [SUMMARY_HEADINGS[c] for c in columns]
     body = []
     for g in groups:
         cells = [g.label, str(len(g.ok_rows)), str(len(g.rows) - len(g.ok_rows))]
-        for column in SUMMARY_COLUMNS:
+        for column in columns:
             mean, spread, n = g.stats(column)
             as_percent = column in PERCENT_COLUMNS
             show = percent if as_percent else (lambda v: fmt(float(v)))

@@ -17,13 +17,17 @@ from typing import Any, Sequence
 from supportless.framework.atomic import atomic_write_bytes, atomic_write_text
 from supportless.framework.errors import ConfigError
 
+from .compare import (
+    Comparison, comparison_caption, comparison_csv, comparison_table, compare, configurations, configurations_csv, configurations_table,
+)
 from .load import OK_STATUSES, RunRow, find_runs, load_run
-from .plots import ReferencePoint, report_plots
+from .plots import Figure, ReferencePoint, report_plots
 from .tables import (
-    MODES_CAPTION, PLACEMENTS_CAPTION, compact_table, fmt, gallery, modes_table, placements_table, relative, summarise, summary_table, table,
+    MODES_CAPTION, PLACEMENTS_CAPTION, SUMMARY_HEADINGS, compact_table, fmt, gallery, leading_column, modes_table, placements_table,
+    relative, summarise, summary_columns, summary_table, table,
 )
 
-__all__ = ["Report", "Contents", "write_report", "write_csv", "write_markdown", "write_html", "main"]
+__all__ = ["Report", "Contents", "write_report", "write_csv", "write_comparison_csv", "write_markdown", "write_html", "main"]
 
 
 @dataclass
@@ -49,9 +53,14 @@ class Contents:
     table: tuple[list[str], list[list[Any]]]  # every column (the CSV)
     compact: tuple[list[str], list[list[Any]]]  # the pages' run table
     summary: tuple[list[str], list[list[str]]]
+    leading: str  # the leading outcome column (tables.leading_column): the summary's first, the comparison's quantity
+    configurations: tuple[list[str], list[list[str]]] | None  # median and range per configuration; None with a single run
+    configurations_csv: tuple[list[str], list[list[Any]]] | None
+    comparisons: list[Comparison]  # empty: fewer than two configurations to compare
+    comparison_caption: str
     modes: tuple[list[str], list[list[str]]] | None
     placements: tuple[list[str], list[list[str]]] | None  # the joint search's placements, per run
-    plots: dict[str, tuple[str, bytes | None]]
+    plots: dict[str, Figure]
     gallery: list[tuple[str, Path, Path]]
 
     @property
@@ -67,6 +76,9 @@ class Contents:
         rows = [load_run(p) for p in paths]
         base = Path(os.path.commonpath([str(p) for p in paths])) if len(paths) > 1 else paths[0].parent
         groups = summarise(rows)
+        leading = leading_column(rows)
+        found = configurations(rows)
+        several = len(rows) > 1  # one run has no median worth a table
         return cls(
             directories=directories,
             out_dir=out_dir,
@@ -74,7 +86,12 @@ class Contents:
             rows=rows,
             table=table(rows, base),
             compact=compact_table(rows, base),
-            summary=summary_table(groups),
+            summary=summary_table(groups, summary_columns(rows)),
+            leading=leading,
+            configurations=configurations_table(found, leading) if several else None,
+            configurations_csv=configurations_csv(found, leading) if several else None,
+            comparisons=compare(found, leading),
+            comparison_caption=comparison_caption(found, leading),
             modes=modes_table(rows),
             placements=placements_table(rows, base),
             plots=report_plots(rows, groups, references),
@@ -107,11 +124,11 @@ def write_report(directories: Sequence[str | Path], out: str | Path | None = Non
     out_dir = Path(out) if out is not None else (Path(directories[0]) if len(directories) == 1 else Path("report"))
     _check_writable(out_dir)
     contents = Contents.of(directories, out_dir, paths, references)
-    written = {"csv": write_csv(contents)}
-    for key, (_, png) in contents.plots.items():
-        if png is not None:
+    written = {"csv": write_csv(contents)} | write_comparison_csv(contents)
+    for key, figure in contents.plots.items():
+        if figure.png is not None:
             written[key] = out_dir / f"report_{key}.png"
-            atomic_write_bytes(written[key], png)
+            atomic_write_bytes(written[key], figure.png)
     written["md"] = write_markdown(contents)
     written["html"] = write_html(contents)
     return Report(written, contents.rows)
@@ -120,20 +137,40 @@ def write_report(directories: Sequence[str | Path], out: str | Path | None = Non
 # --------------------------------------------------------------------------- CSV
 
 
-def write_csv(contents: Contents) -> Path:
-    """report.csv: every column, plain numbers (empty for unknown)."""
-    header, body = contents.table
+def _write_table_csv(path: Path, header: Sequence[str], body: Sequence[Sequence[Any]]) -> Path:
     buffer = io.StringIO()
     writer = csv.writer(buffer)
     writer.writerow(header)
     for values in body:
         writer.writerow(["" if isinstance(v, float) and math.isnan(v) else v for v in values])
-    path = contents.out_dir / "report.csv"
     atomic_write_text(path, buffer.getvalue())
     return path
 
 
+def write_csv(contents: Contents) -> Path:
+    """report.csv: every column, plain numbers (empty for unknown)."""
+    return _write_table_csv(contents.out_dir / "report.csv", *contents.table)
+
+
+def write_comparison_csv(contents: Contents) -> dict[str, Path]:
+    """report_configurations.csv (median, quartiles and range of the leading outcome per
+    configuration) and report_comparison.csv (each pair's paired difference), where the
+    report has them: ``{"configurations_csv": path, "comparison_csv": path}``."""
+    written = {}
+    if contents.configurations_csv is not None:
+        written["configurations_csv"] = _write_table_csv(contents.out_dir / "report_configurations.csv", *contents.configurations_csv)
+    if contents.comparisons:
+        written["comparison_csv"] = _write_table_csv(
+            contents.out_dir / "report_comparison.csv", *comparison_csv(contents.comparisons, contents.leading)
+        )
+    return written
+
+
 # --------------------------------------------------------------------------- Markdown
+
+
+def _configurations_heading(contents: Contents) -> str:
+    return f"Configurations: {SUMMARY_HEADINGS[contents.leading]}, median and range (min .. max) over meshes and seeds"
 
 
 def _markdown_table(header: Sequence[str], body: Sequence[Sequence[Any]]) -> str:
@@ -150,6 +187,11 @@ def write_markdown(contents: Contents) -> Path:
     c, out_dir = contents, contents.out_dir
     md = [f"# {c.title}", "", "Folders: " + ", ".join(f"`{d}`" for d in c.directories), ""]
     md += ["## Groups (mean ± standard deviation over seeds)", "", _markdown_table(*c.summary), ""]
+    if c.configurations is not None:
+        md += [f"## {_configurations_heading(c)}", "", _markdown_table(*c.configurations), ""]
+    if c.comparisons:
+        md += ["## Comparison", "", c.comparison_caption, "", _markdown_table(*comparison_table(c.comparisons)), ""]
+        md += [f"- {comparison.line}" for comparison in c.comparisons] + [""]
     if c.modes is not None:
         md += ["## Rest, orientation and deformation side by side", "", MODES_CAPTION, "", _markdown_table(*c.modes), ""]
     if c.placements is not None:
@@ -157,9 +199,11 @@ def write_markdown(contents: Contents) -> Path:
     if c.failed:
         md += ["## Failed runs", ""] + [f"- `{relative(r.path, c.base)}` ({r.status}): {r.error}" for r in c.failed] + [""]
     md += ["## Runs", "", _markdown_table(*c.compact), "", "All columns: `report.csv`.", ""]
-    for key, (caption, png) in c.plots.items():
-        if png is not None:
-            md += [f"## {caption}", "", f"![{caption}](report_{key}.png)", ""]
+    for key, figure in c.plots.items():
+        if figure.png is not None:
+            md += [f"## {figure.caption}", "", f"![{figure.caption}](report_{key}.png)", ""]
+        elif figure.note is not None:
+            md += [f"## {figure.caption}", "", figure.note, ""]
     if c.gallery:
         md += ["## Best run per mesh", ""]
         for caption, before, after in c.gallery:
@@ -182,6 +226,7 @@ td:first-child, th:first-child { text-align: left; }
 tr.failed td { background: #fde8e8; }
 img { max-width: 100%; border: 1px solid #ddd; margin: 0.5em 0; }
 .error { color: #a00; }
+.note { font-style: italic; }
 """
 
 
@@ -212,6 +257,13 @@ def write_html(contents: Contents) -> Path:
         "<h2>Groups (mean ± standard deviation over seeds)</h2>",
         _html_table(*c.summary),
     ]
+    if c.configurations is not None:
+        parts += [f"<h2>{html.escape(_configurations_heading(c))}</h2>", _html_table(*c.configurations)]
+    if c.comparisons:
+        parts += ["<h2>Comparison</h2>", f"<p>{html.escape(c.comparison_caption)}</p>", '<div class="wide">',
+                  _html_table(*comparison_table(c.comparisons)), "</div>", "<ul>"]
+        parts += [f"<li>{html.escape(comparison.line)}</li>" for comparison in c.comparisons]
+        parts.append("</ul>")
     if c.modes is not None:
         parts += ["<h2>Rest, orientation and deformation side by side</h2>", f"<p>{html.escape(MODES_CAPTION)}</p>", _html_table(*c.modes)]
     if c.placements is not None:
@@ -226,9 +278,11 @@ def write_html(contents: Contents) -> Path:
         ]
         parts.append("</ul>")
     parts += ["<h2>Runs</h2>", '<div class="wide">', _html_table(*c.compact, status_column=1), "</div>"]
-    for caption, png in c.plots.values():
-        if png is not None:
-            parts += [f"<h2>{html.escape(caption)}</h2>", f'<img alt="{html.escape(caption)}" src="{_data_uri(png)}">']
+    for figure in c.plots.values():
+        if figure.png is not None:
+            parts += [f"<h2>{html.escape(figure.caption)}</h2>", f'<img alt="{html.escape(figure.caption)}" src="{_data_uri(figure.png)}">']
+        elif figure.note is not None:
+            parts += [f"<h2>{html.escape(figure.caption)}</h2>", f'<p class="note">{html.escape(figure.note)}</p>']
     if c.gallery:
         parts.append("<h2>Best run per mesh</h2>")
         for caption, before, after in c.gallery:
