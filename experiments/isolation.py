@@ -27,6 +27,17 @@ def multirun() -> bool:
         return False
 
 
+def sweep_dir():
+    """This sweep's folder (hydra.sweep.dir, a pathlib.Path) inside a job of a sweep; None otherwise."""
+    from pathlib import Path
+
+    from hydra.core.hydra_config import HydraConfig
+
+    if not multirun():
+        return None
+    return Path(HydraConfig.get().sweep.dir).absolute()
+
+
 def joblib_job() -> bool:
     """True for a job of a sweep run by the joblib launcher (in a loky worker)."""
     from hydra.core.hydra_config import HydraConfig

@@ -28,6 +28,7 @@ ERROR_JSON = "error.json"  # why a run failed or was interrupted
 HISTORY_JSONL = "history.jsonl"  # one line per iteration
 CHECKPOINT_PKL = "checkpoint.pkl"  # resumable optimizer state (pso)
 HANDLES_JSON = "handles.json"
+VOLUME_NPZ = "volume.npz"  # the volume mesh used (experiments/replay.py)
 REST_STL = "rest.stl"
 DEFORMED_STL = "deformed.stl"
 DEFORMED_OBJ = "deformed.obj"
@@ -35,7 +36,7 @@ BEFORE_PNG = "before.png"
 AFTER_PNG = "after.png"
 CONVERGENCE_PNG = "convergence.png"
 RUN_FILES = (
-    RESULT_JSON, ERROR_JSON, HISTORY_JSONL, CHECKPOINT_PKL, HANDLES_JSON, REST_STL,
+    RESULT_JSON, ERROR_JSON, HISTORY_JSONL, CHECKPOINT_PKL, HANDLES_JSON, VOLUME_NPZ, REST_STL,
     DEFORMED_STL, DEFORMED_OBJ, BEFORE_PNG, AFTER_PNG, CONVERGENCE_PNG,
 )
 

@@ -18,7 +18,10 @@ result.json       objective, every term and the outcome metrics before and after
 history.jsonl     one line of scalars per iteration
 rest.stl          the input at full resolution, on the plate
 deformed.stl/obj  the result at full resolution, on the plate
-handles.json      the handles used (framework.handles format)
+handles.json      the handles used (framework.handles format), in the input's frame
+volume.npz        the volume mesh used (fTetWild's differs every call): with
+                  handles.json, ``volume.path=<this folder> handles=file
+                  handles.path=<this folder>/handles.json`` repeats the run exactly
 before.png        the rest shape, risky facets red; after.png the result
 convergence.png   objective and terms against evaluations
 checkpoint.pkl    (pso) resume with ``resume=<this run's directory>``
@@ -66,7 +69,6 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     from supportless.experiments.joint import turn_in_words
     from supportless.experiments.print_direction import with_direction_notice
     from supportless.experiments.solve import Budget, plan
-    from supportless.framework.handles import write_handles
     from supportless.framework.pipeline import prepare
     from supportless.optimizers import CheckpointWriter, HistoryWriter, Status
 
@@ -81,7 +83,9 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         # Any checkpoint to resume from is in memory now.
         clear_previous_outputs(out_dir)
         started = time.perf_counter()
-        prepared = prepare(settings.mesh_spec, handles=settings.handles, volume=settings.volume, cache=settings.cache)
+        prepared = prepare(settings.mesh_spec, handles=settings.handles, volume=settings.volume, cache=settings.cache, **_volume_source(settings))
+        # What a replay needs, written before the optimisation: volume.path=<this folder> handles=file.
+        _write_run_inputs(out_dir, prepared, record)
         for notice in prepared.notices:
             log.warning("%s: %s", settings.mesh_name, config_terms(notice))
         dim = prepared.rig.dim
@@ -120,7 +124,6 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         faces = problem.output.faces
         if cfg.output.meshes:
             outputs.write_stl(out_dir / outputs.REST_STL, rest_V, faces, header=f"supportless rest {settings.mesh_name}")
-        write_handles(out_dir / outputs.HANDLES_JSON, rig.handles)
         weights = {t.name: t.weight for t in settings.terms}
         record.update(
             mesh={
@@ -168,9 +171,9 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
                 Snapshot(record, cfg.output.snapshot_seconds),
                 progress,
             ]
-            if settings.optimizer.supports_resume and not solving.placements:  # one optimisation to resume
+            if settings.optimizer.supports_resume and not solving.placements and settings.restarts == 1:  # one optimisation to resume
                 callbacks.insert(1, CheckpointWriter(out_dir / outputs.CHECKPOINT_PKL, every=cfg.output.checkpoint_every))
-        solution = solving.run(settings.optimizer, callbacks=callbacks, resume=settings.resume, judge=judge)
+        solution = solving.run(settings.optimizer, callbacks=callbacks, resume=settings.resume, judge=judge, restarts=settings.restarts)
         result = solution.result
 
         with deferred_interrupts() as pending:
@@ -190,6 +193,41 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
         signals.close()
 
 
+def _volume_source(settings) -> dict[str, Any]:
+    """prepare()'s volume mesh: the one volume.path names (a replay); in a sweep,
+    the sweep's own store, so that every job meshes the same draw (the first job
+    to ask makes it, the others wait for it and read it, on any machine that sees
+    the sweep folder)."""
+    from supportless.experiments.isolation import sweep_dir
+    from supportless.experiments.replay import read_volume_mesh
+    from supportless.framework.cache import Cache
+
+    if settings.volume_path is not None:
+        return {"volume_mesh": read_volume_mesh(settings.volume_path), "volume_label": f"file {settings.volume_path}"}
+    folder = sweep_dir()
+    if folder is None:
+        return {}
+    return {"shared": Cache(folder / SWEEP_VOLUMES, enabled=True)}
+
+
+#: A sweep's volume meshes, beside its jobs (hydra.sweep.dir/volume-meshes).
+SWEEP_VOLUMES = "volume-meshes"
+
+
+def _write_run_inputs(out_dir: Path, prepared, record: RunRecord) -> None:
+    """volume.npz and handles.json (in the input's frame), with their digests in result.json."""
+    from supportless.experiments.replay import write_volume_mesh
+    from supportless.framework.handles import write_handles
+
+    inputs = prepared.inputs
+    write_volume_mesh(out_dir / outputs.VOLUME_NPZ, inputs.volume_vertices, inputs.volume_elements)
+    write_handles(out_dir / outputs.HANDLES_JSON, inputs.handles)
+    record.update(inputs={
+        **inputs.digests(), "volume_source": inputs.volume_source,
+        "files": {"volume_mesh": outputs.VOLUME_NPZ, "handles": outputs.HANDLES_JSON},
+    })
+
+
 def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) -> dict[str, Any]:
     """Evaluate, measure, draw and write everything about the solution."""
     from supportless.experiments import render
@@ -202,7 +240,7 @@ def _finish(cfg, out_dir, record, settings, solution, history, weights, rest_V) 
     x = solution.x
     total, terms = problem.evaluate_terms(x[None])
     deformed_V, faces = problem.deform(x)
-    files = [outputs.RESULT_JSON] + [name for name in (outputs.HISTORY_JSONL, outputs.HANDLES_JSON) if (out_dir / name).exists()]
+    files = [outputs.RESULT_JSON] + [name for name in (outputs.HISTORY_JSONL, outputs.HANDLES_JSON, outputs.VOLUME_NPZ) if (out_dir / name).exists()]
     if cfg.output.meshes:
         outputs.write_stl(out_dir / outputs.DEFORMED_STL, deformed_V, faces, header=f"supportless deformed {settings.mesh_name}")
         outputs.write_obj(out_dir / outputs.DEFORMED_OBJ, deformed_V, faces, comment=f"supportless deformed {settings.mesh_name}")

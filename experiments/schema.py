@@ -108,6 +108,8 @@ class OptimizerConf:
     name: str = MISSING
     label: Optional[str] = None
     options: Dict[str, Any] = field(default_factory=dict)
+    #: Independent searches sharing the budget, every one's optimum judged (optimizers/restarts.py).
+    restarts: int = 1
 
 
 @dataclass
@@ -176,7 +178,14 @@ class OrientationConf:
 
 @dataclass
 class VolumeConf:
-    """fTetWild options; the defaults are :class:`framework.volume.VolumeOptions`'s own."""
+    """fTetWild options; the defaults are :class:`framework.volume.VolumeOptions`'s own.
+
+    path : a run folder (or the volume.npz in it) whose volume mesh is used
+        instead of meshing again: with ``handles=file handles.path=RUN/handles.json``
+        the run is repeated exactly (experiments/replay.py).
+    """
+
+    path: Optional[str] = None
 
     edge_length: float = _VOLUME_DEFAULTS.edge_length
     max_input_facets: int = _VOLUME_DEFAULTS.max_input_facets

@@ -220,6 +220,22 @@ def candidate_points(result, problem) -> list[Candidate]:
     return found
 
 
+def with_every_search(candidates: list[Candidate], searches) -> list[Candidate]:
+    """``candidates`` with the optimum of every other independent search of the run
+    (optimizers.restarts.Restarts) right after the run's own optimum, best first, so
+    that the judge slices each search's pick before the archive's runners-up."""
+    others = [r for r in searches.optima if r is not searches.result and not np.array_equal(r.x, searches.result.x)]
+    if not others:
+        return candidates
+    extra = []
+    for r in sorted(others, key=lambda r: (r.violation > 0, r.fun)):
+        x = np.asarray(r.x, dtype=float)
+        if not any(np.array_equal(x, c.x) for c in candidates[:1] + extra):
+            extra.append(Candidate(f"search {searches.optima.index(r)} optimum", x, float(r.fun)))
+    rest = [c for c in candidates[1:] if not any(np.array_equal(c.x, e.x) for e in extra)]
+    return candidates[:1] + extra + rest
+
+
 def select(
     problem, candidates: list[Candidate], *, top_k: int, slice_fn: SliceFunction | None,
     turns: int = 1, finalists: int = DEFAULT_FINALISTS,

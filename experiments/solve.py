@@ -36,9 +36,10 @@ from supportless.framework.problem import OutputSurface, Problem
 from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.optimizer import interrupt_inside
 from supportless.optimizers.orientation import OrientationOptions, distinct_orientations, orientation_at, search_orientation
+from supportless.optimizers.restarts import minimize_restarts
 
 from .schema import Mode
-from .select import DEFAULT_FINALISTS, Selection, SliceFunction, candidate_points, judge_by_slicer, select
+from .select import DEFAULT_FINALISTS, Selection, SliceFunction, candidate_points, judge_by_slicer, select, with_every_search
 
 __all__ = ["Budget", "Judge", "Oriented", "Plan", "ProblemSpec", "Solution", "orient", "orientation_term", "plan", "solve"]
 
@@ -241,10 +242,13 @@ class Plan:
         callbacks: Iterable[Callable[[IterationInfo], Any]] = (),
         resume: Any = None,
         judge: Judge | None = None,
+        restarts: int = 1,
     ) -> Solution:
         """Optimise the deformation (or, for ``orient``, take the turned shape itself),
         then let the ``judge`` pick the result among the candidates, each within
-        the limits on the written surface (:mod:`.select`)."""
+        the limits on the written surface (:mod:`.select`). ``restarts`` independent
+        searches share the deformation's budget, and every one's optimum goes
+        to the judge (optimizers/restarts.py)."""
         if not self.mode.deforms:
             result = _orientation_only(self.problem, self.oriented)
             return Solution(self.mode, self.problem, result, self.oriented, result.nfev, result.seconds)
@@ -252,17 +256,17 @@ class Plan:
             raise ConfigError(f"mode {self.mode.value} optimises a deformation but no optimizer was given", "pass an optimizer")
         judge = judge if judge is not None else Judge()
         if self.placements:
-            return self._run_joint(optimizer, callbacks, judge)
+            return self._run_joint(optimizer, callbacks, judge, restarts)
         problem = self.problem
-        result = optimizer.minimize(
-            problem, problem.lower, problem.upper,
-            termination=self.termination, seed=self.seed, callbacks=callbacks, resume=resume,
-            archive=Archive(problem.lower, problem.upper, size=judge.archive),
+        searches = minimize_restarts(
+            optimizer, problem, problem.lower, problem.upper, termination=self.termination, seed=self.seed,
+            count=restarts, callbacks=callbacks, archive_size=judge.archive, resume=resume,
         )
+        result = searches.result
         searched = (self.oriented.evaluations, self.oriented.seconds) if self.oriented is not None else (0, 0.0)
         # An interrupted run is stepped back into the limits but not sliced: it stops now.
         top_k = 0 if result.status in (Status.INTERRUPTED, Status.ERROR) else judge.top_k
-        candidates = candidate_points(result, problem)
+        candidates = with_every_search(candidate_points(result, problem), searches)
         try:
             selection = select(problem, candidates, top_k=top_k, slice_fn=judge.slice_fn, turns=judge.turns, finalists=judge.finalists)
         except (KeyboardInterrupt, SystemError) as error:
@@ -277,9 +281,15 @@ class Plan:
             )
         return Solution(self.mode, problem, result, self.oriented, result.nfev + searched[0], result.seconds + searched[1], selection)
 
-    def _run_joint(self, optimizer: Optimizer, callbacks, judge: Judge) -> Solution:
+    def _run_joint(self, optimizer: Optimizer, callbacks, judge: Judge, restarts: int = 1) -> Solution:
         """The joint search (:mod:`.joint`): deform every placement, judge them all, keep the best."""
         from .joint import deform_placements, judge_placements
+
+        if restarts > 1:
+            raise ConfigError(
+                f"optimizer.restarts={restarts} runs several searches of one placement, but this run deforms {len(self.placements)}",
+                "use orientation.candidates=1 (the placement judged best alone) or mode=deform with optimizer.restarts",
+            )
 
         outcomes = deform_placements(
             self.placements, optimizer, self.termination, seed=self.seed, callbacks=callbacks, archive=judge.archive,

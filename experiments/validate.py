@@ -56,6 +56,8 @@ class Settings:
     slicer_finalists: int = 2  # select.finalists
     slicer_profile: Any = None  # experiments.measure.slicer_profile.SlicerProfile of printer.slicer_config
     alpha_explicit: bool = True  # printer.alpha_max was given (not the profile's or the default)
+    volume_path: Any = None  # pathlib.Path of volume.path's .npz (a replay), or None
+    restarts: int = 1  # optimizer.restarts: independent searches sharing the budget (optimizers/restarts.py)
 
     def at_size(self, size_mm: float) -> "Settings":
         """These settings with the print size resolved (printer.size_mm null: the file's own extent)."""
@@ -306,6 +308,12 @@ def validate(cfg: DictConfig) -> Settings:
             f"optimizer {cfg.optimizer.name!r} rejected its options ({err})", "check the names under optimizer.options"
         ) from None
     termination = Termination(max_evaluations=budget, max_seconds=max_seconds)
+    restarts = _integer(cfg.optimizer.get("restarts", 1), "optimizer.restarts", 1, "run 1 or more independent searches, e.g. optimizer.restarts=3")
+    if restarts > budget:
+        raise ConfigError(
+            f"optimizer.restarts={restarts} searches cannot share a budget of {budget} evaluations",
+            f"lower optimizer.restarts, or raise budget to at least {restarts * 100}",
+        )
 
     # Printer and bounds; a slicer profile is checked before any work (its threshold may set alpha_max)
     slicer_profile = None
@@ -376,7 +384,13 @@ def validate(cfg: DictConfig) -> Settings:
     mode = Mode(cfg.mode)
 
     # Volume mesh, cache, outputs, resume
-    volume = VolumeOptions(**container["volume"])
+    volume_options = dict(container["volume"])
+    volume_path = volume_options.pop("path", None)
+    volume = VolumeOptions(**volume_options)
+    if volume_path is not None:
+        from supportless.experiments.replay import volume_mesh_file
+
+        volume_path = volume_mesh_file(_absolute(str(volume_path)))
     output = cfg.output
     _integer(output.metrics_resolution, "output.metrics_resolution", 8, "use at least 8 columns")
     _integer(output.history_every, "output.history_every", 1, "write history at least every iteration count >= 1")
@@ -394,6 +408,11 @@ def validate(cfg: DictConfig) -> Settings:
         if not optimizer.supports_resume:
             raise ConfigError(f"optimizer {cfg.optimizer.name!r} cannot resume from a checkpoint", "resume a pso run, or set resume=null")
         resume = _read_checkpoint(resume, optimizer)
+        if restarts > 1:
+            raise ConfigError(
+                f"resume continues one search, but optimizer.restarts={restarts} runs several",
+                "resume with optimizer.restarts=1",
+            )
         if mode is Mode.orient_deform and candidates > 1:
             raise ConfigError(
                 f"resume continues one optimisation, but mode=orient_deform deforms {candidates} placements",
@@ -405,6 +424,8 @@ def validate(cfg: DictConfig) -> Settings:
         mesh_name=str(mesh_name),
         handles=handles,
         volume=volume,
+        volume_path=volume_path,
+        restarts=restarts,
         cache=cache,
         terms=terms,
         energy_label=str(cfg.energy.label or "+".join(t.name for t in terms)),

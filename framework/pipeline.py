@@ -72,6 +72,33 @@ class Prepared:
     #: Wall seconds of each stage of :func:`prepare` (load, volume mesh, small parts,
     #: handles, weights), cache reads included: what the benchmarks report.
     seconds: Mapping[str, float] = field(default_factory=dict)
+    #: What a replay needs (experiments.replay): the volume mesh as meshed (before
+    #: small parts are taken out), the handles as chosen, in the input's frame.
+    inputs: "RunInputs | None" = None
+
+
+@dataclass(frozen=True, eq=False)
+class RunInputs:
+    """The volume mesh and handles a prepared shape was built from, with their digests.
+
+    fTetWild returns a different volume mesh on every call (fTetWild issue 72),
+    so a run is repeatable only from the volume mesh it used: the app writes
+    these into the run folder and ``volume.path=`` reads them back.
+    """
+
+    volume_vertices: np.ndarray
+    volume_elements: np.ndarray
+    handles: Handles
+    #: Where the volume mesh came from: "fTetWild" (or its cache), "built-in grid",
+    #: "input" (a 2D or tet mesh is its own), "file <path>" or "sweep <dir>".
+    volume_source: str
+
+    def digests(self) -> dict[str, str]:
+        """The digests result.json records: equal digests, equal arrays."""
+        return {
+            "volume_mesh": digest(self.volume_vertices, self.volume_elements),
+            "handles": digest(self.handles.starts, self.handles.ends),
+        }
 
 
 def load_input(spec: str, cache: Cache | None = None):
@@ -90,11 +117,24 @@ def load_input(spec: str, cache: Cache | None = None):
     return load_mesh(spec, cache=cache), None, None
 
 
-def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | None = None) -> tuple[Solid, str]:
+def build_solid(
+    mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | None = None,
+    given: "tuple[np.ndarray, np.ndarray] | None" = None, shared: Cache | None = None,
+) -> tuple[Solid, str]:
     """The volume mesh for an input mesh, from the cache when possible;
-    ``builtin`` names the built-in shape the mesh was generated as."""
+    ``builtin`` names the built-in shape the mesh was generated as.
+
+    ``given`` (vertices, elements) is used instead of meshing (a replay);
+    ``shared`` is a store that every job of a sweep reads first (a volume mesh
+    is made once per sweep, by whichever job asks first, and the others wait
+    for it), so that all jobs see the same draw even with separate caches.
+    """
     import pytetwild
 
+    if given is not None:
+        vertices, elements = given
+        check_element_limit(len(elements), volume, f"the volume mesh given for {mesh.name}")
+        return solid_from_elements(vertices, elements), digest("tetwild-mesh", vertices, elements)
     if mesh.dim == 2:
         check_element_limit(len(mesh.faces), volume, f"the 2D mesh {mesh.name}")
         return solid_from_elements(mesh.vertices, mesh.faces), digest("2d", mesh.vertices, mesh.faces)
@@ -128,7 +168,10 @@ def build_solid(mesh, volume: VolumeOptions, cache: Cache, *, builtin: str | Non
         log.info("volume mesh: %d vertices, %d tetrahedra", len(solid.vertices), len(solid.elements))
         return {"vertices": solid.vertices, "elements": solid.elements}
 
-    arrays = cache.get_or_compute("solid", key, compute)
+    if shared is not None:
+        arrays = shared.get_or_compute("solid", key, lambda: cache.get_or_compute("solid", key, compute))
+    else:
+        arrays = cache.get_or_compute("solid", key, compute)
     # Keyed downstream by what fTetWild returned, not by what it was given: a
     # lost or corrupt entry is recomputed into another mesh (fTetWild differs
     # run to run), and weights cached for the old one must not be reused.
@@ -180,8 +223,16 @@ def prepare(
     handles: HandleSpec = HandleSpec(),
     volume: VolumeOptions = VolumeOptions(),
     cache: Cache | None = None,
+    volume_mesh: "tuple[np.ndarray, np.ndarray] | None" = None,
+    volume_label: str | None = None,
+    shared: Cache | None = None,
 ) -> Prepared:
-    """Load, mesh, place handles and solve weights (each cached)."""
+    """Load, mesh, place handles and solve weights (each cached).
+
+    ``volume_mesh`` (vertices, elements; ``volume_label`` says where from) replaces
+    the meshing of a 3D surface, for a replay; ``shared`` is a sweep's store
+    of volume meshes (:func:`build_solid`).
+    """
     cache = cache if cache is not None else Cache()
     lap = _Laps()
     mesh, defaults, builtin = load_input(mesh_spec, cache)
@@ -192,7 +243,23 @@ def prepare(
             f"{len(mesh.faces)} facets: the volume mesh is built from a copy decimated to {volume.max_input_facets} "
             "facets (VolumeOptions.max_input_facets); the result keeps the full resolution"
         )
-    solid, solid_key = build_solid(mesh, volume, cache, builtin=builtin)
+    if volume_mesh is not None and (mesh.dim != 3 or mesh.tets is not None or builtin is not None):
+        raise ConfigError(
+            f"volume.path gives a volume mesh, but {getattr(mesh, 'name', mesh_spec)} is "
+            + ("a 2D mesh" if mesh.dim != 3 else "a volume mesh" if mesh.tets is not None else "a built-in shape")
+            + " whose volume mesh is its own and the same on every run",
+            "drop volume.path (it is for a 3D surface file, which fTetWild meshes differently on every call)",
+        )
+    solid, solid_key = build_solid(mesh, volume, cache, builtin=builtin, given=volume_mesh, shared=shared)
+    meshed = solid
+    source = (
+        (volume_label or "file") if volume_mesh is not None
+        else "input" if mesh.dim == 2 or mesh.tets is not None
+        else "built-in grid" if builtin is not None
+        else "fTetWild" if shared is None else "fTetWild, shared by the sweep"
+    )
+    if volume_mesh is not None:
+        _check_volume_fits(mesh, solid)
     lap("volume mesh")
     carried = None
     if mesh.dim == 3 and mesh.tets is None:
@@ -229,7 +296,29 @@ def prepare(
     if parts > 1:
         notices.append(f"the solid has {parts} separate parts; each moves with its own handles only")
     lap("weights")
-    return Prepared(getattr(mesh, "name", str(mesh_spec)), rig, output, tuple(notices), lap.seconds)
+    inputs = RunInputs(np.asarray(meshed.vertices), np.asarray(meshed.elements), chosen, source)
+    return Prepared(getattr(mesh, "name", str(mesh_spec)), rig, output, tuple(notices), lap.seconds, inputs)
+
+
+#: A given volume mesh's bounding box may differ from the surface's by this fraction
+#: of the surface's diagonal (fTetWild's envelope is 1e-3 of it; a mesh of another
+#: part, or in other units, is far outside).
+VOLUME_FIT_TOLERANCE = 0.02
+
+
+def _check_volume_fits(mesh, solid: Solid) -> None:
+    """Refuse a given volume mesh that is not of this surface (another part, or
+    another scale), before any weight is solved on it."""
+    surface = np.asarray(mesh.vertices, dtype=float)
+    corners = np.array([surface.min(axis=0), surface.max(axis=0)])
+    theirs = np.array([solid.vertices.min(axis=0), solid.vertices.max(axis=0)])
+    off = float(np.abs(corners - theirs).max()) / max(float(np.linalg.norm(corners[1] - corners[0])), 1e-300)
+    if off > VOLUME_FIT_TOLERANCE:
+        raise ConfigError(
+            f"the volume mesh given (volume.path) does not fit {getattr(mesh, 'name', 'the surface')}: its bounding box is "
+            f"{100 * off:.1f} % of the diagonal away from the surface's",
+            "give the volume.npz written by a run on this same mesh, or drop volume.path",
+        )
 
 
 class _Laps:

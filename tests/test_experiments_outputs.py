@@ -92,4 +92,4 @@ def test_run_file_names_have_one_home():
         if value is not None and value is not outputs.RUN_FILES:
             copies[info.name] = tuple(value)
     assert {name: set(files) for name, files in copies.items()} == {name: set(outputs.RUN_FILES) for name in copies}
-    assert len(set(outputs.RUN_FILES)) == len(outputs.RUN_FILES) == 11
+    assert len(set(outputs.RUN_FILES)) == len(outputs.RUN_FILES) == 12

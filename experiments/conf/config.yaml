@@ -51,7 +51,10 @@ bounds:
 # volume: the fTetWild proxy (3D surfaces); defaults in framework/volume.py
 # VolumeOptions: edge_length (tet edge / diagonal), max_input_facets (denser
 # surfaces are decimated first), epsilon, coarsen, optimize_iterations,
-# stop_energy. Override e.g. volume.edge_length=0.04.
+# stop_energy. Override e.g. volume.edge_length=0.04. volume.path=RUN_DIR reuses
+# the volume mesh a run wrote (volume.npz): with handles=file
+# handles.path=RUN_DIR/handles.json the run is repeated exactly. A sweep's jobs
+# share one volume mesh per surface, stored in SWEEP_DIR/volume-meshes.
 
 cache:
   dir: null              # null: $SUPPORTLESS_CACHE_DIR or the user cache directory (volume meshes, weights, slices)
