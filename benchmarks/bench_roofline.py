@@ -172,7 +172,7 @@ def grid_counts(grid, V, heights, faces, shapes: int = 8):
     """Mean (rows crossed by silhouette edges, facets kept, their box points,
     hits on the rays entered twice) per shape of the restricted cast, counted here."""
     from supportless.energies.overlap_cast import _entering_counts, _plane_coordinates, edge_table
-    from supportless.energies.raygrid import _candidate_boxes, _grid_setup
+    from supportless.energies.ray_kernels import candidate_boxes, grid_setup
 
     nu, nv = int(grid.counts[0]), int(grid.counts[1])
     table_ = edge_table(faces)
@@ -180,8 +180,8 @@ def grid_counts(grid, V, heights, faces, shapes: int = 8):
     totals = np.zeros(4)
     for p in range(shapes):
         plane = _plane_coordinates(np.ascontiguousarray(V[p]), len(V[p]), np.ascontiguousarray(grid.frame[:-1]))
-        g = _grid_setup(plane, grid.counts)[0]
-        boxes, _, down = _candidate_boxes(g, faces, nu, nv)
+        g = grid_setup(plane, grid.counts)[0]
+        boxes, _, down = candidate_boxes(g, faces, nu, nv)
         net = np.add.reduceat(np.where(down[incident], np.where(forward, 1, -1), 0), offsets[:-1])
         ys = g[edges[net != 0], 1]
         low, high = np.floor(ys.min(axis=1)) + 1, np.minimum(np.floor(ys.max(axis=1)), nv - 1)

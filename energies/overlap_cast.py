@@ -43,7 +43,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from .raygrid import _candidate_boxes, _facet_edges, _height, _rasterise, _snap_axis, _walk_start, _walk_step, add_deep_lengths, sort_ray
+from .ray_kernels import add_deep_lengths, candidate_boxes, facet_edges, facet_height, rasterise, snap_axis, sort_ray, walk_start, walk_step
 
 
 @njit(cache=True)
@@ -63,7 +63,7 @@ def _plane_coordinates(W, count, axes):
 
 @njit(cache=True)
 def _grid_from_rows(W, count, axes, counts):
-    """:func:`_grid_setup` of :func:`_plane_coordinates`, the same values bit for
+    """:func:`grid_setup` of :func:`_plane_coordinates`, the same values bit for
     bit, one axis at a time over a contiguous column (the products, the
     divisions and the rounding vectorise; the two passes interleaved them)."""
     k, d = axes.shape
@@ -88,7 +88,7 @@ def _grid_from_rows(W, count, axes, counts):
                 for b in range(d):
                     total += W[i, b] * axes[a, b]
                 column[i] = total
-        lo[a], step[a] = _snap_axis(column, counts[a], g, a)
+        lo[a], step[a] = snap_axis(column, counts[a], g, a)
         cell_area *= step[a]
     return g, lo, step, cell_area
 
@@ -189,7 +189,7 @@ def edge_table(faces: np.ndarray) -> tuple[np.ndarray, ...]:
 def _entering_differences(g, down, table, nu, nv):
     """(nv, nu + 1) int32 differences along each row whose running sums are,
     for each ray, the number of down-facing facets (``down``: projected area
-    < 0, as :func:`_rasterise` decides) covering it by the top-left rule, from
+    < 0, as :func:`rasterise` decides) covering it by the top-left rule, from
     the silhouette edges alone (``table``: :func:`edge_table`).
 
     A facet's coverage is its winding number: the signed number of its edges
@@ -335,8 +335,8 @@ def _rasterise_into_slots(g, h, faces, nu, boxes, kept, k, first):
     for i in range(k):
         f = kept[i]
         x0, x1, y0, y1 = boxes[f, 0], boxes[f, 1], boxes[f, 2], boxes[f, 3]
-        A0, B0, C0, q0, A1, B1, C1, q1, A2, B2, C2, q2, _ = _facet_edges(g, h, faces, f, planes)
-        walk = _walk_start(x0, x1, y0, A0, B0, C0, A1, B1, C1, A2, B2, C2, row_length)
+        A0, B0, C0, q0, A1, B1, C1, q1, A2, B2, C2, q2, _ = facet_edges(g, h, faces, f, planes)
+        walk = walk_start(x0, x1, y0, A0, B0, C0, A1, B1, C1, A2, B2, C2, row_length)
         e0, e1, e2, ray, column = walk[0], walk[1], walk[2], walk[3], walk[4]
         for _ in range((x1 - x0 + 1) * (y1 - y0 + 1)):
             inside = (e0 >= q0) & (e1 >= q1) & (e2 >= q2)
@@ -346,7 +346,7 @@ def _rasterise_into_slots(g, h, faces, nu, boxes, kept, k, first):
             keep = inside & (c < first[ray + np.uint64(1)] - start)
             slot_facet[np.uint64(start + c) if keep else spare] = f
             count[ray] = c + np.int64(inside)
-            e0, e1, e2, ray, column = _walk_step(e0, e1, e2, ray, column, A0, A1, A2, walk)
+            e0, e1, e2, ray, column = walk_step(e0, e1, e2, ray, column, A0, A1, A2, walk)
     return slot_facet, count, planes
 
 
@@ -380,7 +380,7 @@ def _deep_sum(slot_facet, count, planes, first, rays, m, down, nu):
             low_exit = np.inf
             entries = 0
             for j in range(start, stop):
-                hj = _height(planes, slot_facet[j], r, nu)
+                hj = facet_height(planes, slot_facet[j], r, nu)
                 heights[j] = hj
                 entering = down[slot_facet[j]]
                 entries += np.int64(entering)
@@ -391,7 +391,7 @@ def _deep_sum(slot_facet, count, planes, first, rays, m, down, nu):
         else:
             deepest = 0
             for j in range(start, stop):
-                heights[j] = _height(planes, slot_facet[j], r, nu)
+                heights[j] = facet_height(planes, slot_facet[j], r, nu)
             for j in range(start, stop):
                 depth = 0
                 for q in range(start, stop):
@@ -409,7 +409,7 @@ def _overlap_entered_twice(g, h, faces, nu, nv, table):
     """The overlap sum of one 3D shape, casting only at the rays entered at
     least twice (the module docstring says why it equals the full cast's), or
     the full cast's where a ray got more hits than a closed surface gives it."""
-    boxes, _, down = _candidate_boxes(g, faces, nu, nv)
+    boxes, _, down = candidate_boxes(g, faces, nu, nv)
     first, rays, m, summed = _slots_of_rays(_entering_differences(g, down, table, nu, nv), nu, nv)
     if m == 0:
         return 0.0
@@ -417,7 +417,7 @@ def _overlap_entered_twice(g, h, faces, nu, nv, table):
     slot_facet, count, planes = _rasterise_into_slots(g, h, faces, nu, boxes, kept, k, first)
     total, open_surface = _deep_sum(slot_facet, count, planes, first, rays, m, down, nu)
     if open_surface:
-        rays, hs, fs, n, entering = _rasterise(g, h, faces, nu, nv)
+        rays, hs, fs, n, entering = rasterise(g, h, faces, nu, nv)
         return _overlap_of_hits(rays, hs, fs, n, nu * nv, entering)
     return total
 
@@ -441,7 +441,7 @@ def _overlap_batch_rows(V, count, axes, heights, faces, counts, table):
             if culled and _all_finite(g):
                 out[p] = cell_area * _overlap_entered_twice(g, heights[p], faces, nu, nv, table)
             else:
-                rays, hs, fs, n, entering = _rasterise(g, heights[p], faces, nu, nv)
+                rays, hs, fs, n, entering = rasterise(g, heights[p], faces, nu, nv)
                 out[p] = cell_area * _overlap_of_hits(rays, hs, fs, n, nu * nv, entering)
     return out
 

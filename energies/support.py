@@ -87,7 +87,8 @@ from supportless.framework.registry import ENERGIES
 
 from .support_bridges import bridge_regions
 
-from .raygrid import GRID_TWIST, _cast_one, print_frame
+from .ray_kernels import cast_one
+from .raygrid import GRID_TWIST, print_frame
 
 __all__ = ["SupportEnergy", "support_columns", "overhang_weights", "DEFAULT_RESOLUTION", "DEFAULT_RESOLUTION_2D"]
 
@@ -133,7 +134,7 @@ _STAIRCASE = 4.0 / np.pi
 @njit(cache=True)
 def _support_one(plane, h, faces, counts, weight, contact, flat, layer, interface, bridges, perimeter, band, outline, slope):
     """(volume, supported area, bridged area) of one shape."""
-    offsets, hs, fs, entering, lo, step, cell_area = _cast_one(plane, h, faces, counts, 0)
+    offsets, hs, fs, entering, lo, step, cell_area = cast_one(plane, h, faces, counts, 0)
     if cell_area <= 0.0:
         return 0.0, 0.0, 0.0
     nu = counts[0]
@@ -201,7 +202,7 @@ def _support_one(plane, h, faces, counts, weight, contact, flat, layer, interfac
 
 
 @njit(parallel=True, cache=True)
-def _support_batch(plane, heights, faces, counts, weights, contact, flat, layer, interface, bridges, perimeter, band, outline, slope):
+def support_batch(plane, heights, faces, counts, weights, contact, flat, layer, interface, bridges, perimeter, band, outline, slope):
     P = plane.shape[0]
     out = np.zeros((P, 3))
     for p in prange(P):
@@ -281,7 +282,7 @@ def support_columns(
     weights = np.ascontiguousarray(weights, dtype=float)
     contact = np.ones_like(weights) if contact is None else np.ascontiguousarray(contact, dtype=float)
     flat = np.ascontiguousarray(weights > 0.0 if flat is None else flat, dtype=np.bool_)
-    return _support_batch(
+    return support_batch(
         plane, np.ascontiguousarray(heights, dtype=float), np.ascontiguousarray(faces, dtype=np.int64), counts,
         weights, contact, flat, float(layer_height), float(interface), bool(bridges), float(perimeter), float(band), float(outline),
         float(np.tan(np.radians(threshold_deg + 1.0))),

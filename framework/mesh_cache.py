@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib.util
 import sys
 import warnings
 from importlib import metadata
@@ -37,6 +38,8 @@ from .mesh_repair import InputMesh
 
 #: The arrays an entry holds (``tets`` has no rows for a surface).
 ENTRY_KEYS = ("vertices", "faces", "tets", "dim", "repairs")
+#: The modules that read and repair a mesh (their source is part of every key).
+LOADER_MODULES = ("mesh", "mesh_formats", "mesh_repair", "outline", "solid", "textio")
 #: The libraries whose behaviour the loaded arrays depend on.
 LOADER_LIBRARIES = ("numpy", "scipy", "trimesh", "triangle")
 
@@ -45,10 +48,10 @@ LOADER_LIBRARIES = ("numpy", "scipy", "trimesh", "triangle")
 def loader_fingerprint() -> str:
     """A hash of the loading code (framework.mesh and the modules it reads and
     repairs with) and of the libraries' versions: computed once per process."""
-    from . import mesh, mesh_formats, mesh_repair, outline, solid, textio
-
-    modules = (mesh, mesh_formats, mesh_repair, outline, solid, textio, sys.modules[__name__])
-    sources = [Path(module.__file__).read_bytes() for module in modules]
+    # The modules' files are found, not imported: framework.mesh imports this module,
+    # and an import back would make the two a circle.
+    sources = [Path(importlib.util.find_spec(f"{__package__}.{name}").origin).read_bytes() for name in LOADER_MODULES]
+    sources.append(Path(sys.modules[__name__].__file__).read_bytes())
     versions = []
     for library in LOADER_LIBRARIES:
         try:

@@ -10,7 +10,7 @@ import copy
 import dataclasses
 import math
 import time
-from typing import TYPE_CHECKING, Any, Callable, Iterable
+from typing import TYPE_CHECKING, Any, Callable, Iterable, Protocol
 
 import numpy as np
 
@@ -23,7 +23,20 @@ from .termination import StallTracker, Status, Termination
 
 if TYPE_CHECKING:
     from .archive import Archive
-    from .optimizer import Optimizer
+
+
+class RunOwner(Protocol):
+    """What a :class:`Run` reads of the optimizer that runs it (an
+    :class:`~.optimizer.Optimizer`; named here by what is used, so that this
+    module does not import the one that imports it)."""
+
+    registry_name: str
+    handles_constraints: bool
+    supports_resume: bool
+
+    def options_dict(self) -> dict[str, Any]: ...
+
+    def describe(self) -> str: ...
 
 __all__ = ["Run", "StopRun"]
 
@@ -46,7 +59,7 @@ class Run:
 
     def __init__(
         self,
-        optimizer: "Optimizer",
+        optimizer: RunOwner,
         objective: Callable[[np.ndarray], np.ndarray],
         bounds: Bounds,
         termination: Termination,

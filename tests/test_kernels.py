@@ -163,7 +163,8 @@ def test_the_grid_from_the_rows_equals_the_two_pass_setup_bit_for_bit(dim):
     coordinates then the snapping: the same grid coordinates, origin, spacing
     and cell area, bit for bit, also for a shape flat along one axis."""
     from supportless.energies.overlap_cast import _grid_from_rows, _plane_coordinates
-    from supportless.energies.raygrid import _grid_setup, print_frame
+    from supportless.energies.ray_kernels import grid_setup
+    from supportless.energies.raygrid import print_frame
 
     rng = np.random.default_rng(dim)
     counts = np.array([64, 48][: dim - 1], dtype=np.int64)
@@ -173,7 +174,7 @@ def test_the_grid_from_the_rows_equals_the_two_pass_setup_bit_for_bit(dim):
     flat[:, 0] = 0.5  # no extent along e_u: a zero spacing
     for W, axes in ((rng.normal(size=(500, dim)) * 7.0, tilted), (flat, upright)):
         for count in (len(W), len(W) - 37):
-            expected = _grid_setup(_plane_coordinates(W, count, axes), counts)
+            expected = grid_setup(_plane_coordinates(W, count, axes), counts)
             got = _grid_from_rows(W, count, axes, counts)
             for a, b in zip(got, expected):
                 assert np.array_equal(np.asarray(a), np.asarray(b))
@@ -280,7 +281,7 @@ def test_the_written_out_triangle_boxes_equal_a_brute_force_count():
     """Each facet's candidate grid points by NumPy (ceil of the corners' minimum,
     floor of their maximum, clipped to the grid), and their total."""
     from supportless.energies.overlap_cast import _plane_coordinates
-    from supportless.energies.raygrid import _candidate_boxes, _grid_setup
+    from supportless.energies.ray_kernels import candidate_boxes, grid_setup
 
     context = folded_context()
     energy = ENERGIES.create("intersection", context)
@@ -289,8 +290,8 @@ def test_the_written_out_triangle_boxes_equal_a_brute_force_count():
     nu, nv = (int(n) for n in energy.grid.counts)
     for p in range(3):
         plane = _plane_coordinates(batch.surface_vertices[p], batch.surface_vertices.shape[1], np.ascontiguousarray(energy.grid.frame[:-1]))
-        g = _grid_setup(plane, energy.grid.counts)[0]
-        boxes, total, _ = _candidate_boxes(g, faces, nu, nv)
+        g = grid_setup(plane, energy.grid.counts)[0]
+        boxes, total, _ = candidate_boxes(g, faces, nu, nv)
         corners = g[faces]  # (f, 3, 2)
         expected = np.stack([
             np.maximum(0, np.ceil(corners[..., 0].min(axis=1))),
@@ -315,13 +316,13 @@ def _entering_per_ray(grid, V, F, heights):
 
 def _silhouette_counts(grid, V, F, heights):
     from supportless.energies.overlap_cast import _entering_counts, _plane_coordinates, edge_table
-    from supportless.energies.raygrid import _candidate_boxes, _grid_setup
+    from supportless.energies.ray_kernels import candidate_boxes, grid_setup
 
     faces = np.ascontiguousarray(F, dtype=np.int64)
     plane = _plane_coordinates(np.ascontiguousarray(V, dtype=float), len(V), np.ascontiguousarray(grid.frame[:-1]))
-    g = _grid_setup(plane, grid.counts)[0]
+    g = grid_setup(plane, grid.counts)[0]
     nu, nv = (int(n) for n in grid.counts)
-    down = _candidate_boxes(g, faces, nu, nv)[2]
+    down = candidate_boxes(g, faces, nu, nv)[2]
     return _entering_counts(g, down, edge_table(faces), nu, nv)[:, :nu].ravel()
 
 
@@ -425,7 +426,7 @@ def test_the_overlap_cast_of_an_open_surface_falls_back_to_the_full_cast():
     gives it. The restricted cast sees that and takes the full cast (every
     seventh facet removed in turn; the overflow is seen in at least 5 shapes)."""
     from supportless.energies import overlap_cast
-    from supportless.energies.raygrid import _candidate_boxes, _grid_setup
+    from supportless.energies.ray_kernels import candidate_boxes, grid_setup
 
     context = folded_context()
     energy = ENERGIES.create("intersection", context)
@@ -443,8 +444,8 @@ def test_the_overlap_cast_of_an_open_surface_falls_back_to_the_full_cast():
         full = overlap_cast.overlap_batch_rows(rows, heights.shape[1], axes, heights, open_faces, counts)
         assert np.array_equal(culled, full), hole
         for p in range(len(rows)):
-            g = _grid_setup(overlap_cast._plane_coordinates(rows[p], heights.shape[1], axes), counts)[0]
-            boxes, _, down = _candidate_boxes(g, open_faces, nu, nv)
+            g = grid_setup(overlap_cast._plane_coordinates(rows[p], heights.shape[1], axes), counts)[0]
+            boxes, _, down = candidate_boxes(g, open_faces, nu, nv)
             first, rays, m, summed = overlap_cast._slots_of_rays(
                 overlap_cast._entering_differences(g, down, table, nu, nv), nu, nv)
             kept, k = overlap_cast._facets_over(boxes, summed)
