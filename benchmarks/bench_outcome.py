@@ -258,7 +258,8 @@ def _solve(prepared, printer, settings: Settings, mode: str, **plan_options):
 
 def _judge(printer, settings: Settings):
     """The app's final judge: the optimum stepped back into the limits, or (``select_top_k``) the slicer's pick."""
-    from supportless.experiments.measure.slicer import slicer_available, support_judge
+    from supportless.experiments.measure.slicer import slicer_available
+    from supportless.experiments.measure.slicer_judge import support_judge
     from supportless.experiments.measure.slicer_profile import load_profile
     from supportless.experiments.schema import SelectConf
     from supportless.experiments.solve import Judge

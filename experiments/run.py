@@ -353,7 +353,7 @@ def _judge(settings, printer, dim: int, reference=None):
     settings (and the user's profile, printer.slicer_config), when asked for; every
     shape is printed at the scale that prints ``reference`` (the shape as given) at
     printer.size_mm."""
-    from supportless.experiments.measure.slicer import support_judge
+    from supportless.experiments.measure.slicer_judge import support_judge
     from supportless.experiments.solve import Judge
 
     if settings.slicer_top_k <= 0 or dim != 3:

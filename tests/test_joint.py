@@ -277,6 +277,7 @@ def test_the_slicer_reaches_a_file_at_its_own_size(tmp_path, prusa_slicer):
     """The judge's scale: the shape as given's largest extent at size_mm, so a file at its own
     size is sliced at scale 1, and a turned shape at the same scale as the shape as given."""
     from supportless.experiments.measure import slicer as slicer_module
+    from supportless.experiments.measure.slicer_judge import support_judge
 
     seen = []
     original = slicer_module.slice_meshes
@@ -289,7 +290,7 @@ def test_the_slicer_reaches_a_file_at_its_own_size(tmp_path, prusa_slicer):
     F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
     try:
         slicer_module.slice_meshes = spy
-        fn = slicer_module.support_judge(UP, 45.0, 20.0, reference=V)
+        fn = support_judge(UP, 45.0, 20.0, reference=V)
         # Turned 45 degrees about z its axis-aligned extent grows (about 21.4 against 20): first in
         # the call, it would set a scale below 1 without the reference.
         turned = V @ rotation_matrices(np.radians([[0.0, 0.0, 45.0]]), 3)[0].T

@@ -126,7 +126,7 @@ def test_where_every_deformation_is_worse_the_rest_shape_is_returned(mushroom_ru
     # every tilt of it within the limits needs more support (measured below).
     from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
 
-    from supportless.experiments.measure.slicer import support_judge
+    from supportless.experiments.measure.slicer_judge import support_judge
 
     problem, result = mushroom_run
     selection = select(problem, candidate_points(result, problem), top_k=3, slice_fn=support_judge(problem.printer.up, 45.0, 50.0), turns=2)
@@ -137,7 +137,7 @@ def test_where_every_deformation_is_worse_the_rest_shape_is_returned(mushroom_ru
 
 
 def test_a_known_better_pose_is_the_slicer_pick(mushroom_run, prusa_slicer):
-    from supportless.experiments.measure.slicer import support_judge
+    from supportless.experiments.measure.slicer_judge import support_judge
 
     problem, result = mushroom_run
     centroids = problem.rig.handles.centroids
@@ -227,7 +227,7 @@ def test_the_slicer_picks_among_the_best_distinct_orientations():
 
 
 def test_the_real_slicer_keeps_the_mushroom_upside_down(prusa_slicer):
-    from supportless.experiments.measure.slicer import support_judge
+    from supportless.experiments.measure.slicer_judge import support_judge
     from supportless.experiments.solve import Judge, judge_orientation
 
     prepared, oriented = _oriented_mushroom()

@@ -377,7 +377,7 @@ def test_the_judge_slices_at_the_printers_threshold():
     """At alpha_max = 30 (threshold 60) the judge's figure is slice_meshes' at 30, and
     neither the one at 90 - 30 (threshold 30) nor at 30 - 10 (threshold 70): on the
     wedge those three thresholds print three different supports."""
-    from supportless.experiments.measure.slicer import support_judge
+    from supportless.experiments.measure.slicer_judge import support_judge
 
     wedge = _wedge()
     mesh = (np.asarray(wedge.vertices), np.asarray(wedge.faces))
@@ -493,7 +493,7 @@ def test_the_judges_slice_function_slices_a_shape_once_per_run(monkeypatch):
     given's slices: a second call slices only what is new, with the figures a fresh
     function (a new run) measures, at the reference's scale."""
     from supportless.experiments.measure import slicer
-    from supportless.experiments.measure.slicer import support_judge
+    from supportless.experiments.measure.slicer_judge import support_judge
 
     rest = t_shape()
     flipped = (rest[0] * [1.0, 1.0, -1.0], rest[1][:, ::-1])

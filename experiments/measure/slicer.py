@@ -54,13 +54,16 @@ import subprocess
 import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Iterable, Sequence
+from typing import Sequence
 
 import numpy as np
 
 from supportless.framework.errors import ConfigError, MeshError
 from supportless.framework.frames import to_z_up
 from supportless.framework.mesh_formats import write_stl
+
+# The G-code parser has its own module; its names stay importable from here.
+from .gcode import SUPPORT_TYPES, FilamentUse, parse_gcode_filament
 
 __all__ = [
     "SUPPORT_TYPES",
@@ -77,10 +80,8 @@ __all__ = [
     "common_scale",
     "slice_meshes",
     "slicer_metrics",
-    "support_judge",
 ]
 
-SUPPORT_TYPES = ("Support material", "Support material interface")
 INSTALL_HINT = (
     "PrusaSlicer is not installed, so slicer-measured support is not available. "
     "Fix: install it with `apt-get install prusa-slicer` (Debian/Ubuntu) or put "
@@ -106,93 +107,6 @@ def _turned_about_z(vertices: np.ndarray, degrees: float) -> np.ndarray:
     a = math.radians(degrees)
     c, s = math.cos(a), math.sin(a)
     return vertices @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]).T
-
-
-# --------------------------------------------------------------------------- G-code
-@dataclass(frozen=True)
-class FilamentUse:
-    """Filament deposited by a G-code program, in mm of filament.
-
-    Attributes
-    ----------
-    by_type : filament per ``;TYPE:`` feature ("" before the first one)
-    support : under the support material types
-    total : all of it
-    """
-
-    by_type: dict[str, float]
-    support: float
-    total: float
-
-    @property
-    def support_share(self) -> float:
-        return self.support / self.total if self.total > 0 else float("nan")
-
-
-_WORD = re.compile(r"([A-Za-z])\s*([-+]?(?:\d+\.?\d*|\.\d+))")
-
-
-def parse_gcode_filament(gcode: str | Iterable[str], support_types: Sequence[str] = SUPPORT_TYPES) -> FilamentUse:
-    """Sum the filament deposited per feature type of a G-code program.
-
-    Understands absolute (``M82``, the default) and relative (``M83``)
-    extrusion, ``G92 E`` resets, and retractions: a negative E move pulls
-    filament back, and the following positive moves first re-prime that
-    amount (it was never deposited, so it is not counted) before anything is
-    counted as extruded. Only positive increments beyond that count, under the
-    ``;TYPE:`` comment that is current when they are made. ``G10``/``G11``
-    firmware retraction moves no E and needs no special case.
-
-    Parameters
-    ----------
-    gcode : the program text, or an iterable of its lines
-    support_types : feature names whose filament counts as support
-
-    Returns
-    -------
-    FilamentUse
-    """
-    lines = gcode.splitlines() if isinstance(gcode, str) else gcode
-    relative = False
-    position = 0.0
-    retracted = 0.0
-    current = ""
-    by_type: dict[str, float] = {}
-    for raw in lines:
-        line = raw.strip()
-        if line.startswith(";TYPE:"):
-            current = line[len(";TYPE:") :].strip()
-            continue
-        code = line.split(";", 1)[0].strip()
-        if not code:
-            continue
-        command = code.split(None, 1)[0].upper()
-        if command == "M82":
-            relative = False
-        elif command == "M83":
-            relative = True
-        elif command == "G92":
-            words = dict((k.upper(), float(v)) for k, v in _WORD.findall(code[len(command) :]))
-            if "E" in words:
-                position = words["E"]
-            elif len(code.split()) == 1:  # bare G92 resets every axis
-                position = 0.0
-        elif command in ("G0", "G1", "G2", "G3"):
-            words = dict((k.upper(), float(v)) for k, v in _WORD.findall(code[len(command) :]))
-            if "E" not in words:
-                continue
-            delta = words["E"] if relative else words["E"] - position
-            position = position + delta if relative else words["E"]
-            if delta < 0:
-                retracted -= delta
-            elif delta > 0:
-                primed = min(delta, retracted)
-                retracted -= primed
-                deposited = delta - primed
-                if deposited > 0:
-                    by_type[current] = by_type.get(current, 0.0) + deposited
-    support = float(sum(by_type.get(t, 0.0) for t in support_types))
-    return FilamentUse(by_type, support, float(sum(by_type.values())))
 
 
 # --------------------------------------------------------------------------- slicer
@@ -639,73 +553,3 @@ def slicer_metrics(
     messages = [r.message for r in results if r.message]
     out["slicer_message"] = messages[0] if messages else None
     return out
-
-
-def support_judge(
-    up: Sequence[float], alpha_max: float | None, size_mm: float, settings: SlicerSettings | None = None, reference: np.ndarray | None = None,
-):
-    """The final judge's slice function (experiments.select.SliceFunction).
-
-    ``support_mm(meshes, angles)`` slices each mesh at each turn in ``angles``
-    (degrees about the print direction), the first mesh (the rest shape)
-    printed at ``size_mm`` and the others at its scale, and returns their
-    support filament in mm, shape (len(meshes), len(angles)); NaN where a
-    slice failed. ``alpha_max`` None slices at the profile's own threshold
-    (``settings.config``); ``settings``' size is replaced by ``size_mm``.
-
-    One function serves one run: a mesh it has sliced at a turn (at the same
-    reference scale) is not sliced again, so the orientation judge and the
-    deformation judge share the shape as given's slices. Nothing outlives the
-    function (a new run makes a new one), so nothing can go stale.
-
-    ``reference`` (the shape as given's vertices) fixes the print scale once:
-    its largest extent is printed at ``size_mm`` whatever mesh comes first in
-    a call, so a turned shape (whose axis-aligned extent differs) is printed
-    at the same scale as the shape as given.
-    """
-    import hashlib
-
-    fixed_scale = None
-    if reference is not None and len(up) == 3:
-        fixed_scale = common_scale([to_z_up(np.asarray(reference, dtype=float), np.asarray(up, dtype=float))], (0.0, 0.0, 1.0), size_mm)
-
-    settings = dataclasses.replace(settings or SlicerSettings(), size_mm=size_mm)
-    known: dict[tuple[str, str, float], float] = {}  # (reference, mesh, turn) -> support mm; successes only
-
-    def digest(mesh) -> str:
-        # Up to a translation (the part is put on the bed and centred anyway) and to
-        # 1e-7 of its extent (below the STL's float32): the rest pose skinned at
-        # x = 0 and the shape as given differ by a shift and in the last bits only.
-        V, F = mesh
-        V = np.asarray(V, dtype=float)
-        V = V - V.min(axis=0)
-        grid = np.round(V / max(float(V.max()), 1e-300) * 1e7).astype(np.int64)
-        return hashlib.sha1(np.ascontiguousarray(grid).tobytes() + np.ascontiguousarray(F, dtype=np.int64).tobytes()).hexdigest()
-
-    def support_mm(meshes, angles=(0.0,)):
-        angles = [float(a) for a in angles]
-        keys = [digest(m) for m in meshes]
-        out = np.full((len(meshes), len(angles)), np.nan)
-        todo = [i for i, k in enumerate(keys) if not all((keys[0], k, a) in known for a in angles)]
-        if todo:
-            up3 = np.asarray(up, dtype=float)
-            first = np.asarray(meshes[0][0])
-            if fixed_scale is not None:
-                results = slice_meshes([meshes[i] for i in todo], up, alpha_max, settings=settings, angles=angles, scale=fixed_scale)
-            elif len(up3) == 3 and first.ndim == 2 and first.shape[1] == 3:
-                scale = common_scale([to_z_up(first.astype(float), up3)], (0.0, 0.0, 1.0), size_mm)
-                results = slice_meshes([meshes[i] for i in todo], up, alpha_max, settings=settings, angles=angles, scale=scale)
-            else:
-                results = slice_meshes([meshes[i] for i in todo], up, alpha_max, settings=settings, angles=angles)
-            for i, r in zip(todo, results):
-                for a, v in zip(angles, r.support_turns_mm):
-                    if math.isfinite(v):
-                        known[(keys[0], keys[i], a)] = float(v)
-                out[i] = r.support_turns_mm
-        for i, k in enumerate(keys):
-            for j, a in enumerate(angles):
-                if (keys[0], k, a) in known:
-                    out[i, j] = known[(keys[0], k, a)]
-        return out
-
-    return support_mm
