@@ -205,7 +205,7 @@ def run(repeat: int = 15) -> str:
     from supportless.energies.overlap_cast import overlap_batch_rows
     from supportless.framework import skinning
     from supportless.framework.facets import surface_heights_3d
-    from supportless.framework.limits import _aligned_deviations
+    from supportless.framework.limits import aligned_deviations
 
     from .bench_reference import PARTICLES, reference_problem
 
@@ -242,8 +242,8 @@ def run(repeat: int = 15) -> str:
         ("ARAP products A T, T^T L T (arap._quadratic_and_covariances)", lambda: _quadratic_and_covariances(arap.laplacian, arap.covariance, Tc), (count_arap(arap.num_clusters, cols, P)[0] - arap.num_clusters * 170.0, count_arap(arap.num_clusters, cols, P)[1])),
         ("ARAP max tr(R S), 64 blocks (arap._max_rotation_trace_3d)", lambda: _max_rotation_trace_3d(S), (arap.num_clusters * 170.0, 8.0 * 9 * arap.num_clusters)),
         ("self-intersection ray grid (overlap_cast.overlap_batch_rows)", lambda: overlap_batch_rows(W, s, axes, vertex_heights, F, grid.counts, edges), count_overlap(s, f, crossed, kept, tested, hits, P)),
-        ("limit: Kabsch deviation (limits._aligned_deviations)", lambda: _aligned_deviations(W, limits._rest_centred), count_kabsch(s, P)),
-        ("limits: strain, inversion, volume (limits._tet_limits)", lambda: gauge.measure(W), count_elements(n, len(gauge.edges), len(gauge.elements), P)),
+        ("limit: Kabsch deviation (limits.aligned_deviations)", lambda: aligned_deviations(W, limits._rest_centred), count_kabsch(s, P)),
+        ("limits: strain, inversion, volume (limits.tet_limits)", lambda: gauge.measure(W), count_elements(n, len(gauge.edges), len(gauge.elements), P)),
     ]
     # On a shared machine the all-threads loop may get less than one core's worth;
     # the peak is never taken below one core's. A kernel that keeps its sums in

@@ -34,7 +34,7 @@ from numba import njit, prange
 
 from supportless.framework.energy import DEFAULT_ALPHA_MAX, DeformationBatch, EnergyContext, check_alpha_max
 from supportless.framework.errors import ConfigError
-from supportless.framework.facets import _area_and_up_dot, _crosses_and_centroid_heights
+from supportless.framework.facets import area_and_up_dot, crosses_and_centroid_heights
 from supportless.framework.registry import ENERGIES
 
 VARIANTS = ("count", "area", "prism", "smooth")
@@ -219,10 +219,10 @@ def _overhang_from_rows(V, heights, F, up, tau, plate_tolerance, variant):
         ny_ = np.empty(nf)
         nz_ = np.empty(nf)
         centroid_heights = np.empty(nf)
-        _crosses_and_centroid_heights(V, p, F, heights[p], nx_, ny_, nz_, centroid_heights)
+        crosses_and_centroid_heights(V, p, F, heights[p], nx_, ny_, nz_, centroid_heights)
         shares = nx_  # each facet's share, over its cross product's first component
         for f in range(nf):
-            area, up_dot = _area_and_up_dot(nx_[f], ny_[f], nz_[f], up)
+            area, up_dot = area_and_up_dot(nx_[f], ny_[f], nz_[f], up)
             shares[f] = _overhang_term(area, up_dot, centroid_heights[f], tau, plate_tolerance, variant)
         total = 0.0
         for f in range(nf):

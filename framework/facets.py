@@ -47,7 +47,7 @@ def _heights_above_lowest(V, p, s, up, out):
 
 
 @njit(cache=True, inline="always")
-def _area_and_up_dot(nx, ny, nz, up):
+def area_and_up_dot(nx, ny, nz, up):
     """(area, n . d_p of the unit normal) of a facet from its cross product
     (b - a) x (c - a); n . d_p is 0 for a degenerate facet."""
     length = np.sqrt(nx * nx + ny * ny + nz * nz)
@@ -57,7 +57,7 @@ def _area_and_up_dot(nx, ny, nz, up):
 
 
 @njit(cache=True, inline="always")
-def _crosses_and_centroid_heights(V, p, F, heights, nx_, ny_, nz_, centroid):
+def crosses_and_centroid_heights(V, p, F, heights, nx_, ny_, nz_, centroid):
     """Shape p's facets: each one's cross product (b - a) x (c - a) into
     ``nx_, ny_, nz_`` and its centroid's height (the mean of its corners'
     ``heights``) into ``centroid``; the gathers of a pass, before its square
@@ -100,9 +100,9 @@ def surface_geometry_3d(V, s, F, up):
         nx_ = np.empty(nf)
         ny_ = np.empty(nf)
         nz_ = np.empty(nf)
-        _crosses_and_centroid_heights(V, p, F, vertex_heights[p], nx_, ny_, nz_, facet_heights[p])
+        crosses_and_centroid_heights(V, p, F, vertex_heights[p], nx_, ny_, nz_, facet_heights[p])
         for f in range(nf):
-            areas[p, f], up_dot[p, f] = _area_and_up_dot(nx_[f], ny_[f], nz_[f], up)
+            areas[p, f], up_dot[p, f] = area_and_up_dot(nx_[f], ny_[f], nz_[f], up)
     return areas, up_dot, vertex_heights, facet_heights
 
 

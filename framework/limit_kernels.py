@@ -6,7 +6,7 @@ known only at run time keeps them in memory) and the dimension-generic kernel
 it replaced, which serves 2D and is the tests' reference
 (tests/test_kernels.py). ``prange`` is the compiled loop over the batch.
 
-The element pass of a tetrahedral mesh runs as :func:`_tet_limits`: the edge
+The element pass of a tetrahedral mesh runs as :func:`tet_limits`: the edge
 strain is read off each tetrahedron's six edges (every edge of the mesh is one
 of them), so one gather of four corners serves the volume, the inversion and
 the strain, and a block of ``LANES`` shapes is transposed into a (n, 3, LANES)
@@ -23,7 +23,7 @@ from .quaternion import horn_top_eigen
 from .scratch import stack_doubles
 
 
-def _aligned_deviations(V, rest_centred):
+def aligned_deviations(V, rest_centred):
     """(P,) largest corresponding-vertex distance after the best rigid alignment:
     V (P, n >= s, d) whose first s = len(rest_centred) rows are the points."""
     if V.shape[2] == 3:
@@ -31,14 +31,14 @@ def _aligned_deviations(V, rest_centred):
     return _aligned_deviations_any(V, rest_centred)
 
 
-def _element_limits(V, edges, inverse_squared_lengths, elements, inverse_volumes):
+def element_limits(V, edges, inverse_squared_lengths, elements, inverse_volumes):
     """(strain, flattest volume ratio, total volume), each (P,): see :func:`_element_limits_any`."""
     if V.shape[2] == 3:
         return _element_limits_3d(V, edges, inverse_squared_lengths, elements, inverse_volumes)
     return _element_limits_any(V, edges, inverse_squared_lengths, elements, inverse_volumes)
 
 
-#: Shapes per block of :func:`_tet_limits`: one AVX-512 register of doubles (P = 200 is 25 full blocks).
+#: Shapes per block of :func:`tet_limits`: one AVX-512 register of doubles (P = 200 is 25 full blocks).
 LANES = 8
 
 #: The corner pairs of a tetrahedron's edges, in the column order of ``tet_edges``.
@@ -46,10 +46,10 @@ TET_EDGES = ((0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3))
 
 
 @njit(parallel=True, fastmath=True, cache=True)
-def _tet_limits(V, elements, inverse_volumes, tet_edges):
+def tet_limits(V, elements, inverse_volumes, tet_edges):
     """(strain, flattest volume ratio, total volume), each (P,), of tetrahedra (d = 3).
 
-    The same values as :func:`_element_limits` over the edge list ``edges``
+    The same values as :func:`element_limits` over the edge list ``edges``
     when ``tet_edges[t, k]`` is the inverse squared rest length of edge
     ``TET_EDGES[k]`` of element t and every edge of ``edges`` is an edge of some
     element (``ElementGauge`` checks both and uses the edge list otherwise).
@@ -351,12 +351,12 @@ def _element_limits_any(V, edges, inverse_squared_lengths, elements, inverse_vol
 # --------------------------------------------------------------------------- surface strain quantile
 
 
-#: Bins of the strain histogram that narrows the selection of :func:`_surface_strain_quantiles`.
+#: Bins of the strain histogram that narrows the selection of :func:`batch_strain_quantiles`.
 STRAIN_BINS = 256
 
 
 @njit(parallel=True, cache=True)
-def _surface_strain_quantiles(V, edges, inverse_lengths, weights, target):
+def batch_strain_quantiles(V, edges, inverse_lengths, weights, target):
     """(P,) the weighted quantile of the edge strains |l'/l - 1| of each shape.
 
     V is (P, n >= s, d) (the edges index its first rows); ``inverse_lengths``

@@ -34,7 +34,7 @@ is inside it and positive breaks it (``value / limit - 1``):
     ``TIE_TOLERANCE`` of the total (on a grid the cumulative weight can meet q
     exactly, and the order of summation must not decide). Measured
     on the proxy surface in the optimizer's loop (a compiled selection per
-    particle, :func:`framework.limit_kernels._surface_strain_quantiles`) and
+    particle, :func:`framework.limit_kernels.batch_strain_quantiles`) and
     on the written full-resolution surface after the run.
 ``inverted``
     No element turned inside out: the constraint is -min_e(vol'_e / vol_e),
@@ -56,7 +56,7 @@ from typing import Callable, Mapping
 
 import numpy as np
 from .errors import ConfigError
-from .limit_kernels import TET_EDGES, _aligned_deviations, _element_limits, _surface_strain_quantiles, _tet_limits
+from .limit_kernels import TET_EDGES, aligned_deviations, element_limits, batch_strain_quantiles, tet_limits
 from .solid import boundary_facets, simplex_volumes
 
 #: Constraint names in the order of the columns of ``LimitSet.__call__``.
@@ -136,7 +136,7 @@ def aligned_deviation(rest: np.ndarray, deformed: np.ndarray) -> np.ndarray:
     """
     rest = np.asarray(rest, dtype=float)
     V = np.ascontiguousarray(deformed, dtype=np.float64)
-    return _aligned_deviations(V, np.ascontiguousarray(rest - rest.mean(axis=0)))
+    return aligned_deviations(V, np.ascontiguousarray(rest - rest.mean(axis=0)))
 
 
 def enclosed_volumes(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -220,8 +220,8 @@ class ElementGauge:
         """(strain, flattest volume ratio, total element volume), each (P,)."""
         V = np.ascontiguousarray(deformed, dtype=np.float64)
         if self._tet_edges is not None and V.shape[2] == 3:
-            return _tet_limits(V, self.elements, self._inverse_volumes, self._tet_edges)
-        return _element_limits(V, self.edges, self._inverse_squared_lengths, self.elements, self._inverse_volumes)
+            return tet_limits(V, self.elements, self._inverse_volumes, self._tet_edges)
+        return element_limits(V, self.edges, self._inverse_squared_lengths, self.elements, self._inverse_volumes)
 
 
 #: The strain quantile's cumulative weight may fall short of q by this fraction of the total (rounding).
@@ -273,7 +273,7 @@ class SurfaceStrainGauge:
         # TIE_TOLERANCE: on a grid the weights are exact multiples of each other and the
         # cumulative weight can meet q exactly; the order of summation must not decide then.
         target = (float(q) - TIE_TOLERANCE) * self.total_weight
-        return _surface_strain_quantiles(V, self.edges, self._inverse_lengths, self.weights, target)
+        return batch_strain_quantiles(V, self.edges, self._inverse_lengths, self.weights, target)
 
 
 #: Facets of the written surface whose strain the optimiser's loop measures: all of
@@ -392,7 +392,7 @@ class LimitSet:
         -(flattest volume ratio), overlap fraction."""
         out: dict[str, np.ndarray] = {}
         if "hausdorff" in self.names:
-            out["hausdorff"] = _aligned_deviations(batch.surface_rows, self._rest_centred) / self.diagonal
+            out["hausdorff"] = aligned_deviations(batch.surface_rows, self._rest_centred) / self.diagonal
         if self.gauge is not None:
             if batch.volume_skinned:
                 strain, flattest, volume = self._surface_first_gauge.measure(batch.surface_first_vertices)

@@ -520,7 +520,7 @@ def test_the_element_pass_over_tetrahedra_equals_the_edge_list(count):
     """The strain from each element's six edges, with a block of LANES shapes in the
     vector lanes (both counts leave a partial block), against the generic
     edge-list kernel: the same products, fused differently."""
-    from supportless.framework.limit_kernels import LANES, _element_limits_any, _tet_limits
+    from supportless.framework.limit_kernels import LANES, _element_limits_any, tet_limits
 
     context = folded_context()
     limit_set = LimitSet(context, Limits(), overlap=ENERGIES.create("intersection", context))
@@ -529,7 +529,7 @@ def test_the_element_pass_over_tetrahedra_equals_the_edge_list(count):
     for gauge, V in ((limit_set._surface_first_gauge, W), (limit_set.gauge, batch.volume_vertices)):
         assert gauge._tet_edges is not None and count % LANES != 0
         expected = _element_limits_any(V, gauge.edges, gauge._inverse_squared_lengths, gauge.elements, gauge._inverse_volumes)
-        got = _tet_limits(V, gauge.elements, gauge._inverse_volumes, gauge._tet_edges)
+        got = tet_limits(V, gauge.elements, gauge._inverse_volumes, gauge._tet_edges)
         assert np.any(expected[1] < 0) and np.all(expected[0] > 0)
         for a, b in zip(got, expected):
             np.testing.assert_allclose(a, b, rtol=RTOL, atol=1e-13)

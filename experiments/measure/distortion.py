@@ -7,7 +7,7 @@ import numpy as np
 
 from supportless.framework.solid import simplex_volumes
 
-from .support import _check_surface, facet_normals_and_areas
+from .support import check_surface, facet_normals_and_areas
 
 __all__ = [
     "enclosed_volume", "hausdorff_after_alignment", "inverted_elements", "kabsch", "point_surface_distances", "surface_strain_quantiles",
@@ -68,7 +68,7 @@ def point_surface_distances(points: np.ndarray, vertices: np.ndarray, faces: np.
     distances : (k,) array
     """
     points = np.asarray(points, dtype=float)
-    vertices, faces = _check_surface(vertices, faces)
+    vertices, faces = check_surface(vertices, faces)
     if vertices.shape[1] == 2:
         return _point_segment_distances(points, vertices, faces)
     import igl
@@ -109,7 +109,7 @@ def hausdorff_after_alignment(
     distance : float, in the mesh's unit
     relative : float, distance / rest bounding-box diagonal
     """
-    rest, faces = _check_surface(rest_vertices, faces)
+    rest, faces = check_surface(rest_vertices, faces)
     deformed = np.asarray(deformed_vertices, dtype=float)
     if deformed.shape != rest.shape:
         raise ValueError(f"deformed vertices {deformed.shape} do not match rest {rest.shape}")
@@ -131,7 +131,7 @@ def enclosed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
     ----------
     vertices : (n, d) array; faces : (f, d) outward triangles or CCW edges
     """
-    vertices, faces = _check_surface(vertices, faces)
+    vertices, faces = check_surface(vertices, faces)
     corners = vertices[faces]
     if vertices.shape[1] == 3:
         return float(np.einsum("fi,fi->f", corners[:, 0], np.cross(corners[:, 1], corners[:, 2])).sum() / 6.0)
@@ -171,7 +171,7 @@ def surface_strain_quantiles(rest: np.ndarray, deformed: np.ndarray, faces: np.n
     -------
     (len(quantiles),) array (NaN without edges)
     """
-    rest, faces = _check_surface(rest, faces)
+    rest, faces = check_surface(rest, faces)
     deformed = np.asarray(deformed, dtype=float)
     k = faces.shape[1]
     per_facet = k * (k - 1) // 2

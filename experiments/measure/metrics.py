@@ -34,7 +34,7 @@ import numpy as np
 from supportless.framework.solid import simplex_volumes
 
 from .distortion import STRAIN_QUANTILES, enclosed_volume, hausdorff_after_alignment, inverted_elements, surface_strain_quantiles
-from .support import _check_surface, _unit, facet_normals_and_areas, risky_facets, support_volume
+from .support import check_surface, unit_vector, facet_normals_and_areas, risky_facets, support_volume
 
 __all__ = ["outcome_metrics"]
 
@@ -85,9 +85,9 @@ def outcome_metrics(
         self_intersection_volume (and rest_self_intersection_volume when
         given), diagonal
     """
-    rest, faces = _check_surface(rest_vertices, faces)
+    rest, faces = check_surface(rest_vertices, faces)
     deformed = np.asarray(deformed_vertices, dtype=float)
-    up = _unit(up)
+    up = unit_vector(up)
     out: dict[str, float] = {}
     for prefix, V in (("rest_", rest), ("", deformed)):
         risky = risky_facets(V, faces, up, alpha_max)

@@ -19,7 +19,7 @@ __all__ = ["PLATE_TOLERANCE", "column_origins", "facet_normals_and_areas", "risk
 
 
 # --------------------------------------------------------------------------- basics
-def _unit(direction: np.ndarray) -> np.ndarray:
+def unit_vector(direction: np.ndarray) -> np.ndarray:
     direction = np.asarray(direction, dtype=float)
     norm = np.linalg.norm(direction)
     if direction.ndim != 1 or not np.isfinite(norm) or norm < 1e-12:
@@ -29,7 +29,7 @@ def _unit(direction: np.ndarray) -> np.ndarray:
     return direction / norm
 
 
-def _check_surface(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def check_surface(vertices: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     vertices = np.asarray(vertices, dtype=float)
     faces = np.asarray(faces, dtype=np.int64)
     if vertices.ndim != 2 or vertices.shape[1] not in (2, 3):
@@ -54,7 +54,7 @@ def facet_normals_and_areas(vertices: np.ndarray, faces: np.ndarray) -> tuple[np
     normals : (f, d) array (zero rows for degenerate facets)
     areas : (f,) array, triangle areas (3D) or edge lengths (2D)
     """
-    vertices, faces = _check_surface(vertices, faces)
+    vertices, faces = check_surface(vertices, faces)
     if vertices.shape[1] == 3:
         a, b, c = (vertices[faces[:, k]] for k in range(3))
         scaled = 0.5 * np.cross(b - a, c - a)
@@ -98,8 +98,8 @@ def risky_facets(
     -------
     risky : (f,) bool array
     """
-    vertices, faces = _check_surface(vertices, faces)
-    up = _unit(up)
+    vertices, faces = check_surface(vertices, faces)
+    up = unit_vector(up)
     normals, areas = facet_normals_and_areas(vertices, faces)
     tau = np.sin(np.radians(alpha_max))
     return (normals @ up < -tau) & (areas > 0) & ~_on_plate(vertices, faces, up)
@@ -137,7 +137,7 @@ def column_origins(
     cell_measure : area of one column's cell (its width in 2D)
     """
     vertices = np.asarray(vertices, dtype=float)
-    up = _unit(up)
+    up = unit_vector(up)
     basis = plane_basis(up)
     origin, counts, cell = _column_grid(vertices @ basis.T, resolution)
     axes = [origin[a] + (np.arange(counts[a]) + 0.5) * cell for a in range(len(counts))]
@@ -283,8 +283,8 @@ def support_volume(
     -------
     volume : float, in the mesh's length unit cubed (squared in 2D)
     """
-    vertices, faces = _check_surface(vertices, faces)
-    up = _unit(up)
+    vertices, faces = check_surface(vertices, faces)
+    up = unit_vector(up)
     if len(up) != vertices.shape[1]:
         raise ValueError(f"up has {len(up)} components, vertices are {vertices.shape[1]}D")
     if resolution < 1:
