@@ -3,7 +3,12 @@
 The figure's limbs are the boxes of framework/shapes.py (written out here, not
 read from the code), a cylinder's skeleton is its axis, and "inside" is
 checked by trimesh's winding-number containment of the input surface, a
-second library beside the volume mesh's point location the code uses.
+second library beside the volume mesh's point location the code uses (and,
+for an open scan, by libigl's exact winding number of the full-resolution
+surface, not the fast approximation of the decimated one the code uses).
+Both entry points are checked: the skeleton of a volume mesh
+(``skeleton_handles``) and of the input surface (``surface_skeleton_handles``,
+issue 27: the same for every fTetWild draw of the surface).
 """
 
 from __future__ import annotations
@@ -16,11 +21,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 import trimesh
+from conftest import shared_mesh
 
 from supportless.framework.cache import Cache
 from supportless.framework.handles import Handles, read_handles
 from supportless.framework.pipeline import HandleSpec, build_solid, choose_handles, load_input, prepare
-from supportless.framework.skeleton import joint_chains, skeleton_handles
+from supportless.framework.skeleton import joint_chains, repaired_for, skeleton_handles, surface_skeleton_handles
 from supportless.framework.volume import VolumeOptions, solid_from_elements, tetrahedralize
 
 # framework/shapes.py's figure: (x, y, z) ranges of its boxes.
@@ -43,11 +49,16 @@ def _samples(handles: Handles, count: int = 33) -> np.ndarray:
     return handles.starts[:, None] * (1 - t) + handles.ends[:, None] * t  # (m, count, 3)
 
 
-@pytest.fixture(scope="module")
-def figure(tmp_path_factory):
+@pytest.fixture(scope="module", params=["volume mesh", "surface"])
+def figure(tmp_path_factory, request):
+    """The figure's skeleton from its (grid) volume mesh, or from its surface fitted to that volume mesh."""
     mesh, _, builtin = load_input("builtin:figure")
     solid, key = build_solid(mesh, VolumeOptions(), Cache(tmp_path_factory.mktemp("cache")), builtin=builtin)
-    return mesh, solid, skeleton_handles(solid, 12)
+    if request.param == "volume mesh":
+        return mesh, solid, skeleton_handles(solid, 12)
+    handles = surface_skeleton_handles(mesh.vertices, mesh.faces, 12, VolumeOptions().edge_length * mesh.diagonal)
+    assert repaired_for(solid, handles) is handles  # nothing to fit on the figure's grid
+    return mesh, solid, handles
 
 
 def test_the_figure_has_a_bone_in_each_limb(figure):
@@ -90,8 +101,10 @@ def test_joints_are_shared_exactly(figure):
     # A tree of m bones in one piece has m + 1 distinct joints: every bone end
     # that meets another bone meets it at bit-identical coordinates.
     assert len(unique) == len(handles) + 1
-    # The branch point (chest) joins the five limbs' chains.
-    assert counts.max() >= 5
+    # The five limbs' chains end in five leaves and meet at branch points
+    # (one chest joint for the volume mesh's skeleton; chest and pelvis for the surface's).
+    assert (counts == 1).sum() == 5
+    assert counts.max() >= 4
 
 
 def test_the_skeleton_passes_the_handle_checks_and_solves(figure):
@@ -170,3 +183,113 @@ def test_handles_skeleton_runs_and_its_handles_json_reloads_with_handles_file(tm
     # The same handles give the same prepared rig as the skeleton run.
     direct = prepare("builtin:figure", handles=HandleSpec(str(tmp_path / "a" / "handles.json")), cache=Cache(tmp_path / "cache"))
     np.testing.assert_array_equal(direct.rig.handles.starts, written.starts)
+
+
+# ---------------------------------------------------------------- the input surface's skeleton (issue 27)
+
+def _cylinder_surface():
+    surface = trimesh.creation.cylinder(radius=5.0, height=60.0, sections=32)  # axis z, centred at 0
+    return np.asarray(surface.vertices, dtype=float), np.asarray(surface.faces, dtype=np.int64)
+
+
+def _same(a: Handles, b: Handles) -> bool:
+    return np.array_equal(a.starts, b.starts) and np.array_equal(a.ends, b.ends)
+
+
+def test_the_surface_skeleton_is_identical_for_two_volume_meshes_of_the_same_surface():
+    vertices, faces = _cylinder_surface()
+    options = VolumeOptions()
+    first, second = tetrahedralize(vertices, faces, options), tetrahedralize(vertices, faces, options)
+    # fTetWild draws a different volume mesh each time ...
+    assert first.vertices.shape != second.vertices.shape or not np.array_equal(first.vertices, second.vertices)
+    # ... so the volume mesh's skeleton differs (issue 27) ...
+    assert not _same(skeleton_handles(first, 6), skeleton_handles(second, 6))
+    # ... and the surface's, fitted to each (as the pipeline does), is bit for bit the same.
+    spacing = options.edge_length * float(np.linalg.norm(vertices.max(0) - vertices.min(0)))
+    on_first = repaired_for(first, surface_skeleton_handles(vertices, faces, 6, spacing))
+    on_second = repaired_for(second, surface_skeleton_handles(vertices, faces, 6, spacing))
+    np.testing.assert_array_equal(on_first.starts, on_second.starts)
+    np.testing.assert_array_equal(on_first.ends, on_second.ends)
+    assert 4 <= len(on_first) <= 8 and on_first.is_bone.all()
+    # Along the axis, inside the cylinder, through both volume meshes' handle checks.
+    ends = np.vstack([on_first.starts, on_first.ends])
+    assert np.linalg.norm(ends[:, :2], axis=1).max() < 2.0 and np.ptp(ends[:, 2]) > 30.0
+    from supportless.framework.weights import handle_vertices
+
+    for solid in (first, second):
+        handle_vertices(solid, on_first)
+
+
+def test_the_surface_skeleton_is_the_same_in_a_fresh_process():
+    mesh, _, _ = load_input("builtin:figure")
+    spacing = VolumeOptions().edge_length * mesh.diagonal
+    here = surface_skeleton_handles(mesh.vertices, mesh.faces, 12, spacing)
+    code = (
+        "import sys, numpy as np\n"
+        "from supportless.framework.pipeline import load_input\n"
+        "from supportless.framework.skeleton import surface_skeleton_handles\n"
+        "mesh, _, _ = load_input('builtin:figure')\n"
+        f"h = surface_skeleton_handles(mesh.vertices, mesh.faces, 12, {spacing!r})\n"
+        "np.save(sys.stdout.buffer, np.stack([h.starts, h.ends]))\n"
+    )
+    import io
+
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, timeout=300, check=True).stdout
+    there = np.load(io.BytesIO(out))
+    np.testing.assert_array_equal(there[0], here.starts)
+    np.testing.assert_array_equal(there[1], here.ends)
+
+
+def test_an_open_scan_gets_a_surface_skeleton_inside_it():
+    import igl
+
+    mesh, _, _ = load_input(str(shared_mesh("stanford-bunny.obj")))
+    assert not trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).is_watertight  # holes in the base
+    handles = surface_skeleton_handles(mesh.vertices, mesh.faces, 12, VolumeOptions().edge_length * mesh.diagonal)
+    assert handles.is_bone.all() and 8 <= len(handles) <= 16
+    # One tree, joints shared exactly.
+    assert len(np.unique(np.vstack([handles.starts, handles.ends]), axis=0)) == len(handles) + 1
+    # Inside by the exact winding number of the full 69k-facet scan.
+    points = _samples(handles, 9).reshape(-1, 3)
+    winding = igl.winding_number(np.asarray(mesh.vertices, dtype=float), np.asarray(mesh.faces, dtype=np.int64), points)
+    assert (winding > 0.5).all()
+    # The ears (above y = 0.15 in the scan's frame) have bones of their own.
+    assert (np.maximum(handles.starts[:, 1], handles.ends[:, 1]) > 0.15).sum() >= 2
+
+
+def test_repaired_for_returns_the_same_handles_when_the_checks_pass(figure):
+    _, solid, handles = figure
+    assert repaired_for(solid, handles) is handles
+
+
+@pytest.fixture(scope="module")
+def figure_solid(tmp_path_factory):
+    mesh, _, builtin = load_input("builtin:figure")
+    return build_solid(mesh, VolumeOptions(), Cache(tmp_path_factory.mktemp("cache")), builtin=builtin)[0]
+
+
+def test_repaired_for_fits_a_skeleton_the_handle_checks_refuse(figure_solid):
+    """A bone end outside, a bone inside another (no vertex of its own), a point handle
+    outside and a second part without a handle: all fixed, and the weights solve."""
+    from supportless.framework.errors import HandleError
+    from supportless.framework.weights import bbw_weights, handle_vertices
+
+    solid = figure_solid
+    shift = np.array([100.0, 0.0, 0.0])
+    two = solid_from_elements(np.vstack([solid.vertices, solid.vertices + shift]), np.vstack([solid.elements, solid.elements + len(solid.vertices)]))
+    joints = np.array([[-26.0, 0.0, 43.0], [-12.0, 0.0, 43.0], [0.0, 0.0, 40.0], [0.0, 0.0, 28.0], [-5.0, 0.0, -3.0], [0.0, 0.0, 34.0]])
+    # hand-shoulder, shoulder-chest, chest-pelvis, pelvis-(below the foot: outside), chest-(mid torso: inside chest-pelvis)
+    pairs = np.array([[0, 1], [1, 2], [2, 3], [3, 4], [2, 5]])
+    handles = Handles(np.vstack([joints[pairs[:, 0]], [[0.0, 0.0, 200.0]]]), np.vstack([joints[pairs[:, 1]], [[0.0, 0.0, 200.0]]]))
+    with pytest.raises(HandleError):
+        handle_vertices(two, handles)
+    fitted = repaired_for(two, handles)
+    handle_vertices(two, fitted)
+    W = bbw_weights(two, fitted)
+    np.testing.assert_allclose(W.sum(axis=1), 1.0, atol=1e-12)
+    bones, points = fitted.is_bone, ~fitted.is_bone
+    assert bones.sum() == 4  # the bone inside another merged with or dropped for its neighbour
+    assert points.sum() == 1 and fitted.starts[points][0, 0] > 50.0  # the second figure's handle
+    # The untouched bones keep their exact coordinates.
+    np.testing.assert_array_equal(fitted.starts[0], joints[0])
+    np.testing.assert_array_equal(fitted.ends[0], joints[1])
