@@ -182,13 +182,26 @@ def build_solid(
 AUTOMATIC_SOURCES = ("auto", "skeleton")
 
 
-def choose_handles(spec: HandleSpec, solid: Solid, defaults: Handles | None, cache: Cache | None = None, solid_key: str = "") -> Handles:
-    """Handles as the spec says, validated against the solid's dimension; a
-    skeleton is cached under ``solid_key`` (the volume mesh it was made for)."""
+def choose_handles(
+    spec: HandleSpec, solid: Solid, defaults: Handles | None, cache: Cache | None = None, solid_key: str = "",
+    surface: "tuple[np.ndarray, np.ndarray, float] | None" = None,
+) -> Handles:
+    """Handles as the spec says, validated against the solid's dimension.
+
+    A skeleton of a surface that fTetWild meshed (``surface``: its vertices,
+    faces and the volume mesh's target edge length) is made from that surface,
+    so it is the same whatever volume mesh fTetWild returns, then fitted to
+    ``solid`` (:func:`framework.skeleton.repaired_for`: the same handles unless
+    a bone lost its vertices); any other solid's skeleton (a built-in's grid,
+    a tet mesh: the same on every run) is made from the solid, cached under
+    ``solid_key``."""
     if spec.source == "default" and defaults is not None:
         return defaults
     if spec.source == "skeleton":
-        return _cached_skeleton(solid, spec.count, cache if cache is not None else Cache(enabled=False), solid_key)
+        cache = cache if cache is not None else Cache(enabled=False)
+        if surface is not None:
+            return _surface_skeleton(solid, spec.count, cache, *surface)
+        return _cached_skeleton(solid, spec.count, cache, solid_key)
     if spec.source in ("auto", "default"):
         if spec.count < 1:
             raise HandleError(f"HandleSpec.count = {spec.count} is below 1", "ask for at least one handle")
@@ -215,6 +228,31 @@ def _cached_skeleton(solid: Solid, count: int, cache: Cache, solid_key: str) -> 
 
     arrays = cache.get_or_compute("skeleton", key, compute)
     return Handles(np.asarray(arrays["starts"], dtype=float), np.asarray(arrays["ends"], dtype=float))
+
+
+def _surface_skeleton(solid: Solid, count: int, cache: Cache, vertices: np.ndarray, faces: np.ndarray, spacing: float) -> Handles:
+    from importlib.metadata import version
+
+    from .skeleton import SKELETON_VERSION, repaired_for, surface_skeleton_handles
+
+    if count < 1:
+        raise HandleError(f"HandleSpec.count = {count} is below 1", "ask for at least one bone")
+    key = digest(
+        "surface-skeleton", vertices, faces, int(count), float(spacing), SKELETON_VERSION,
+        version("pygel3d"), version("libigl"), version("fast_simplification"),
+    )
+
+    def compute():
+        log.info("computing the curve skeleton of the %d-facet input surface (cached afterwards)", len(faces))
+        handles = surface_skeleton_handles(vertices, faces, count, spacing)
+        return {"starts": handles.starts, "ends": handles.ends}
+
+    arrays = cache.get_or_compute("skeleton", key, compute)
+    made = Handles(np.asarray(arrays["starts"], dtype=float), np.asarray(arrays["ends"], dtype=float))
+    fitted = repaired_for(solid, made)
+    if fitted is not made:
+        log.info("the surface's skeleton was fitted to this volume mesh (a bone without volume vertices of its own merged or dropped)")
+    return fitted
 
 
 def prepare(
@@ -270,7 +308,9 @@ def prepare(
             solid, solid_key = carried.solid, digest(solid_key, "without-small-parts", carried.removed_elements)
         notices.extend([carried.notice] if carried.notice else [])
     lap("small parts")
-    chosen = choose_handles(handles, solid, defaults, cache, solid_key)
+    meshed_by_tetwild = mesh.dim == 3 and mesh.tets is None and builtin is None
+    surface = (mesh.vertices, mesh.faces, volume.edge_length * mesh.diagonal) if meshed_by_tetwild else None
+    chosen = choose_handles(handles, solid, defaults, cache, solid_key, surface=surface)
     lap("handles")
     if chosen.dim != solid.dim:
         raise HandleError(f"handles are {chosen.dim}D but the shape is {solid.dim}D", f"give {solid.dim}D handles")

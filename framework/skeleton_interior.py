@@ -72,11 +72,11 @@ class SolidInterior:
     """A volume mesh's interior: point location in its elements."""
 
     def __init__(self, solid: Solid):
-        from .weights import _mean_edge_length, connected_parts
+        from .weights import mean_edge_length, connected_parts
 
         self.solid = solid
         self.diagonal = solid.diagonal
-        self.spacing = _mean_edge_length(solid)
+        self.spacing = mean_edge_length(solid)
         #: The resolution bones are measured in (framework/skeleton.py's MIN_BONE_EDGES).
         self.unit = self.spacing
         self.labels, self.part_count = connected_parts(solid)
@@ -253,7 +253,7 @@ class SurfaceInterior:
     def orphans(self, handles: Handles) -> list[int]:
         """The handles that the split of the lattice's nodes (framework/weights.py's rule for
         volume vertices) leaves with fewer than :data:`MIN_OWN_NODES` of their own."""
-        from .weights import _split_shared_vertices
+        from .weights import split_shared_vertices
 
         h = self.unit
         claimed = []
@@ -261,7 +261,7 @@ class SurfaceInterior:
             samples = max(2, int(np.ceil(np.linalg.norm(end - start) / (0.5 * h))) + 1)
             points = start + np.linspace(0.0, 1.0, samples)[:, None] * (end - start)
             claimed.append(np.unique(self._own_tree.query(points)[1]))
-        owned, _ = _split_shared_vertices(self.own_nodes, handles, claimed, h)
+        owned, _ = split_shared_vertices(self.own_nodes, handles, claimed, h)
         holders = np.bincount(np.concatenate(owned), minlength=len(self.own_nodes))
         return [j for j, ids in enumerate(owned) if (holders[ids] == 1).sum() < MIN_OWN_NODES]
 

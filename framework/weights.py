@@ -26,11 +26,11 @@ def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:
     after the split (its weight would be undefined).
     """
     check_inside(solid, handles)
-    spacing = _mean_edge_length(solid)
+    spacing = mean_edge_length(solid)
     check_bones_are_apart(handles, spacing)
     claimed = claimed_vertices(solid, handles, spacing)
     check_every_part_has_a_handle(solid, claimed)
-    owned, orphans = _split_shared_vertices(solid.vertices, handles, claimed, spacing)
+    owned, orphans = split_shared_vertices(solid.vertices, handles, claimed, spacing)
     if orphans:
         j, rivals = orphans[0]
         raise HandleError(
@@ -56,8 +56,8 @@ def claimed_vertices(solid: Solid, handles: Handles, spacing: float) -> list[np.
 
 def handles_without_vertices(solid: Solid, handles: Handles) -> list[int]:
     """The handles that the split of shared vertices leaves with no vertex of their own."""
-    spacing = _mean_edge_length(solid)
-    _, orphans = _split_shared_vertices(solid.vertices, handles, claimed_vertices(solid, handles, spacing), spacing)
+    spacing = mean_edge_length(solid)
+    _, orphans = split_shared_vertices(solid.vertices, handles, claimed_vertices(solid, handles, spacing), spacing)
     return [j for j, _ in orphans]
 
 
@@ -70,7 +70,7 @@ def point_segment_distance(points: np.ndarray, starts: np.ndarray, ends: np.ndar
     return np.linalg.norm(points - nearest, axis=1)
 
 
-def _split_shared_vertices(vertices: np.ndarray, handles: Handles, claimed: list[np.ndarray], spacing: float):
+def split_shared_vertices(vertices: np.ndarray, handles: Handles, claimed: list[np.ndarray], spacing: float):
     """Each claimed vertex to the handle(s) nearest it; see :func:`handle_vertices`.
 
     Returns the vertices each handle keeps, and (handle, [rivals]) for each
@@ -264,7 +264,7 @@ def bbw_weights(solid: Solid, handles: Handles, *, max_iterations: int = 20) -> 
     return W
 
 
-def _mean_edge_length(solid: Solid) -> float:
+def mean_edge_length(solid: Solid) -> float:
     E = solid.elements
     corners = solid.vertices[E]
     return float(np.linalg.norm(corners[:, 1] - corners[:, 0], axis=1).mean())
@@ -302,3 +302,4 @@ def _bbw_per_part(solid: Solid, labels: np.ndarray, count: int, b: np.ndarray, b
         )
         W[np.ix_(vertices, handles)] = part_W
     return W
+
