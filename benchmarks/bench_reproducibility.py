@@ -61,7 +61,8 @@ def draw_volume_meshes(case_name: str, draws: int, folder: Path) -> list[tuple[P
     from supportless.framework.pipeline import build_solid, load_input
     from supportless.framework.volume import VolumeOptions
 
-    mesh_spec = CASES[case_name].mesh[0].split("=", 1)[1]
+    first = CASES[case_name].mesh[0]  # a file path, or mesh=NAME for a built-in
+    mesh_spec = f"builtin:{first.split('=', 1)[1]}" if first.startswith("mesh=") else first
     mesh, _, builtin = load_input(mesh_spec)
     out = []
     for d in range(draws):
