@@ -27,9 +27,9 @@ import time
 
 import numpy as np
 
-from supportless.framework.energy import Printer
-from supportless.framework.limits import Limits, measure_result, within
-from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+from supportless.framework.problems.energy import Printer
+from supportless.framework.problems.limits import Limits, measure_result, within
+from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
 from supportless.optimizers import Termination, minimize
 
 from .common import best_of, machine, require_bunny, table

@@ -22,8 +22,8 @@ from .common import ROOT, machine, require_bunny, table
 
 EVAL_SNIPPET = r"""
 import time, numpy as np
-from supportless.framework.energy import Printer
-from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+from supportless.framework.problems.energy import Printer
+from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
 problem = build_problem(prepare({bunny!r}, handles=HandleSpec("auto", 11)), printer=Printer((0.0, 1.0, 0.0)))
 X = np.random.default_rng(0).uniform(problem.lower, problem.upper, size=(200, problem.num_parameters))
 problem.evaluate(X)

@@ -24,7 +24,7 @@ median of several calls) and CPU milliseconds per batch:
 8. the accuracy of the ray grid's overlap volume against the resolution, with
    and without the grid twist, on 40 random pairs of overlapping boxes;
 9. what a fused compiled kernel for the shared facet quantities gives
-   (measured here as first proposed; issue 11 adopted it: framework/facets.py).
+   (measured here as first proposed; issue 11 adopted it: framework/geometry/facets.py).
 """
 
 from __future__ import annotations
@@ -37,10 +37,10 @@ from pathlib import Path
 import numpy as np
 from numba import njit, prange
 
-from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
+from supportless.framework.problems.energy import DeformationBatch, EnergyContext, Printer
 from supportless.energies.raygrid import RayGrid
 from supportless.framework.registry import ENERGIES
-from supportless.framework.rig import Rig
+from supportless.framework.rigging.rig import Rig
 
 BUNNY = Path(__file__).resolve().parents[2] / "shared" / "meshes" / "stanford-bunny.obj"
 TERMS = ("arap", "overhang", "intersection")
@@ -64,7 +64,7 @@ def row(label: str, P: int, wall: float, cpu: float) -> str:
 
 
 def bunny_problem():
-    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
 
     prepared = prepare(str(BUNNY), handles=HandleSpec("auto", 11))
     return build_problem(prepared)
@@ -73,10 +73,10 @@ def bunny_problem():
 def proxy_context(edge_length: float, max_input_facets: int, handles: int = 11) -> EnergyContext:
     """A bunny proxy (tet edge length, input decimated to ``max_input_facets``)
     with inverse-distance weights."""
-    from supportless.framework.cache import Cache
-    from supportless.framework.mesh import load_mesh
-    from supportless.framework.pipeline import HandleSpec, build_solid, choose_handles
-    from supportless.framework.volume import VolumeOptions
+    from supportless.framework.plumbing.cache import Cache
+    from supportless.framework.meshes.mesh import load_mesh
+    from supportless.framework.problems.pipeline import HandleSpec, build_solid, choose_handles
+    from supportless.framework.rigging.volume import VolumeOptions
 
     solid, _ = build_solid(load_mesh(str(BUNNY)), VolumeOptions(edge_length=edge_length, max_input_facets=max_input_facets), Cache())
     chosen = choose_handles(HandleSpec("auto", handles), solid, None)
@@ -86,7 +86,7 @@ def proxy_context(edge_length: float, max_input_facets: int, handles: int = 11) 
 
 
 def random_parameters(context: EnergyContext, P: int, seed: int = 0) -> np.ndarray:
-    from supportless.framework.skinning import parameter_bounds
+    from supportless.framework.rigging.skinning import parameter_bounds
 
     lower, upper = parameter_bounds(
         len(context.rig.handles), 3, max_angle=np.radians(30), max_translation=0.1, diagonal=context.rig.solid.diagonal

@@ -7,14 +7,14 @@ the points short PSO runs propose (their optimum and archive) with the default
 energy and with the ``support`` preset. Every shape is sliced by PrusaSlicer
 at ONE scale per mesh, the printer's print size: the rest shape's largest
 extent in the print frame becomes ``--size-mm`` (default
-``framework.energy.DEFAULT_PRINT_SIZE_MM``, the scale the app's final judge
+``framework.problems.energy.DEFAULT_PRINT_SIZE_MM``, the scale the app's final judge
 slices at) and every other shape of the mesh is printed at the rest shape's
 scale (as ``slice_meshes(..., reference=0)`` does); results are cached by
 :class:`benchmarks.slice_cache.SliceCache`. Each shape is scored by each proxy:
 
 * ``overhang/<variant>`` -- the overhang energy's variants count, area,
   prism, smooth at threshold alpha_max (margin 0), and ``overhang/prism-m10``,
-  the default energy's term (framework.pipeline.DEFAULT_TERMS' parameters);
+  the default energy's term (framework.problems.pipeline.DEFAULT_TERMS' parameters);
 * ``column-cast`` -- experiments.measure.support.support_volume on the written surface;
 * ``support`` -- the layer model (energies.support, its defaults) built at the
   slicer's scale (its mm per unit equals the slicer's, checked), and
@@ -86,7 +86,7 @@ class ReferenceCache(SliceCache):
 
     def save(self) -> None:
         if self.path is not None:
-            from supportless.framework.atomic import atomic_write_text
+            from supportless.framework.plumbing.atomic import atomic_write_text
 
             atomic_write_text(self.path, json.dumps(self.entries))
 
@@ -131,7 +131,7 @@ def slice_all(slices: SliceCache, meshes, up, scale: float, alpha_max: float, na
                 slices.entries[keys[i]] = entry
             found[i] = entry
         if slices.path is not None:
-            from supportless.framework.atomic import atomic_write_text
+            from supportless.framework.plumbing.atomic import atomic_write_text
 
             atomic_write_text(slices.path, json.dumps(slices.entries))
         log(f"    sliced {start + len(chunk)}/{len(todo)} ({seconds:.1f} s a shape)")
@@ -146,9 +146,9 @@ def measure_mesh(name: str, args, slices: SliceCache, references: ReferenceCache
     from supportless.energies.support_reference import reference_support
     from supportless.experiments.measure.slicer import common_scale
     from supportless.experiments.measure.support import support_volume
-    from supportless.framework.energy import EnergyContext, Printer
-    from supportless.framework.limits import Limits
-    from supportless.framework.pipeline import DEFAULT_TERMS, HandleSpec, build_problem, prepare
+    from supportless.framework.problems.energy import EnergyContext, Printer
+    from supportless.framework.problems.limits import Limits
+    from supportless.framework.problems.pipeline import DEFAULT_TERMS, HandleSpec, build_problem, prepare
 
     case = CASES[name]
     started = time.perf_counter()
@@ -240,8 +240,8 @@ def measure_noise(name: str, args, slices: SliceCache, log=print) -> list[float]
     spread is the slicer's own noise (its support grid against the part), which no proxy of
     the geometry can rank."""
     from supportless.experiments.measure.slicer import common_scale
-    from supportless.framework.energy import Printer
-    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
 
     case = CASES[name]
     prepared = prepare(case.spec, handles=HandleSpec())
@@ -255,7 +255,7 @@ def measure_noise(name: str, args, slices: SliceCache, log=print) -> list[float]
 
 
 def _parser() -> argparse.ArgumentParser:
-    from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
+    from supportless.framework.problems.energy import DEFAULT_PRINT_SIZE_MM
 
     parser = argparse.ArgumentParser(prog="python -m benchmarks.bench_fidelity", description=__doc__.split("\n\n")[0])
     parser.add_argument("--meshes", nargs="+", default=list(DEFAULT_MESHES), choices=sorted(CASES))
@@ -283,7 +283,7 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
-    from supportless.framework.atomic import atomic_write_text
+    from supportless.framework.plumbing.atomic import atomic_write_text
 
     if args.from_json:
         rows, notes, failures, noise = [], [], {}, {}

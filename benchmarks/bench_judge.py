@@ -29,7 +29,7 @@ DEFAULT_MESHES = ("cow", "fandisk", "bunny", "beetle", "suzanne", "teapot", "ogr
 def measure(name: str, turns: int, size_mm: float, alpha_max: float) -> dict:
     from benchmarks.bench_outcome import CASES
     from supportless.experiments.measure.slicer import SlicerSettings, slice_meshes
-    from supportless.framework.mesh import load_mesh
+    from supportless.framework.meshes.mesh import load_mesh
 
     case = CASES[name]
     mesh = load_mesh(case.spec)

@@ -63,8 +63,8 @@ def stages(mesh: str, cache_dir: str) -> dict[str, float]:
     import scipy.spatial  # noqa: F401
     import trimesh  # noqa: F401
 
-    from supportless.framework.cache import Cache
-    from supportless.framework.pipeline import prepare
+    from supportless.framework.plumbing.cache import Cache
+    from supportless.framework.problems.pipeline import prepare
 
     seconds = {"imports": time.perf_counter() - started}
     cache = Cache(cache_dir)
@@ -77,9 +77,9 @@ def app_stages(prepared, mesh: str, cache, seconds: dict) -> dict:
     """``seconds`` with what the app does after ``prepare``, timed, and the run's sizes
     (also called by a checkout's ``--before`` child: the imports are that checkout's)."""
     from supportless.experiments.print_direction import with_direction_notice
-    from supportless.framework.energy import Printer
-    from supportless.framework.limits import Limits
-    from supportless.framework.pipeline import build_problem
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.problems.limits import Limits
+    from supportless.framework.problems.pipeline import build_problem
 
     lap = time.perf_counter()
 
@@ -120,8 +120,8 @@ _BEFORE_STAGES = """
 import json, sys, time
 started = time.perf_counter()
 import igl, pytetwild, scipy.spatial, trimesh
-from supportless.framework.cache import Cache
-import supportless.framework.pipeline as pipeline
+from supportless.framework.plumbing.cache import Cache
+import supportless.framework.problems.pipeline as pipeline
 from benchmarks.bench_large import app_stages
 seconds = {"imports": time.perf_counter() - started}
 def timed(name, fn):

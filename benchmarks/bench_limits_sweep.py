@@ -15,9 +15,9 @@ import argparse
 import time
 
 from supportless.experiments.measure.metrics import hausdorff_after_alignment
-from supportless.framework.energy import Printer
-from supportless.framework.limits import Limits, step_back
-from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+from supportless.framework.problems.energy import Printer
+from supportless.framework.problems.limits import Limits, step_back
+from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
 from supportless.optimizers import Termination, minimize
 
 from .common import machine, require_bunny, table

@@ -73,7 +73,7 @@ from benchmarks.outcome_tables import (
 from benchmarks.slice_cache import SliceCache
 from supportless.experiments.schema import BoundsConf, Mode
 from supportless.experiments.measure.slicer import DEFAULT_TURNS
-from supportless.framework.energy import DEFAULT_ALPHA_MAX, DEFAULT_PRINT_SIZE_MM
+from supportless.framework.problems.energy import DEFAULT_ALPHA_MAX, DEFAULT_PRINT_SIZE_MM
 
 
 @dataclass(frozen=True)
@@ -147,8 +147,8 @@ ALL = BUILTINS_3D + SHARED_3D + BUILTINS_2D + ("woody",)
 
 
 def _default_term(name: str):
-    """The app's default term of this name (framework.pipeline.DEFAULT_TERMS)."""
-    from supportless.framework.pipeline import DEFAULT_TERMS
+    """The app's default term of this name (framework.problems.pipeline.DEFAULT_TERMS)."""
+    from supportless.framework.problems.pipeline import DEFAULT_TERMS
 
     return next(t for t in DEFAULT_TERMS if t.name == name)
 
@@ -217,7 +217,7 @@ class Settings:
 
 
 def _terms(settings: Settings):
-    from supportless.framework.pipeline import TermSpec
+    from supportless.framework.problems.pipeline import TermSpec
 
     return (
         TermSpec("arap", settings.w_arap),
@@ -230,7 +230,7 @@ def _spec(printer, settings: Settings):
     """The experiments.solve.ProblemSpec of one column of runs."""
     from supportless.experiments.solve import ProblemSpec
 
-    from supportless.framework.limits import Limits
+    from supportless.framework.problems.limits import Limits
 
     return ProblemSpec(printer, _terms(settings), settings.max_angle_deg, settings.max_translation, Limits() if settings.limits else None)
 
@@ -324,7 +324,7 @@ def _measure(rest_problem, problem, x: np.ndarray, alpha_max: float) -> tuple[di
     # The volume metrics (volume change, inverted elements) do not change under
     # the orientation's rigid turn, so the problem's own volume mesh serves.
     metrics = outcome_flat(problem, x, alpha_max, rest_V=rest_V)
-    from supportless.framework.limits import ElementGauge
+    from supportless.framework.problems.limits import ElementGauge
 
     solid = problem.rig.solid
     metrics["stretch"] = float(ElementGauge(solid.vertices, solid.elements)(problem.deform_volume(x)[None])[0][0])
@@ -352,8 +352,8 @@ def run_mesh(
     """
     from supportless.experiments.measure.slicer import common_scale
     from supportless.experiments.solve import judge_orientation, orient
-    from supportless.framework.energy import Printer
-    from supportless.framework.pipeline import HandleSpec, prepare
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.problems.pipeline import HandleSpec, prepare
 
     rows: list[Row] = []
     prepared_by_handles: dict[int | None, Any] = {}

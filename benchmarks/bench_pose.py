@@ -11,7 +11,7 @@ user runs it), and every figure of its row is measured on the files the run wrot
 * surface edge strain |l'/l - 1| of the written surface, area-weighted (each facet
   gives each of its three edges a third of its rest area; an edge shared by two
   facets so gets a third of each), as p50 / p90 / p99 / max: computed here from the
-  two STL files, independently of ``framework/limits.py``;
+  two STL files, independently of ``framework/problems/limits.py``;
 * the optimisation's wall time from ``result.json`` (``seconds``).
 
 Modes: ``deform`` (the pose preset), and with ``--orient`` also ``orient`` and

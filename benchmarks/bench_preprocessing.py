@@ -9,9 +9,9 @@ from __future__ import annotations
 import tempfile
 import time
 
-from supportless.framework.cache import Cache
-from supportless.framework.mesh import load_mesh
-from supportless.framework.pipeline import HandleSpec, prepare
+from supportless.framework.plumbing.cache import Cache
+from supportless.framework.meshes.mesh import load_mesh
+from supportless.framework.problems.pipeline import HandleSpec, prepare
 
 from .common import machine, require_bunny, table
 

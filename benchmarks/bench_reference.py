@@ -1,7 +1,7 @@
 """The reference workload of the published prototype, end to end.
 
 Shared bunny, default proxy, 11 automatic handles, the default energy and (by
-default) the default distortion limits (``framework.limits.Limits()``), PSO
+default) the default distortion limits (``framework.problems.limits.Limits()``), PSO
 with 200 particles x 120 iterations (24,000 evaluations), result written at
 full resolution. ``python -m benchmarks.bench_reference`` prints the split of
 the optimisation time across LBS, each energy (with the shared quantities it
@@ -29,11 +29,11 @@ from pathlib import Path
 
 import numpy as np
 
-from supportless.framework.cache import Cache
-from supportless.framework.energy import Printer
-from supportless.framework.limits import Limits
-from supportless.framework.mesh_formats import save_mesh
-from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+from supportless.framework.plumbing.cache import Cache
+from supportless.framework.problems.energy import Printer
+from supportless.framework.problems.limits import Limits
+from supportless.framework.meshes.mesh_formats import save_mesh
+from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
 from supportless.optimizers import Termination, minimize
 
 from .common import machine, require_bunny, table

@@ -54,22 +54,25 @@ class Row:
     volume_vertices: int | None = None
 
 
-def draw_volume_meshes(case_name: str, draws: int, folder: Path) -> list[tuple[Path, float]]:
-    """``draws`` fTetWild volume meshes of the case's surface (no cache), each written as a run's volume.npz."""
+def draw_volume_meshes(case_name: str, draws: int, folder: Path, edge_length: float | None = None) -> list[tuple[Path, float]]:
+    """``draws`` fTetWild volume meshes of the case's surface (no cache), each written as a run's volume.npz
+    (at ``edge_length``, relative to the diagonal; None: VolumeOptions' default)."""
     from supportless.experiments.replay import write_volume_mesh
-    from supportless.framework.cache import Cache
-    from supportless.framework.pipeline import build_solid, load_input
-    from supportless.framework.volume import VolumeOptions
+    from supportless.framework.plumbing.cache import Cache
+    from supportless.framework.problems.pipeline import build_solid, load_input
+    from supportless.framework.rigging.volume import VolumeOptions
 
     first = CASES[case_name].mesh[0]  # a file path, or mesh=NAME for a built-in
     mesh_spec = f"builtin:{first.split('=', 1)[1]}" if first.startswith("mesh=") else first
     mesh, _, builtin = load_input(mesh_spec)
     out = []
+    options = VolumeOptions() if edge_length is None else VolumeOptions(edge_length=edge_length)
+    tag = "" if edge_length is None else f"-e{edge_length:g}"
     for d in range(draws):
-        path = folder / f"{case_name}-draw{d}.npz"
+        path = folder / f"{case_name}{tag}-draw{d}.npz"
         if not path.exists():
             start = time.perf_counter()
-            solid, _ = build_solid(mesh, VolumeOptions(), Cache(enabled=False), builtin=builtin)
+            solid, _ = build_solid(mesh, options, Cache(enabled=False), builtin=builtin)
             write_volume_mesh(path, solid.vertices, solid.elements)
             out.append((path, time.perf_counter() - start))
         else:
@@ -163,6 +166,7 @@ def main(argv=None) -> int:
     parser.add_argument("--draws", type=int, default=5)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--config", action="append", default=[], help="NAME=OVERRIDES (space-separated); default base=")
+    parser.add_argument("--edge-length", type=float, help="the draws' volume.edge_length (and the runs'); default VolumeOptions'")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--markdown", type=Path)
     parser.add_argument("--from-json", type=Path)
@@ -180,7 +184,8 @@ def main(argv=None) -> int:
             data = json.loads(args.json.read_text())  # go on from a run that was stopped
         done = {(r["case"], r["preset"], r["config"], r["draw"], r["seed"]) for r in data["rows"]}
         for case in args.cases:
-            volumes = draw_volume_meshes(case, args.draws, workdir)
+            volumes = draw_volume_meshes(case, args.draws, workdir, args.edge_length)
+            edge = [] if args.edge_length is None else [f"volume.edge_length={args.edge_length:g}"]
             data["draw_seconds"].setdefault(case, [s for _, s in volumes])
             for preset in args.presets:
                 for name, overrides in configs:
@@ -188,7 +193,7 @@ def main(argv=None) -> int:
                         for seed in args.seeds:
                             if (case, preset, name, d, seed) in done:
                                 continue
-                            row = run_row(case, preset, name, overrides.split(), d, volume, seed, workdir)
+                            row = run_row(case, preset, name, [*edge, *overrides.split()], d, volume, seed, workdir)
                             data["rows"].append(asdict(row))
                             print(json.dumps(asdict(row)), flush=True)
                             if args.json:

@@ -203,9 +203,9 @@ def run(repeat: int = 15) -> str:
     from supportless.energies.arap import _max_rotation_trace_3d, _quadratic_and_covariances
     from supportless.energies.overhang import VARIANTS, _overhang_from_rows
     from supportless.energies.overlap_cast import overlap_batch_rows
-    from supportless.framework import skinning
-    from supportless.framework.facets import surface_heights_3d
-    from supportless.framework.limits import aligned_deviations
+    from supportless.framework.rigging import skinning
+    from supportless.framework.geometry.facets import surface_heights_3d
+    from supportless.framework.problems.limits import aligned_deviations
 
     from .bench_reference import PARTICLES, reference_problem
 

@@ -22,10 +22,10 @@ from pathlib import Path
 
 import numpy as np
 
-from supportless.framework.cache import Cache
-from supportless.framework.energy import DeformationBatch, Printer
-from supportless.framework.pipeline import DEFAULT_TERMS, HandleSpec, TermSpec, build_problem, prepare
-from supportless.framework.volume import VolumeOptions
+from supportless.framework.plumbing.cache import Cache
+from supportless.framework.problems.energy import DeformationBatch, Printer
+from supportless.framework.problems.pipeline import DEFAULT_TERMS, HandleSpec, TermSpec, build_problem, prepare
+from supportless.framework.rigging.volume import VolumeOptions
 
 from .common import ROOT, machine, require_bunny, table
 

@@ -8,7 +8,7 @@ Each library skeletonizes the same surface, the default volume mesh's boundary
 skeleton alone, its nodes, branch points (degree >= 3), leaves, loops, the
 share of nodes and of segment samples inside the solid (the volume mesh's point
 location), and whether a second call gives the same nodes. Then the
-handles=skeleton pipeline (framework/skeleton.py) at handles.count = 12: bones,
+handles=skeleton pipeline (framework/rigging/skeleton.py) at handles.count = 12: bones,
 joints, seconds, whether every bone is inside and the handle checks pass.
 """
 
@@ -26,9 +26,9 @@ MESHES = ["builtin:figure", "cow", "suzanne", "beetle", "teapot", "stanford-bunn
 
 
 def _solid(spec: str):
-    from supportless.framework.cache import Cache
-    from supportless.framework.pipeline import build_solid, load_input
-    from supportless.framework.volume import VolumeOptions
+    from supportless.framework.plumbing.cache import Cache
+    from supportless.framework.problems.pipeline import build_solid, load_input
+    from supportless.framework.rigging.volume import VolumeOptions
 
     if not spec.startswith("builtin:"):
         spec = str(SHARED_MESHES / f"{spec}.obj")
@@ -40,7 +40,7 @@ def _solid(spec: str):
 def _pygel(method: str):
     from pygel3d import graph, hmesh
 
-    from supportless.framework.skeleton import _quiet_stdout
+    from supportless.framework.rigging.skeleton import _quiet_stdout
 
     def run(vertices, faces):
         g = graph.from_mesh(hmesh.Manifold.from_triangles(vertices, faces.astype(np.int32)))
@@ -90,8 +90,8 @@ def _measure(solid, run):
     import scipy.sparse
     from scipy.sparse.csgraph import connected_components
 
-    from supportless.framework.skeleton import _boundary_surface
-    from supportless.framework.volume import containing_element
+    from supportless.framework.rigging.skeleton import _boundary_surface
+    from supportless.framework.rigging.volume import containing_element
 
     vertices, faces = _boundary_surface(solid)
     start = time.perf_counter()
@@ -117,8 +117,8 @@ def main(argv=None) -> None:
     parser.add_argument("--methods", nargs="*", default=list(METHODS))
     args = parser.parse_args(argv)
     warnings.filterwarnings("ignore")
-    from supportless.framework.skeleton import bones_inside, skeleton_handles
-    from supportless.framework.weights import handle_vertices
+    from supportless.framework.rigging.skeleton import bones_inside, skeleton_handles
+    from supportless.framework.rigging.weights import handle_vertices
 
     print(f"machine: {machine()}\n")
     rows, ours = [], []

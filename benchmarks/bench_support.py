@@ -32,8 +32,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--repeat", type=int, default=5)
     args = parser.parse_args(argv)
     from supportless.energies.support import SupportEnergy
-    from supportless.framework.energy import Printer
-    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
 
     prepared = prepare(str(require_bunny()), handles=HandleSpec("auto", 11))
     problem = build_problem(prepared, printer=Printer((0.0, 1.0, 0.0)))

@@ -1,7 +1,7 @@
 """The fidelity benchmark's shapes: the rest pose, random poses and optimizer points, each within the limits.
 
 A proxy is judged on the shapes it must rank. Three kinds per mesh, every one
-kept within the default distortion limits (:class:`framework.limits.Limits`):
+kept within the default distortion limits (:class:`framework.problems.limits.Limits`):
 
 ``rest``
     x = 0, within every limit by construction.
@@ -18,7 +18,7 @@ kept within the default distortion limits (:class:`framework.limits.Limits`):
 
 "Within the limits" is checked twice, as the app does: on the proxy (the
 problem's constraint values, what the optimizer sees, all <= 0) and on the
-written full-resolution result (:func:`framework.limits.measure_result`, what
+written full-resolution result (:func:`framework.problems.limits.measure_result`, what
 the final judge steps back to). A point breaking either is stepped back.
 """
 
@@ -52,9 +52,9 @@ class Shape:
 
 
 def energy_terms(name: str):
-    """The TermSpecs of an energy preset: ``default`` (framework.pipeline.DEFAULT_TERMS)
+    """The TermSpecs of an energy preset: ``default`` (framework.problems.pipeline.DEFAULT_TERMS)
     or ``support`` (experiments/conf/energy/support.yaml: arap 4, support 1, intersection 10)."""
-    from supportless.framework.pipeline import DEFAULT_TERMS, TermSpec
+    from supportless.framework.problems.pipeline import DEFAULT_TERMS, TermSpec
 
     if name == "default":
         return DEFAULT_TERMS
@@ -73,7 +73,7 @@ def proxy_feasible(problem, X: np.ndarray) -> np.ndarray:
 
 def written_within(problem, x: np.ndarray) -> tuple[bool, dict[str, float]]:
     """Whether the written full-resolution result at x keeps every limit, and the measured values."""
-    from supportless.framework.limits import measure_result, within
+    from supportless.framework.problems.limits import measure_result, within
 
     measured = measure_result(problem, np.asarray(x, float))
     return within(problem.limits, measured), measured
@@ -143,8 +143,8 @@ def optimizer_shapes(
     (the first ``candidates`` of them by objective, None: all), each stepped into the limits
     on the written result (as the final judge does)."""
     from supportless.experiments.select import candidate_points
-    from supportless.framework.limits import Limits
-    from supportless.framework.pipeline import build_problem
+    from supportless.framework.problems.limits import Limits
+    from supportless.framework.problems.pipeline import build_problem
     from supportless.framework.registry import OPTIMIZERS
     from supportless.optimizers import Archive, Termination
 

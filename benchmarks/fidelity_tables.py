@@ -16,7 +16,7 @@ PROXIES = (
 )
 #: Proxies that estimate a volume in mm^3 (calibrated to filament mm).
 CALIBRATED = ("support", "support/no-bridges", "reference")
-#: The default energy's support term (framework.pipeline.DEFAULT_TERMS) and the layer model.
+#: The default energy's support term (framework.problems.pipeline.DEFAULT_TERMS) and the layer model.
 HEADLINE = ("overhang/prism-m10", "column-cast", "support", "support/no-bridges", "reference")
 #: The issue's goals.
 GOAL_RHO, GOAL_REGRET, GOAL_ERROR = 0.9, 0.05, 0.10

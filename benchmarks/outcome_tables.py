@@ -47,7 +47,7 @@ def column_reduction(row: Row) -> float:
     return _reduction(row.metrics["support_volume"], row.metrics["rest_support_volume"])
 
 
-# The default limits (framework.limits.Limits), read by the independent outcome metrics.
+# The default limits (framework.problems.limits.Limits), read by the independent outcome metrics.
 HAUSDORFF_LIMIT = 0.05
 VOLUME_LIMIT = 0.01
 STRETCH_LIMIT = 0.10

@@ -37,9 +37,9 @@ from numba import njit, prange
 
 import igl
 
-from supportless.framework.energy import DeformationBatch, EnergyContext
+from supportless.framework.problems.energy import DeformationBatch, EnergyContext
 from supportless.framework.errors import ConfigError
-from supportless.framework.quaternion import horn_top_eigen
+from supportless.framework.geometry.quaternion import horn_top_eigen
 from supportless.framework.registry import ENERGIES
 
 # igl.cotmatrix_entries' column order: the element-local edges (i, j) it weighs.
@@ -83,7 +83,7 @@ def cluster_elements(weights: np.ndarray, elements: np.ndarray, clusters: int | 
 def _jacobi_block(S, t):
     """max over rotations R of tr(R S[t]): the largest eigenvalue of Horn's
     symmetric 4 x 4 quaternion matrix (backward stable, no SVD), found by
-    Jacobi sweeps (framework/quaternion.py)."""
+    Jacobi sweeps (framework/geometry/quaternion.py)."""
     return horn_top_eigen(S[t])[0]
 
 

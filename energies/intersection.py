@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from supportless.framework.energy import DeformationBatch, EnergyContext
+from supportless.framework.problems.energy import DeformationBatch, EnergyContext
 from supportless.framework.errors import ConfigError
 from .overlap_cast import edge_table
 from .raygrid import RayGrid

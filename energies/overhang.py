@@ -32,9 +32,9 @@ import dataclasses
 import numpy as np
 from numba import njit, prange
 
-from supportless.framework.energy import DEFAULT_ALPHA_MAX, DeformationBatch, EnergyContext, check_alpha_max
+from supportless.framework.problems.energy import DEFAULT_ALPHA_MAX, DeformationBatch, EnergyContext, check_alpha_max
 from supportless.framework.errors import ConfigError
-from supportless.framework.facets import area_and_up_dot, crosses_and_centroid_heights
+from supportless.framework.geometry.facets import area_and_up_dot, crosses_and_centroid_heights
 from supportless.framework.registry import ENERGIES
 
 VARIANTS = ("count", "area", "prism", "smooth")
@@ -205,7 +205,7 @@ def _overhang_sums(areas, up_dot, heights, tau, plate_tolerance, variant):
 def _overhang_from_rows(V, heights, F, up, tau, plate_tolerance, variant):
     """:func:`_overhang_sums` straight from the deformed surface rows and
     their vertex heights (V, F and up as for
-    :func:`framework.facets.surface_geometry_3d`, ``heights`` (P, s) its
+    :func:`framework.geometry.facets.surface_geometry_3d`, ``heights`` (P, s) its
     vertex heights, which the intersection term reads too), the same values
     bit for bit: each facet's area, n . d_p and centroid height are made and
     used in the pass, instead of written as three (P, f) arrays and read back."""

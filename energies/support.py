@@ -81,7 +81,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
-from supportless.framework.energy import DeformationBatch, EnergyContext
+from supportless.framework.problems.energy import DeformationBatch, EnergyContext
 from supportless.framework.errors import ConfigError
 from supportless.framework.registry import ENERGIES
 

@@ -61,11 +61,11 @@ def execute_in_child(execute: Callable[[DictConfig, Path], dict[str, Any]], cfg:
 
     A worker that has itself run a parallel kernel on GNU OpenMP cannot fork
     one that runs kernels (numba would terminate the child,
-    :mod:`framework.threads`): it then runs the job itself, with a warning.
+    :mod:`framework.plumbing.threads`): it then runs the job itself, with a warning.
     """
     import pickle
 
-    from supportless.framework.threads import openmp_started
+    from supportless.framework.plumbing.threads import openmp_started
 
     if openmp_started():
         # numba would terminate a child forked now at its first parallel kernel

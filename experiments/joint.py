@@ -45,10 +45,10 @@ from typing import Any, Callable, Iterable, Sequence
 
 import numpy as np
 
-from supportless.framework.limits import measure_result, step_back
-from supportless.framework.orientation import OrientationResult, rotate_rig
-from supportless.framework.pipeline import Prepared
-from supportless.framework.problem import OutputSurface, Problem
+from supportless.framework.problems.limits import measure_result, step_back
+from supportless.framework.rigging.orientation import OrientationResult, rotate_rig
+from supportless.framework.problems.pipeline import Prepared
+from supportless.framework.problems.problem import OutputSurface, Problem
 from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.orientation import distinct_orientations, orientation_at
 

@@ -1,7 +1,7 @@
-"""Writers for a run's files: JSON here, STL and OBJ from :mod:`framework.mesh_formats`, every one atomic.
+"""Writers for a run's files: JSON here, STL and OBJ from :mod:`framework.meshes.mesh_formats`, every one atomic.
 
 Each writer builds the whole file in memory and renames it into place
-(:mod:`framework.atomic`), so a reader (a report, a user watching a sweep)
+(:mod:`framework.plumbing.atomic`), so a reader (a report, a user watching a sweep)
 never sees half a file, and a run killed while writing leaves the previous
 version intact.
 """
@@ -14,9 +14,9 @@ from typing import Any
 
 import numpy as np
 
-from supportless.framework.atomic import atomic_write_text
+from supportless.framework.plumbing.atomic import atomic_write_text
 # The mesh writers have one home, the framework's formats module; a run's files use them from here.
-from supportless.framework.mesh_formats import as_3d, write_obj, write_stl
+from supportless.framework.meshes.mesh_formats import as_3d, write_obj, write_stl
 from supportless.optimizers.result import json_float
 
 __all__ = ["jsonable", "write_json", "read_json", "write_stl", "write_obj", "as_3d", "RUN_FILES"]

@@ -2,7 +2,7 @@
 
 Many exports are +y up; a user who forgets ``printer=y_up`` optimises a part
 lying on its side. When one of the six axis directions gives a plate contact
-area (:func:`framework.plate_contact.contact_area`) at least
+area (:func:`framework.geometry.plate_contact.contact_area`) at least
 :data:`RATIO` times the given direction's, the run logs one line naming the
 override that selects it. The run itself is not changed.
 """
@@ -14,7 +14,7 @@ import logging
 
 import numpy as np
 
-from supportless.framework.plate_contact import AXES, axis_contact_areas, contact_area
+from supportless.framework.geometry.plate_contact import AXES, axis_contact_areas, contact_area
 
 log = logging.getLogger(__name__)
 
@@ -75,7 +75,7 @@ def with_direction_notice(prepared, mesh_spec: str, direction, *, label: str, lo
     """``prepared`` with the print-direction notice added (and logged) when a
     mesh file in 3D rests far better on another axis; built-in shapes are as
     designed and get none."""
-    from supportless.framework.mesh import parse_builtin_spec
+    from supportless.framework.meshes.mesh import parse_builtin_spec
 
     output = prepared.output
     if parse_builtin_spec(mesh_spec) is not None or np.asarray(output.vertices).shape[1] != 3:

@@ -15,7 +15,7 @@ from typing import Mapping, Sequence
 
 import numpy as np
 
-from supportless.framework.frames import to_z_up
+from supportless.framework.geometry.frames import to_z_up
 
 __all__ = ["render_shape", "plot_convergence", "read_history", "risky_mask", "figure_to_png", "figure_png_bytes", "pyplot"]
 
@@ -44,13 +44,13 @@ def figure_png_bytes(figure, dpi: int = 110) -> bytes:
 
 def figure_to_png(figure, path: str | Path, dpi: int = 110) -> None:
     """Save a figure as PNG atomically and close it."""
-    from supportless.framework.atomic import atomic_write_bytes
+    from supportless.framework.plumbing.atomic import atomic_write_bytes
 
     atomic_write_bytes(path, figure_png_bytes(figure, dpi))
 
 
 def _boundary_edges(faces: np.ndarray) -> np.ndarray:
-    from supportless.framework.solid import boundary_facets
+    from supportless.framework.geometry.solid import boundary_facets
 
     return boundary_facets(faces)
 
@@ -103,7 +103,7 @@ def render_shape(
     if len(F) > max_facets:
         # Draw a decimated copy (mplot3d slows down with the facet count); the
         # counts in the title are those of the full mesh.
-        from supportless.framework.volume import decimate
+        from supportless.framework.rigging.volume import decimate
 
         V, F = decimate(V, F, max_facets)
         risky = risky_mask(V, F, up, alpha_max)

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from supportless.experiments.outputs import VOLUME_NPZ
-from supportless.framework.atomic import atomic_write_bytes
+from supportless.framework.plumbing.atomic import atomic_write_bytes
 from supportless.framework.errors import ConfigError
 
 

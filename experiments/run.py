@@ -18,7 +18,7 @@ result.json       objective, every term and the outcome metrics before and after
 history.jsonl     one line of scalars per iteration
 rest.stl          the input at full resolution, on the plate
 deformed.stl/obj  the result at full resolution, on the plate
-handles.json      the handles used (framework.handles format), in the input's frame
+handles.json      the handles used (framework.rigging.handles format), in the input's frame
 volume.npz        the volume mesh used (fTetWild's differs every call): with
                   handles.json, ``volume.path=<this folder> handles=file
                   handles.path=<this folder>/handles.json`` repeats the run exactly
@@ -57,7 +57,7 @@ from supportless.experiments.record import METRICS_SECTION, SLICER_SECTION, RunR
 from supportless.experiments.signals import deferred_interrupts, sigterm_as_interrupt
 from supportless.experiments.validate import validate
 from supportless.framework.errors import SupportlessError
-from supportless.framework.limits import describe as describe_limits
+from supportless.framework.problems.limits import describe as describe_limits
 
 log = logging.getLogger("supportless")
 
@@ -69,7 +69,7 @@ def execute(cfg: DictConfig, out_dir: Path) -> dict[str, Any]:
     from supportless.experiments.joint import turn_in_words
     from supportless.experiments.print_direction import with_direction_notice
     from supportless.experiments.solve import Budget, plan
-    from supportless.framework.pipeline import prepare
+    from supportless.framework.problems.pipeline import prepare
     from supportless.optimizers import CheckpointWriter, HistoryWriter, Status
 
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -200,7 +200,7 @@ def _volume_source(settings) -> dict[str, Any]:
     the sweep folder)."""
     from supportless.experiments.isolation import sweep_dir
     from supportless.experiments.replay import read_volume_mesh
-    from supportless.framework.cache import Cache
+    from supportless.framework.plumbing.cache import Cache
 
     if settings.volume_path is not None:
         return {"volume_mesh": read_volume_mesh(settings.volume_path), "volume_label": f"file {settings.volume_path}"}
@@ -217,7 +217,7 @@ SWEEP_VOLUMES = "volume-meshes"
 def _write_run_inputs(out_dir: Path, prepared, record: RunRecord) -> None:
     """volume.npz and handles.json (in the input's frame), with their digests in result.json."""
     from supportless.experiments.replay import write_volume_mesh
-    from supportless.framework.handles import write_handles
+    from supportless.framework.rigging.handles import write_handles
 
     inputs = prepared.inputs
     write_volume_mesh(out_dir / outputs.VOLUME_NPZ, inputs.volume_vertices, inputs.volume_elements)
@@ -330,7 +330,7 @@ def _own_size(prepared, settings, dim: int) -> float:
     """A file's own print size: the largest extent of its surface in the print frame, in its units
     (read as mm), with a notice when that is an implausible size for a print."""
     from supportless.experiments.measure.slicer import to_z_up
-    from supportless.framework.energy import Printer
+    from supportless.framework.problems.energy import Printer
 
     V = np.asarray(prepared.output.vertices, dtype=float)
     printer = Printer(settings.direction, 45.0) if settings.direction is not None else Printer.default(dim)

@@ -23,9 +23,9 @@ from omegaconf import MISSING
 from supportless.experiments.measure.slicer import DEFAULT_TURNS
 from supportless.experiments.joint import DEFAULT_CANDIDATES
 from supportless.experiments.select import DEFAULT_FINALISTS
-from supportless.framework.limits import Limits
-from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
-from supportless.framework.volume import VolumeOptions
+from supportless.framework.problems.limits import Limits
+from supportless.framework.rigging.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
+from supportless.framework.rigging.volume import VolumeOptions
 
 SCHEMA_NAME = "supportless_schema"
 _LIMIT_DEFAULTS = Limits()
@@ -51,7 +51,7 @@ class MeshConf:
 
 
 class Pivot(str, enum.Enum):
-    """Where the handles turn (framework.pivots.PIVOTS): each handle's centroid,
+    """Where the handles turn (framework.rigging.pivots.PIVOTS): each handle's centroid,
     or each bone's joint, the end nearer its skeleton's root; ``chain``: at the joint,
     and carried by the bone it hangs from (forward kinematics)."""
 
@@ -71,7 +71,7 @@ class HandlesConf:
     path : only for ``handles=file``; ``source`` interpolates it.
     pivot : where each handle turns: ``centroid`` (its point or midpoint),
         ``joint`` (a bone's end nearer its skeleton's root) or ``chain`` (at that
-        joint, carried by the bone it hangs from; framework/pivots.py).
+        joint, carried by the bone it hangs from; framework/rigging/pivots.py).
     """
 
     source: Optional[str] = "default"
@@ -138,7 +138,7 @@ class BoundsConf:
 @dataclass
 class LimitsConf:
     """The largest distortion a result may have (null switches a limit off); the
-    defaults are framework.limits.Limits's: Hausdorff after the best rigid
+    defaults are framework.problems.limits.Limits's: Hausdorff after the best rigid
     alignment as a fraction of the diagonal, |volume change| as a fraction,
     the largest edge strain of the volume mesh, the ``strain_quantile``
     quantile of the surface's area-weighted edge strain, no inverted element,
@@ -178,7 +178,7 @@ class OrientationConf:
 
 @dataclass
 class VolumeConf:
-    """fTetWild options; the defaults are :class:`framework.volume.VolumeOptions`'s own.
+    """fTetWild options; the defaults are :class:`framework.rigging.volume.VolumeOptions`'s own.
 
     path : a run folder (or the volume.npz in it) whose volume mesh is used
         instead of meshing again: with ``handles=file handles.path=RUN/handles.json``

@@ -36,7 +36,7 @@ from typing import Any, Callable, Sequence
 
 import numpy as np
 
-from supportless.framework.limits import measure_result, step_back
+from supportless.framework.problems.limits import measure_result, step_back
 
 __all__ = ["Candidate", "Selection", "SliceFunction", "SlicerVerdict", "DEFAULT_FINALISTS", "candidate_points", "clear_gain", "judge_by_slicer", "select"]
 

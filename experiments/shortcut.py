@@ -33,7 +33,7 @@ _PLAIN_VALUE = re.compile(r"[A-Za-z0-9_./+@%-]+")
 
 
 def _mesh_suffixes() -> tuple[str, ...]:
-    from supportless.framework.mesh import SUPPORTED_SUFFIXES
+    from supportless.framework.meshes.mesh import SUPPORTED_SUFFIXES
 
     return SUPPORTED_SUFFIXES
 

@@ -27,12 +27,12 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from supportless.framework.energy import Printer
-from supportless.framework.limits import Limits
+from supportless.framework.problems.energy import Printer
+from supportless.framework.problems.limits import Limits
 from supportless.framework.errors import ConfigError
-from supportless.framework.orientation import OrientationResult, rotate_rig
-from supportless.framework.pipeline import Prepared, TermSpec, build_problem
-from supportless.framework.problem import OutputSurface, Problem
+from supportless.framework.rigging.orientation import OrientationResult, rotate_rig
+from supportless.framework.problems.pipeline import Prepared, TermSpec, build_problem
+from supportless.framework.problems.problem import OutputSurface, Problem
 from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.optimizer import interrupt_inside
 from supportless.optimizers.orientation import OrientationOptions, distinct_orientations, orientation_at, search_orientation
@@ -66,7 +66,7 @@ class ProblemSpec:
     max_angle_deg: float
     max_translation: float
     limits: Limits | None = None
-    pivot: str = "centroid"  # handles.pivot: where the handles turn (framework.pivots)
+    pivot: str = "centroid"  # handles.pivot: where the handles turn (framework.rigging.pivots)
 
     def build(self, prepared: Prepared) -> Problem:
         return build_problem(

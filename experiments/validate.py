@@ -29,10 +29,10 @@ class Settings:
 
     mesh_spec: str
     mesh_name: str
-    handles: Any  # framework.pipeline.HandleSpec
-    volume: Any  # framework.volume.VolumeOptions
-    cache: Any  # framework.cache.Cache
-    terms: list  # [framework.pipeline.TermSpec]
+    handles: Any  # framework.problems.pipeline.HandleSpec
+    volume: Any  # framework.rigging.volume.VolumeOptions
+    cache: Any  # framework.plumbing.cache.Cache
+    terms: list  # [framework.problems.pipeline.TermSpec]
     energy_label: str
     optimizer: Any  # optimizers.optimizer.Optimizer
     optimizer_name: str
@@ -45,13 +45,13 @@ class Settings:
     seed: int
     resume: Any  # optimizers.checkpoint.Checkpoint or None
     mode: Mode = Mode.orient_deform
-    orientation_term: Any = None  # framework.pipeline.TermSpec the orientation search minimises
-    limits: Any = None  # framework.limits.Limits
+    orientation_term: Any = None  # framework.problems.pipeline.TermSpec the orientation search minimises
+    limits: Any = None  # framework.problems.limits.Limits
     slicer_top_k: int = 0  # the final judge's candidates (0: the optimum is returned)
     archive_size: int = 16
     size_mm: float | None = 50.0  # printer.size_mm: the support model's and the judge's print scale (None: the file's own, see at_size)
     orientation_candidates: int = 1  # orientation.candidates: the placements orient_deform deforms
-    pivot: str = "centroid"  # handles.pivot: where the handles turn (framework.pivots)
+    pivot: str = "centroid"  # handles.pivot: where the handles turn (framework.rigging.pivots)
     slicer_turns: int = 1  # select.turns
     slicer_finalists: int = 2  # select.finalists
     slicer_profile: Any = None  # experiments.measure.slicer_profile.SlicerProfile of printer.slicer_config
@@ -84,7 +84,7 @@ class Settings:
     def problem_spec(self, dim: int):
         """The experiments.solve.ProblemSpec of these settings for a shape of dimension ``dim``."""
         from supportless.experiments.solve import ProblemSpec
-        from supportless.framework.energy import Printer
+        from supportless.framework.problems.energy import Printer
 
         printer = (
             Printer(self.direction, self.alpha_max, self.size_mm)
@@ -164,10 +164,10 @@ def _unknown_keys(node: Any, schema_type: type, prefix: str = "") -> list[str]:
 
 def _tiny_context(dim: int, alpha_max: float):
     """An EnergyContext on one simplex with one handle, to try energy parameters on."""
-    from supportless.framework.energy import EnergyContext, Printer
-    from supportless.framework.handles import Handles
-    from supportless.framework.rig import Rig
-    from supportless.framework.solid import Solid, boundary_facets
+    from supportless.framework.problems.energy import EnergyContext, Printer
+    from supportless.framework.rigging.handles import Handles
+    from supportless.framework.rigging.rig import Rig
+    from supportless.framework.geometry.solid import Solid, boundary_facets
 
     vertices = np.vstack([np.zeros(dim), np.eye(dim)])
     elements = np.arange(dim + 1)[None]
@@ -212,14 +212,14 @@ def validate(cfg: DictConfig) -> Settings:
         (ConfigError, MeshError, HandleError) naming the key and the fix.
     """
     from supportless.experiments.shortcut import check_paths_are_used
-    from supportless.framework.cache import Cache
-    from supportless.framework.energy import Printer
-    from supportless.framework.mesh import parse_builtin_spec
+    from supportless.framework.plumbing.cache import Cache
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.meshes.mesh import parse_builtin_spec
     from supportless.experiments.solve import orientation_term
-    from supportless.framework.pipeline import HandleSpec, TermSpec
+    from supportless.framework.problems.pipeline import HandleSpec, TermSpec
     from supportless.framework.registry import ENERGIES, OPTIMIZERS
-    from supportless.framework.shapes import builtin_names
-    from supportless.framework.volume import VolumeOptions
+    from supportless.framework.meshes.shapes import builtin_names
+    from supportless.framework.rigging.volume import VolumeOptions
     from supportless.optimizers import Termination
 
     unknown = _unknown_keys(cfg, schema.Config)
@@ -255,7 +255,7 @@ def validate(cfg: DictConfig) -> Settings:
                 f"use one of {', '.join(builtin_names())} (mesh=NAME, or mesh.spec=builtin:NAME2d in 2D)",
             )
     else:
-        from supportless.framework.mesh import SUPPORTED_SUFFIXES
+        from supportless.framework.meshes.mesh import SUPPORTED_SUFFIXES
 
         path = _absolute(mesh_spec)
         if path.is_dir():
@@ -323,7 +323,7 @@ def validate(cfg: DictConfig) -> Settings:
         slicer_profile = load_profile(_absolute(str(cfg.printer.slicer_config)))
     alpha_max = cfg.printer.alpha_max
     if alpha_max is None:
-        from supportless.framework.energy import DEFAULT_ALPHA_MAX
+        from supportless.framework.problems.energy import DEFAULT_ALPHA_MAX
 
         alpha_max = slicer_profile.alpha_max if slicer_profile is not None and slicer_profile.alpha_max is not None else DEFAULT_ALPHA_MAX
     alpha_max = _number(
@@ -332,7 +332,7 @@ def validate(cfg: DictConfig) -> Settings:
     )
     size_mm = cfg.printer.size_mm
     if size_mm is None and builtin is not None:
-        from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM
+        from supportless.framework.problems.energy import DEFAULT_PRINT_SIZE_MM
 
         size_mm = DEFAULT_PRINT_SIZE_MM  # a built-in shape has no units of its own
     if size_mm is not None:  # None: a file at its own size, known once it is read (Settings.at_size)
@@ -350,7 +350,7 @@ def validate(cfg: DictConfig) -> Settings:
             # A file's dimension is known once it is read: read it now (only when a
             # direction is given) rather than after its volume mesh; through the
             # cache, so that prepare loads the parsed arrays instead of parsing again.
-            from supportless.framework.mesh import load_mesh
+            from supportless.framework.meshes.mesh import load_mesh
 
             dim = load_mesh(mesh_spec, cache=cache).dim
         if len(direction) != dim:
@@ -455,8 +455,8 @@ def validate(cfg: DictConfig) -> Settings:
 
 
 def _limits(node: Any):
-    """framework.limits.Limits of the ``limits`` block, its errors in config terms."""
-    from supportless.framework.limits import Limits
+    """framework.problems.limits.Limits of the ``limits`` block, its errors in config terms."""
+    from supportless.framework.problems.limits import Limits
 
     values = {}
     for name in ("hausdorff", "volume", "stretch", "strain", "overlap"):

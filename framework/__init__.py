@@ -1,9 +1,9 @@
 """supportless core: mesh -> solid -> handles -> weights -> skinning -> energies -> problem."""
 
-from . import threads as _threads
+from .plumbing import threads as _threads
 
 # Before any parallel kernel runs: OpenMP where it loads, else workqueue (see
-# framework/threads.py for why, and for what a fork after a kernel costs).
+# framework/plumbing/threads.py for why, and for what a fork after a kernel costs).
 _threads.choose_threading_layer()
 _threads.warn_at_unsafe_forks()
 

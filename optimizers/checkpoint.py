@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from supportless.framework.atomic import atomic_write_bytes
+from supportless.framework.plumbing.atomic import atomic_write_bytes
 from supportless.framework.errors import ConfigError
 
 from .termination import StallTracker, Termination
@@ -50,7 +50,7 @@ class Checkpoint:
 
 
 def save_checkpoint(checkpoint: Checkpoint, path: str | os.PathLike) -> Path:
-    """Pickle ``checkpoint`` to ``path`` atomically (:mod:`framework.atomic`).
+    """Pickle ``checkpoint`` to ``path`` atomically (:mod:`framework.plumbing.atomic`).
 
     A crash while writing leaves the previous checkpoint intact.
     """

@@ -2,7 +2,7 @@
 
 A constrained objective returns, besides its values, constraint values
 ``c (P, q)`` with ``c <= 0`` feasible (see
-:meth:`supportless.framework.problem.Problem.evaluate_constrained`). Their total
+:meth:`supportless.framework.problems.problem.Problem.evaluate_constrained`). Their total
 violation ``v = sum(max(c, 0))`` ranks points by Deb's feasibility rules
 (Deb 2000, "An efficient constraint handling method for genetic algorithms"):
 

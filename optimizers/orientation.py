@@ -3,7 +3,7 @@
 The orientation baseline (what Tweaker-style tools do) turns the whole shape
 rigidly and deforms nothing. Its search is an :class:`~optimizers.optimizer.Optimizer`
 over the parameters ``x = [t, angles]`` of a one-handle rig (see
-:func:`framework.orientation.rigid_rig`): every evaluation goes through the
+:func:`framework.rigging.orientation.rigid_rig`): every evaluation goes through the
 shared :class:`~optimizers.run.Run`, so it is counted, limited by the same
 :class:`~optimizers.termination.Termination` and reported in the same
 :class:`~optimizers.result.OptimizeResult` as a PSO or nlopt run. The
@@ -25,7 +25,7 @@ Search (deterministic for a given seed):
    heights along d_p); one iteration per evaluation, as in the nlopt adapter.
 
 The result's ``x`` is the best point evaluated; :func:`search_orientation`
-turns it into a :class:`~framework.orientation.OrientationResult`.
+turns it into a :class:`~framework.rigging.orientation.OrientationResult`.
 """
 
 from __future__ import annotations
@@ -36,10 +36,10 @@ from typing import Any, Callable, Iterable, Mapping
 
 import numpy as np
 
-from supportless.framework import skinning
-from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
-from supportless.framework.frames import axis_angle, plane_basis
-from supportless.framework.orientation import (
+from supportless.framework.rigging import skinning
+from supportless.framework.problems.energy import DeformationBatch, EnergyContext, Printer
+from supportless.framework.geometry.frames import axis_angle, plane_basis
+from supportless.framework.rigging.orientation import (
     OrientationResult,
     fibonacci_sphere,
     rigid_rig,

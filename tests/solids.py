@@ -5,7 +5,7 @@ Boxes are voxelised on the rectilinear grid of all their corner coordinates
 cube is split into 6 tetrahedra around its main diagonal (Kuhn subdivision, the
 same split in every cube, so the mesh is conforming); in 2D each square is split
 into 2 triangles. Elements are positively oriented and the boundary comes from
-:func:`framework.solid.boundary_facets`, so it is outward.
+:func:`framework.geometry.solid.boundary_facets`, so it is outward.
 """
 
 from __future__ import annotations
@@ -14,11 +14,11 @@ import itertools
 
 import numpy as np
 
-from supportless.framework.energy import EnergyContext, Printer
-from supportless.framework.handles import Handles
-from supportless.framework.rig import Rig
-from supportless.framework.skinning import dofs_per_handle, rotation_matrices
-from supportless.framework.solid import Solid, boundary_facets, simplex_volumes
+from supportless.framework.problems.energy import EnergyContext, Printer
+from supportless.framework.rigging.handles import Handles
+from supportless.framework.rigging.rig import Rig
+from supportless.framework.rigging.skinning import dofs_per_handle, rotation_matrices
+from supportless.framework.geometry.solid import Solid, boundary_facets, simplex_volumes
 
 _KUHN_TETS = np.array(
     [[0, 1 << a, (1 << a) | (1 << b), 7] for a, b, _ in itertools.permutations(range(3))]
@@ -148,7 +148,7 @@ def tetrahedralize_file(path, edge_length_fac: float = 0.1) -> Solid:
     import pytetwild
     import trimesh
 
-    from supportless.framework.volume import scratch_directory
+    from supportless.framework.rigging.volume import scratch_directory
 
     mesh = trimesh.load(str(path), force="mesh")
     with scratch_directory():  # fTetWild drops a debug file into the working directory

@@ -14,9 +14,9 @@ from conftest import SHARED_MESHES, missing
 
 @pytest.fixture(scope="module")
 def mushroom_problem():
-    from supportless.framework.energy import Printer
-    from supportless.framework.limits import Limits
-    from supportless.framework.pipeline import build_problem, prepare
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.problems.limits import Limits
+    from supportless.framework.problems.pipeline import build_problem, prepare
 
     prepared = prepare("builtin:mushroom")
     printer = Printer((0.0, 0.0, 1.0), 45.0)
@@ -26,7 +26,7 @@ def mushroom_problem():
 def _within_both(problem, x) -> bool:
     """Independent of the sampler's own bookkeeping: the proxy's constraint values and the
     written result's limits, measured afresh."""
-    from supportless.framework.limits import measure_result, within
+    from supportless.framework.problems.limits import measure_result, within
 
     proxy = problem.violations(np.asarray(x)[None])[0]
     return bool(np.all(proxy <= 0.0)) and within(problem.limits, measure_result(problem, np.asarray(x)))

@@ -31,9 +31,9 @@ def test_checkout_puts_the_commit_first_on_the_path(tmp_path):
     path = bench_large.checkout("HEAD", tmp_path)
     env = {**os.environ, "PYTHONPATH": str(path)}
     found = subprocess.run(
-        [sys.executable, "-c", "import supportless.framework.pipeline as p; print(p.__file__)"],
+        [sys.executable, "-c", "import supportless.framework.problems.pipeline as p; print(p.__file__)"],
         cwd=ROOT, env=env, capture_output=True, text=True, check=True,
     ).stdout.strip()
     assert found.startswith(str(tmp_path)) and found.endswith("pipeline.py")
-    committed = subprocess.run(["git", "show", "HEAD:framework/pipeline.py"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
-    assert (tmp_path / "source" / "framework" / "pipeline.py").read_text() == committed
+    committed = subprocess.run(["git", "show", "HEAD:framework/problems/pipeline.py"], cwd=ROOT, capture_output=True, text=True, check=True).stdout
+    assert (tmp_path / "source" / "framework" / "problems" / "pipeline.py").read_text() == committed

@@ -45,7 +45,7 @@ def compose_app(overrides: list[str], hydra: bool = False):
 
 
 def test_groups_have_the_documented_options():
-    from supportless.framework.shapes import builtin_names
+    from supportless.framework.meshes.shapes import builtin_names
 
     meshes = set(options("mesh"))
     assert {*builtin_names(), *(n + "2d" for n in builtin_names()), "file"} <= meshes
@@ -180,14 +180,14 @@ def test_alpha_sweep_spans_30_to_60_degrees():
 @pytest.fixture
 def no_work(monkeypatch):
     """Fail the test if the app gets as far as preparing the geometry."""
-    import supportless.framework.pipeline
-    import supportless.framework.volume
+    import supportless.framework.problems.pipeline
+    import supportless.framework.rigging.volume
 
     def forbidden(*args, **kwargs):
         raise AssertionError("the geometry pipeline ran although the config is invalid")
 
-    monkeypatch.setattr(supportless.framework.pipeline, "prepare", forbidden)
-    monkeypatch.setattr(supportless.framework.volume, "tetrahedralize", forbidden)
+    monkeypatch.setattr(supportless.framework.problems.pipeline, "prepare", forbidden)
+    monkeypatch.setattr(supportless.framework.rigging.volume, "tetrahedralize", forbidden)
 
 
 @pytest.fixture
@@ -344,7 +344,7 @@ def test_pso_yaml_lists_exactly_the_pso_option_defaults():
 def test_default_energy_yaml_is_the_pipeline_default_energy():
     import inspect
 
-    from supportless.framework.pipeline import DEFAULT_TERMS
+    from supportless.framework.problems.pipeline import DEFAULT_TERMS
     from supportless.framework.registry import ENERGIES
 
     terms = compose_app([]).energy.terms
@@ -364,9 +364,9 @@ def test_printer_and_bounds_defaults_have_one_home():
     import inspect
 
     from supportless.experiments.schema import BoundsConf, PrinterConf
-    from supportless.framework import pipeline
-    from supportless.framework.energy import DEFAULT_ALPHA_MAX, DEFAULT_PRINT_SIZE_MM, Printer
-    from supportless.framework.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
+    from supportless.framework.problems import pipeline
+    from supportless.framework.problems.energy import DEFAULT_ALPHA_MAX, DEFAULT_PRINT_SIZE_MM, Printer
+    from supportless.framework.rigging.skinning import DEFAULT_MAX_ANGLE_DEG, DEFAULT_MAX_TRANSLATION
 
     cfg = compose_app([])
     # null: the slicer profile's threshold when printer.slicer_config gives one, else the printer's default.
@@ -393,7 +393,7 @@ def test_every_alpha_max_default_in_the_package_is_the_printers():
     import inspect
     import pkgutil
 
-    from supportless.framework.energy import DEFAULT_ALPHA_MAX
+    from supportless.framework.problems.energy import DEFAULT_ALPHA_MAX
 
     seen = []
     for package in ("framework", "energies", "optimizers", "experiments"):
@@ -423,7 +423,7 @@ def test_limit_defaults_have_one_home():
 
     from supportless.experiments.schema import LimitsConf
     from supportless.experiments.validate import validate
-    from supportless.framework.limits import Limits
+    from supportless.framework.problems.limits import Limits
 
     cfg = compose_app([])
     defaults = {f.name: f.default for f in dataclasses.fields(Limits)}
@@ -471,7 +471,7 @@ def test_the_front_preset_sweeps_the_hausdorff_limit_with_the_stretch_limit_off(
 
 def test_the_pivot_choice_has_one_home_and_centroid_is_every_handles_default():
     from supportless.experiments.schema import HandlesConf, Pivot
-    from supportless.framework.pivots import PIVOTS
+    from supportless.framework.rigging.pivots import PIVOTS
 
     assert tuple(p.value for p in Pivot) == PIVOTS and HandlesConf.pivot.value == PIVOTS[0] == "centroid"
     for option in ("default", "auto"):

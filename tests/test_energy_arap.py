@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from supportless.energies.arap import ArapEnergy, cluster_elements, max_rotation_trace
-from supportless.framework.energy import DeformationBatch
+from supportless.framework.problems.energy import DeformationBatch
 from supportless.framework.errors import ConfigError
-from supportless.framework.skinning import deform, transforms
+from supportless.framework.rigging.skinning import deform, transforms
 from solids import box_union, make_context, rigid_parameters
 
 

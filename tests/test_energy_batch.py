@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from supportless.framework.energy import DeformationBatch, WeightedSum
+from supportless.framework.problems.energy import DeformationBatch, WeightedSum
 from supportless.framework.registry import ENERGIES
 from solids import box_union, make_context
 

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from supportless.energies.intersection import IntersectionEnergy
-from supportless.framework.energy import DeformationBatch
+from supportless.framework.problems.energy import DeformationBatch
 from supportless.framework.errors import ConfigError
 from supportless.energies.raygrid import RayGrid, print_frame
 from solids import box_union, concatenate, figure_with_arm, make_context, tee, tetrahedralize_file

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from supportless.energies.overhang import OverhangEnergy
-from supportless.framework.energy import DeformationBatch
+from supportless.framework.problems.energy import DeformationBatch
 from supportless.framework.errors import ConfigError
 from solids import box_union, make_context, rigid_parameters, tee
 
@@ -199,7 +199,7 @@ def test_plate_tolerance_must_be_a_number_at_least_zero():
 def test_the_overhang_angle_is_checked_in_one_place():
     """check_alpha_max is the range check of every overhang angle (the printer's and the energy's
     threshold), and the energy's tau is Printer.tau at that threshold: sin of the angle."""
-    from supportless.framework.energy import DEFAULT_ALPHA_MAX, Printer, check_alpha_max
+    from supportless.framework.problems.energy import DEFAULT_ALPHA_MAX, Printer, check_alpha_max
 
     assert check_alpha_max(45) == 45.0 and isinstance(check_alpha_max(np.int64(30)), float)
     for bad in (0, 90, -1.0, 95, float("nan"), True, "steep", None):

@@ -149,9 +149,9 @@ def test_every_job_writes_pictures_and_meshes_that_read_back(sweeps, app_env):
     recorded x, vertex for vertex and facet for facet, in every job of the sweep."""
     import trimesh
 
-    from supportless.framework.cache import Cache
-    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
-    from supportless.framework.volume import VolumeOptions
+    from supportless.framework.plumbing.cache import Cache
+    from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.rigging.volume import VolumeOptions
 
     root, _, _ = sweeps
     prepared = prepare(
@@ -184,9 +184,9 @@ def test_meshes_are_full_resolution_on_the_plate_and_match_x(sweeps, app_env):
     """Read the files back with trimesh and compare with the deformation of the recorded x."""
     import trimesh
 
-    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
-    from supportless.framework.cache import Cache
-    from supportless.framework.volume import VolumeOptions
+    from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.plumbing.cache import Cache
+    from supportless.framework.rigging.volume import VolumeOptions
 
     root, _, _ = sweeps
     job = job_dirs(root / "sweep")[0]
@@ -209,7 +209,7 @@ def test_meshes_are_full_resolution_on_the_plate_and_match_x(sweeps, app_env):
     rest = trimesh.load(job / "rest.stl", force="mesh")
     assert rest.volume == pytest.approx(40 * 12 * 12 + 32 * 12 * 8, rel=1e-4)  # the cantilever's column and arm
 
-    from supportless.framework.handles import read_handles
+    from supportless.framework.rigging.handles import read_handles
 
     handles = read_handles(job / "handles.json", 3)
     assert len(handles) == result["mesh"]["handles"]

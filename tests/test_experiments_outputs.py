@@ -1,6 +1,6 @@
 """The run writers (experiments.outputs: JSON) and pictures (experiments.render) on tiny inputs.
 
-The STL and OBJ writers are framework.mesh_formats's, tested in test_mesh.py.
+The STL and OBJ writers are framework.meshes.mesh_formats's, tested in test_mesh.py.
 """
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ def test_json_has_no_nan_and_no_temporary_files(tmp_path):
 
 
 def test_renders_count_the_risky_facets(tmp_path):
-    from supportless.framework.shapes import builtin_shape
+    from supportless.framework.meshes.shapes import builtin_shape
 
     shape = builtin_shape("mushroom")
     V, F = shape.mesh.vertices, shape.mesh.faces

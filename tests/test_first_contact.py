@@ -25,8 +25,8 @@ import trimesh
 
 from supportless.experiments.print_direction import direction_notice, override_for
 from supportless.experiments.shortcut import expand_run_arguments, hydra_quoted, path_override
-from supportless.framework.plate_contact import axis_contact_areas, contact_area
-from supportless.framework.textio import ascii_ply, decode
+from supportless.framework.geometry.plate_contact import axis_contact_areas, contact_area
+from supportless.framework.plumbing.textio import ascii_ply, decode
 
 from conftest import shared_mesh
 
@@ -256,7 +256,7 @@ def _cube(size: float, offset) -> trimesh.Trimesh:
 
 def _five_tets(cube: trimesh.Trimesh):
     """The 5-tetrahedron split of a box: four corner tetrahedra (at corners 0, 3, 5, 6) and one inside."""
-    from supportless.framework.volume import solid_from_elements
+    from supportless.framework.rigging.volume import solid_from_elements
 
     lo, hi = cube.bounds
     corners = np.array([[x, y, z] for x in (lo[0], hi[0]) for y in (lo[1], hi[1]) for z in (lo[2], hi[2])])
@@ -266,8 +266,8 @@ def _five_tets(cube: trimesh.Trimesh):
 
 
 def test_a_part_the_volume_lost_moves_with_the_weights_at_its_centre():
-    from supportless.framework.small_parts import plan
-    from supportless.framework.volume import interpolate_weights
+    from supportless.framework.rigging.small_parts import plan
+    from supportless.framework.rigging.volume import interpolate_weights
 
     body, tooth = _cube(10.0, (0, 0, 5)), _cube(0.3, (5.5, 0, 5))  # the tooth has no tetrahedra
     surface = trimesh.util.concatenate([body, tooth])
@@ -286,8 +286,8 @@ def test_a_part_the_volume_lost_moves_with_the_weights_at_its_centre():
 
 
 def test_only_parts_much_smaller_than_the_largest_count_as_small():
-    from supportless.framework.small_parts import plan
-    from supportless.framework.solid import Solid
+    from supportless.framework.rigging.small_parts import plan
+    from supportless.framework.geometry.solid import Solid
 
     # Two equal cubes, each with its own tetrahedra: neither is small, nothing is carried.
     cubes = [_cube(1.0, (3.0 * i, 0, 0.5)) for i in range(2)]
@@ -295,7 +295,7 @@ def test_only_parts_much_smaller_than_the_largest_count_as_small():
     parts = [_five_tets(c) for c in cubes]
     vertices = np.vstack([p.vertices for p in parts])
     elements = np.vstack([parts[0].elements, parts[1].elements + len(parts[0].vertices)])
-    from supportless.framework.volume import solid_from_elements
+    from supportless.framework.rigging.volume import solid_from_elements
 
     solid = solid_from_elements(vertices, elements)
     assert plan(surface.vertices, surface.faces, solid, 0.5, automatic_handles=True).groups == ()

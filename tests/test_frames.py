@@ -1,4 +1,4 @@
-"""Frames of the build direction (framework.frames), against scipy's rotations as the reference."""
+"""Frames of the build direction (framework.geometry.frames), against scipy's rotations as the reference."""
 
 from __future__ import annotations
 
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from supportless.framework.frames import axis_angle, plane_basis, rotation_to_z_up, to_z_up
+from supportless.framework.geometry.frames import axis_angle, plane_basis, rotation_to_z_up, to_z_up
 
 Z = np.array([0.0, 0.0, 1.0])
 

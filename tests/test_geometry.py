@@ -8,12 +8,12 @@ import pytest
 import trimesh
 from scipy.spatial import Delaunay
 
-from supportless.framework.cache import Cache, digest
+from supportless.framework.plumbing.cache import Cache, digest
 from supportless.framework.errors import HandleError, SupportlessError
-from supportless.framework.handles import Handles, farthest_point_handles, read_handles, write_handles
-from supportless.framework.solid import simplex_volumes
-from supportless.framework.volume import VolumeOptions, interpolate_weights, solid_from_elements, tetrahedralize
-from supportless.framework.weights import bbw_weights, handle_vertices
+from supportless.framework.rigging.handles import Handles, farthest_point_handles, read_handles, write_handles
+from supportless.framework.geometry.solid import simplex_volumes
+from supportless.framework.rigging.volume import VolumeOptions, interpolate_weights, solid_from_elements, tetrahedralize
+from supportless.framework.rigging.weights import bbw_weights, handle_vertices
 
 
 @pytest.fixture(scope="module")
@@ -108,7 +108,7 @@ def test_interpolation_outside_uses_nearby_element(grid_box):
     # nearest vertex are from those of the point depends on the mesh, and
     # fTetWild's coarse boxes (75 to 142 elements) put that over 0.2 in about
     # 3 % of fresh meshes.
-    from supportless.framework.volume import barycentric
+    from supportless.framework.rigging.volume import barycentric
 
     W = bbw_weights(grid_box, farthest_point_handles(grid_box.vertices, 3))
     outside = np.array([[2.0 + 1e-3, 0.3, 0.1]])
@@ -131,7 +131,7 @@ def test_interpolation_of_many_outside_points_follows_the_rule_point_by_point(wh
     """Many points outside (a scan's surface around a coarse proxy), in small chunks:
     each takes, of the 16 elements with the nearest centroids, the least-outside one
     (ties to 1e-12: the lowest index), checked one point at a time with a linear solve."""
-    import supportless.framework.volume as volume
+    import supportless.framework.rigging.volume as volume
     from scipy.spatial import cKDTree
 
     solid = request.getfixturevalue(which)

@@ -15,10 +15,10 @@ from supportless.experiments.joint import (
     AS_GIVEN, DISTINCT_DEGREES, choose_placements, deform_placements, judge_placements, split_budget, turn_in_words,
 )
 from supportless.experiments.solve import Budget, Judge, ProblemSpec, orient, plan
-from supportless.framework.energy import Printer
-from supportless.framework.limits import Limits
-from supportless.framework.pipeline import DEFAULT_TERMS, TermSpec, prepare
-from supportless.framework.skinning import rotation_matrices
+from supportless.framework.problems.energy import Printer
+from supportless.framework.problems.limits import Limits
+from supportless.framework.problems.pipeline import DEFAULT_TERMS, TermSpec, prepare
+from supportless.framework.rigging.skinning import rotation_matrices
 from supportless.optimizers import Termination
 from supportless.framework.registry import OPTIMIZERS
 
@@ -163,7 +163,7 @@ def test_a_turn_worse_alone_but_best_once_deformed_is_found(mushroom):
     given_best = outcomes[0].best_deformed()
     assert listed[0]["deformed"]["slicer_support_mm"] == slicer.value(outcomes[0].placement.problem.deform(given_best.x)[0])
     # Every candidate stayed within its placement's limits.
-    from supportless.framework.limits import within
+    from supportless.framework.problems.limits import within
 
     for o in outcomes:
         for c in o.deformed:

@@ -13,9 +13,9 @@ import numpy as np
 import pytest
 
 from supportless.energies.overhang import VARIANTS
-from supportless.framework.energy import DeformationBatch
-from supportless.framework.facets import facet_normals_3d, surface_geometry_3d, surface_geometry_reference
-from supportless.framework.limits import Limits, LimitSet
+from supportless.framework.problems.energy import DeformationBatch
+from supportless.framework.geometry.facets import facet_normals_3d, surface_geometry_3d, surface_geometry_reference
+from supportless.framework.problems.limits import Limits, LimitSet
 from supportless.framework.registry import ENERGIES
 from supportless.energies.raygrid import RayGrid
 
@@ -83,7 +83,7 @@ def test_the_overhang_from_the_rows_equals_the_sum_over_the_shared_geometry_bit_
     on folded shapes, a shape resting on the plate (facets on it are skipped)
     and a shape with a NaN vertex (the NaN goes where the geometry path sends it)."""
     from supportless.energies.overhang import _overhang_from_rows, _overhang_sums
-    from supportless.framework.facets import surface_heights_3d
+    from supportless.framework.geometry.facets import surface_heights_3d
 
     context = folded_context()
     energy = ENERGIES.create("overhang", context, variant=variant, margin=5.0)
@@ -236,7 +236,7 @@ def test_the_written_out_3d_limit_kernels_equal_the_generic_ones():
     """Same loops, the dimension written out; ``fastmath`` may reorder the sums
     (the centre, the covariance, the total volume) and the 3D deviation's rotation
     is Horn's quaternion, not the SVD: 1e-10 relative holds with room (4e-14 seen)."""
-    from supportless.framework.limit_kernels import (
+    from supportless.framework.problems.limit_kernels import (
         _aligned_deviations_3d,
         _aligned_deviations_any,
         _element_limits_3d,
@@ -456,7 +456,7 @@ def test_the_overlap_cast_of_an_open_surface_falls_back_to_the_full_cast():
 
 def _skinning_inputs(dim, n, m, P, seed=0):
     """A random LBS matrix (weights rows summing to 1, homogeneous coordinates) and P transform stacks."""
-    from supportless.framework import skinning
+    from supportless.framework.rigging import skinning
 
     rng = np.random.default_rng(seed)
     W = rng.random((n, m))
@@ -472,7 +472,7 @@ def _skinning_inputs(dim, n, m, P, seed=0):
 @pytest.mark.parametrize("n, m", [(1609, 11), (130, 3), (65, 1)])
 def test_the_compiled_skinning_equals_matmul(dim, P, n, m):
     """The blocked kernel sums the (d+1) m products in another order than BLAS: 1e-12 relative."""
-    from supportless.framework import skinning
+    from supportless.framework.rigging import skinning
 
     M, T = _skinning_inputs(dim, n, m, P)
     got, expected = skinning.deform(M, T), np.matmul(M, T)
@@ -483,7 +483,7 @@ def test_the_compiled_skinning_equals_matmul(dim, P, n, m):
 def test_the_compiled_skinning_takes_strided_and_unaligned_widths():
     """A non-contiguous M and T are copied in; a width that is no multiple of 4 in 3D
     (not an LBS matrix, but a valid product) takes the generic kernel."""
-    from supportless.framework import skinning
+    from supportless.framework.rigging import skinning
 
     M, T = _skinning_inputs(3, 300, 4, 7, seed=1)
     Mf = np.asfortranarray(M)
@@ -500,7 +500,7 @@ def test_the_compiled_skinning_takes_strided_and_unaligned_widths():
 def test_the_skinning_keeps_matmuls_types_and_shapes_elsewhere():
     """float32 stays float32, an integer product stays exact, an unbatched T gives (n, d),
     and a width mismatch is matmul's error."""
-    from supportless.framework import skinning
+    from supportless.framework.rigging import skinning
 
     M, T = _skinning_inputs(3, 50, 2, 3)
     single = skinning.deform(M.astype(np.float32), T.astype(np.float32))
@@ -520,7 +520,7 @@ def test_the_element_pass_over_tetrahedra_equals_the_edge_list(count):
     """The strain from each element's six edges, with a block of LANES shapes in the
     vector lanes (both counts leave a partial block), against the generic
     edge-list kernel: the same products, fused differently."""
-    from supportless.framework.limit_kernels import LANES, _element_limits_any, tet_limits
+    from supportless.framework.problems.limit_kernels import LANES, _element_limits_any, tet_limits
 
     context = folded_context()
     limit_set = LimitSet(context, Limits(), overlap=ENERGIES.create("intersection", context))
@@ -541,8 +541,8 @@ def test_the_element_gauge_keeps_the_edge_list_where_the_elements_do_not_cover_i
     """A flat element (dropped) whose edges no kept element has, and triangles: no
     element table, the edge-list kernel. (A kept element with a dropped zero-length
     edge also has none; a solid element's edges are rarely that short.)"""
-    from supportless.framework.limit_kernels import _element_limits_any
-    from supportless.framework.limits import ElementGauge
+    from supportless.framework.problems.limit_kernels import _element_limits_any
+    from supportless.framework.problems.limits import ElementGauge
 
     V = np.array([[0.0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [2, 2, 0]])
     one = np.array([[0, 1, 2, 3]])
@@ -567,7 +567,7 @@ def test_the_quaternion_rotation_equals_the_kabsch_svd():
     then); a symmetric H (the rest pose) gives the identity exactly."""
     from scipy.spatial.transform import Rotation
 
-    from supportless.framework.limit_kernels import _optimal_rotation
+    from supportless.framework.problems.limit_kernels import _optimal_rotation
 
     rng = np.random.default_rng(5)
     for trial in range(300):
@@ -588,7 +588,7 @@ def test_the_quaternion_rotation_equals_the_kabsch_svd():
 
 
 def test_a_stack_scratch_has_a_positive_size():
-    from supportless.framework.scratch import stack_doubles
+    from supportless.framework.plumbing.scratch import stack_doubles
 
     with pytest.raises(ValueError):
         stack_doubles(0)

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from supportless.framework.energy import DeformationBatch
+from supportless.framework.problems.energy import DeformationBatch
 from supportless.framework.errors import ConfigError
-from supportless.framework.limits import (
+from supportless.framework.problems.limits import (
     ElementGauge,
     Limits,
     LimitSet,
@@ -20,10 +20,10 @@ from supportless.framework.limits import (
     step_back,
     within,
 )
-from supportless.framework.pipeline import build_problem, prepare
-from supportless.framework.problem import OutputSurface, Problem
+from supportless.framework.problems.pipeline import build_problem, prepare
+from supportless.framework.problems.problem import OutputSurface, Problem
 from supportless.framework.registry import ENERGIES, OPTIMIZERS
-from supportless.framework.skinning import rotation_matrices
+from supportless.framework.rigging.skinning import rotation_matrices
 from supportless.optimizers import NLOPT_ALGORITHMS, Termination, minimize
 from supportless.optimizers.constraints import PENALTY, best_index, better, penalised, ranks
 

@@ -13,11 +13,11 @@ import numpy as np
 import pytest
 import trimesh
 
-from supportless.framework import mesh_formats
+from supportless.framework.meshes import mesh_formats
 from supportless.framework.errors import MeshError, SupportlessError
-from supportless.framework.mesh import InputMesh, load_mesh, parse_builtin_spec
-from supportless.framework.mesh_formats import save_mesh
-from supportless.framework.mesh_repair import orient_outward
+from supportless.framework.meshes.mesh import InputMesh, load_mesh, parse_builtin_spec
+from supportless.framework.meshes.mesh_formats import save_mesh
+from supportless.framework.meshes.mesh_repair import orient_outward
 
 from conftest import ROOT, shared_mesh
 
@@ -167,7 +167,7 @@ def test_obj_loads_without_pillow(tmp_path):
         f"""
         import sys
         sys.modules["PIL"] = None  # any "import PIL" now raises ImportError
-        from supportless.framework.mesh import load_mesh
+        from supportless.framework.meshes.mesh import load_mesh
         mesh = load_mesh({str(path)!r})
         assert mesh.vertices.shape == (8, 3), mesh.vertices.shape
         try:
@@ -388,7 +388,7 @@ def test_nesting_depths_of_many_boxes_equal_box_containment():
     """Closed axis-aligned boxes, nested, disjoint and with overlapping bounding boxes
     that do not contain each other's probe: a piece's depth is the number of other boxes
     around its probe (the first corner of its first facet), by a box test."""
-    from supportless.framework.mesh_repair import _nesting_depths
+    from supportless.framework.meshes.mesh_repair import _nesting_depths
 
     rng = np.random.default_rng(7)
     lows, sides = [], []
@@ -516,7 +516,7 @@ def test_builtin_specs_load():
 
 def test_atomic_files_get_the_usual_permissions(tmp_path):
     # mkstemp creates 0600 files; an atomic write must look like an ordinary one.
-    from supportless.framework.atomic import atomic_write_text
+    from supportless.framework.plumbing.atomic import atomic_write_text
 
     atomic_write_text(tmp_path / "atomic.txt", "x")
     (tmp_path / "plain.txt").write_text("x")

@@ -1,4 +1,4 @@
-"""The disk cache of loaded meshes (framework/mesh_cache.py): warm equals cold, keys follow the bytes, bad entries are re-parsed."""
+"""The disk cache of loaded meshes (framework/meshes/mesh_cache.py): warm equals cold, keys follow the bytes, bad entries are re-parsed."""
 
 from __future__ import annotations
 
@@ -8,14 +8,14 @@ import warnings
 import numpy as np
 import pytest
 
-import supportless.framework.mesh as mesh_module
-from supportless.framework import mesh_cache
-from supportless.framework.cache import Cache
+import supportless.framework.meshes.mesh as mesh_module
+from supportless.framework.meshes import mesh_cache
+from supportless.framework.plumbing.cache import Cache
 from supportless.framework.errors import MeshError
-from supportless.framework.mesh import load_mesh
-from supportless.framework.pipeline import HandleSpec, prepare
-from supportless.framework.shapes import builtin_shape
-from supportless.framework.volume import VolumeOptions
+from supportless.framework.meshes.mesh import load_mesh
+from supportless.framework.problems.pipeline import HandleSpec, prepare
+from supportless.framework.meshes.shapes import builtin_shape
+from supportless.framework.rigging.volume import VolumeOptions
 
 from test_mesh import MEDIT_TWO_TETS, write_obj
 

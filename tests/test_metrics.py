@@ -91,7 +91,7 @@ def test_t_support_is_the_volume_under_its_cap():
 def test_columns_on_facet_edges_are_counted_once(resolution):
     # The built-in mushroom (a 12 x 12 column under a 40 x 40 cap at height 30) on a
     # grid whose columns run exactly along its facets' edges: by hand (40^2 - 12^2) x 30.
-    from supportless.framework.shapes import builtin_shape
+    from supportless.framework.meshes.shapes import builtin_shape
 
     mesh = builtin_shape("mushroom").mesh
     assert support_volume(mesh.vertices, mesh.faces, UP, 45.0, resolution=resolution) == pytest.approx(43_680.0, rel=1e-12)

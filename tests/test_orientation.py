@@ -10,9 +10,9 @@ from solids import cell_union_surface
 
 from supportless.experiments.measure.distortion import enclosed_volume
 from supportless.experiments.measure.support import support_volume
-from supportless.framework import skinning
-from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
-from supportless.framework.orientation import (
+from supportless.framework.rigging import skinning
+from supportless.framework.problems.energy import DeformationBatch, EnergyContext, Printer
+from supportless.framework.rigging.orientation import (
     apply_orientation,
     fibonacci_sphere,
     rigid_rig,
@@ -154,9 +154,9 @@ def test_refinement_improves_on_sampling_alone():
 
 
 def test_rotate_rig_turns_solid_and_handles_and_keeps_weights():
-    from supportless.framework.handles import Handles
-    from supportless.framework.orientation import rotate_rig
-    from supportless.framework.rig import Rig
+    from supportless.framework.rigging.handles import Handles
+    from supportless.framework.rigging.orientation import rotate_rig
+    from supportless.framework.rigging.rig import Rig
 
     vertices, faces = t_standing_on_its_column()
     base = rigid_rig(vertices, faces)

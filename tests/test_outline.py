@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from supportless.framework.errors import MeshError
-from supportless.framework.mesh import load_mesh
+from supportless.framework.meshes.mesh import load_mesh
 
 
 def write_outline(path, points, closed=True):

@@ -5,11 +5,11 @@ import time
 import numpy as np
 import pytest
 
-from supportless.framework.cache import Cache
-from supportless.framework.energy import Printer
+from supportless.framework.plumbing.cache import Cache
+from supportless.framework.problems.energy import Printer
 from supportless.framework.errors import ConfigError
-from supportless.framework.pipeline import HandleSpec, TermSpec, build_problem, prepare
-from supportless.framework.volume import VolumeOptions
+from supportless.framework.problems.pipeline import HandleSpec, TermSpec, build_problem, prepare
+from supportless.framework.rigging.volume import VolumeOptions
 
 from conftest import shared_mesh
 
@@ -38,8 +38,8 @@ def test_evaluate_terms_and_deform(problem):
 
 
 def test_second_prepare_hits_the_cache(tmp_path):
-    from supportless.framework.mesh_formats import save_mesh
-    from supportless.framework.shapes import builtin_shape
+    from supportless.framework.meshes.mesh_formats import save_mesh
+    from supportless.framework.meshes.shapes import builtin_shape
 
     shape = builtin_shape("cantilever").mesh
     path = save_mesh(tmp_path / "cantilever.stl", shape.vertices, shape.faces)  # a file: meshed by fTetWild
@@ -62,8 +62,8 @@ def test_second_prepare_hits_the_cache(tmp_path):
 
 def test_a_recomputed_volume_mesh_gets_its_own_weights(tmp_path, monkeypatch):
     """fTetWild gives another mesh each time: weights cached for a lost volume mesh must not be reused."""
-    from supportless.framework.mesh_formats import save_mesh
-    from supportless.framework.shapes import builtin_shape
+    from supportless.framework.meshes.mesh_formats import save_mesh
+    from supportless.framework.meshes.shapes import builtin_shape
 
     shape = builtin_shape("cantilever").mesh
     path = save_mesh(tmp_path / "cantilever.stl", shape.vertices, shape.faces)
@@ -74,10 +74,10 @@ def test_a_recomputed_volume_mesh_gets_its_own_weights(tmp_path, monkeypatch):
     # Lose the volume mesh entry, and let "fTetWild" return another mesh (a finer one) this time.
     for entry in (tmp_path / "cache").glob("solid-*.npz"):
         entry.unlink()
-    import supportless.framework.pipeline
-    from supportless.framework.volume import tetrahedralize
+    import supportless.framework.problems.pipeline
+    from supportless.framework.rigging.volume import tetrahedralize
 
-    monkeypatch.setattr(supportless.framework.pipeline, "tetrahedralize", lambda V, F, options: tetrahedralize(V, F, VolumeOptions(edge_length=0.07)))
+    monkeypatch.setattr(supportless.framework.problems.pipeline, "tetrahedralize", lambda V, F, options: tetrahedralize(V, F, VolumeOptions(edge_length=0.07)))
     again = prepare(str(path), handles=HandleSpec(str(handles)), volume=VolumeOptions(edge_length=0.1), cache=Cache(tmp_path / "cache"))
     assert len(again.rig.solid.vertices) != len(coarse.rig.solid.vertices)
     assert again.rig.weights.shape == (len(again.rig.solid.vertices), 2)
@@ -115,7 +115,7 @@ def test_dense_scan_deforms_at_full_resolution():
     V0 = prepared.output.vertices
     import trimesh
 
-    from supportless.framework.skinning import rotation_matrices
+    from supportless.framework.rigging.skinning import rotation_matrices
     from solids import rigid_parameters
 
     # The output is the input file's own surface (trimesh's reading of it), placed on the plate.

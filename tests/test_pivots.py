@@ -1,4 +1,4 @@
-"""Where the handles turn (framework/pivots.py): the skeleton graph, its roots, and the
+"""Where the handles turn (framework/rigging/pivots.py): the skeleton graph, its roots, and the
 transforms about the joints, against hand-built skeletons and hand-computed points."""
 
 from __future__ import annotations
@@ -9,12 +9,12 @@ import math
 import numpy as np
 import pytest
 
-from supportless.framework import skinning
-from supportless.framework.energy import DeformationBatch, EnergyContext, Printer
+from supportless.framework.rigging import skinning
+from supportless.framework.problems.energy import DeformationBatch, EnergyContext, Printer
 from supportless.framework.errors import ConfigError
-from supportless.framework.handles import Handles
-from supportless.framework.pivots import joint_parents, joint_pivots, rotation_centres, skeleton_graph
-from supportless.framework.rig import Rig
+from supportless.framework.rigging.handles import Handles
+from supportless.framework.rigging.pivots import joint_parents, joint_pivots, rotation_centres, skeleton_graph
+from supportless.framework.rigging.rig import Rig
 
 from solids import box_union
 from test_experiments import app_env, run_app  # noqa: F401  (app_env is a fixture)
@@ -220,8 +220,8 @@ def test_a_batch_skins_about_the_context_pivots():
 def test_the_app_turns_bones_about_their_joints(tmp_path, app_env, monkeypatch, pivot):
     """``supportless run handles.pivot=joint`` (or ``chain``) writes the surface that the joint pivots
     (and, for chain, the parent's turn) give, not the centroids'."""
-    from supportless.framework.pipeline import HandleSpec, build_problem, prepare
-    from supportless.framework.volume import VolumeOptions
+    from supportless.framework.problems.pipeline import HandleSpec, build_problem, prepare
+    from supportless.framework.rigging.volume import VolumeOptions
 
     rig = tmp_path / "rig.tgf"
     rig.write_text("1 6 0 3\n2 6 0 36\n3 41 0 36\n#\n1 2\n2 3\n")  # the cantilever's column and its arm, one joint

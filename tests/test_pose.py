@@ -44,7 +44,7 @@ def test_the_pose_is_bounded_by_what_a_person_sees_and_removes_support(pose_run)
     values = result["limits"]["values"]
     assert set(values) == {"volume", "strain", "inverted", "overlap"}  # no Hausdorff, no largest-edge stretch
     assert values["strain"]["limit"] == 0.2 and values["volume"]["limit"] == 0.01
-    # Measured again here, on the written files, independently of framework/limits.py.
+    # Measured again here, on the written files, independently of framework/problems/limits.py.
     # (STL stores single precision: agreement to 1e-4, not to rounding.)
     strain = surface_strain(out / "rest.stl", out / "deformed.stl")
     assert strain["p99"] <= 0.2 * (1 + 1e-4)

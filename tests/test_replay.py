@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from supportless.experiments.replay import read_volume_mesh, volume_mesh_file, write_volume_mesh
-from supportless.framework.cache import Cache, digest
+from supportless.framework.plumbing.cache import Cache, digest
 from supportless.framework.errors import ConfigError
-from supportless.framework.pipeline import prepare
+from supportless.framework.problems.pipeline import prepare
 
 from conftest import shared_mesh
 

@@ -316,7 +316,7 @@ def test_same_seed_same_numbers_other_seed_other_swarm(tmp_path):
 
 
 def test_element_estimate_of_a_cube_is_the_closed_form():
-    from supportless.framework.volume import estimated_elements
+    from supportless.framework.rigging.volume import estimated_elements
 
     cube = trimesh.creation.box((2.0, 2.0, 2.0))
     edge = 0.1
@@ -329,7 +329,7 @@ def test_element_estimate_of_a_cube_is_the_closed_form():
 
 
 def test_element_estimate_is_an_upper_one_on_fine_fTetWild_meshes():
-    from supportless.framework.volume import VolumeOptions, estimated_elements, tetrahedralize
+    from supportless.framework.rigging.volume import VolumeOptions, estimated_elements, tetrahedralize
 
     # Where the limit matters (many elements) the surface's own detail no longer
     # dominates and the estimate is above the real count (measured 0.7 to 0.8 of it
@@ -346,9 +346,9 @@ def test_element_estimate_is_an_upper_one_on_fine_fTetWild_meshes():
 
 def test_separate_parts_get_their_own_weights():
     """Two disjoint boxes: a handle's weight is 0 on the other box, rows sum to 1."""
-    from supportless.framework.handles import Handles
-    from supportless.framework.solid import Solid, boundary_facets
-    from supportless.framework.weights import bbw_weights, connected_parts
+    from supportless.framework.rigging.handles import Handles
+    from supportless.framework.geometry.solid import Solid, boundary_facets
+    from supportless.framework.rigging.weights import bbw_weights, connected_parts
 
     from solids import box_union
 
@@ -378,7 +378,7 @@ def test_automatic_handles_are_distinct_when_candidates_are_scarce():
     """A coarse volume mesh with exactly as many interior vertices as handles: each is
     taken once (the farthest-point swap used to repeat one, refused as two handles
     'closer than the volume mesh resolution')."""
-    from supportless.framework.handles import farthest_point_handles
+    from supportless.framework.rigging.handles import farthest_point_handles
 
     vertices = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [5, 5, 5], [9, 9, 9.0]])
     interior = np.array([True, True, True, False, False])

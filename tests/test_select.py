@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from supportless.experiments.select import Candidate, candidate_points, select
-from supportless.framework.limits import Limits, measure_result, within
-from supportless.framework.pipeline import build_problem, prepare
+from supportless.framework.problems.limits import Limits, measure_result, within
+from supportless.framework.problems.pipeline import build_problem, prepare
 from supportless.optimizers import Archive, Termination, minimize
 
 from supportless.experiments.measure.slicer import slicer_available
@@ -152,8 +152,8 @@ def test_a_known_better_pose_is_the_slicer_pick(mushroom_run, prusa_slicer):
 
 def test_an_interrupt_while_the_judge_slices_keeps_the_stepped_back_optimum():
     from supportless.experiments.solve import Budget, Judge, ProblemSpec, plan
-    from supportless.framework.energy import Printer
-    from supportless.framework.pipeline import DEFAULT_TERMS
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.problems.pipeline import DEFAULT_TERMS
     from supportless.framework.registry import OPTIMIZERS
     from supportless.optimizers import Status
 
@@ -172,8 +172,8 @@ def test_an_interrupt_while_the_judge_slices_keeps_the_stepped_back_optimum():
 
 def _oriented_mushroom():
     from supportless.experiments.solve import orient, orientation_term
-    from supportless.framework.energy import Printer
-    from supportless.framework.pipeline import DEFAULT_TERMS
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.problems.pipeline import DEFAULT_TERMS
 
     prepared = prepare("builtin:mushroom")
     return prepared, orient(prepared, Printer.default(3), orientation_term(DEFAULT_TERMS), seed=0)
@@ -210,7 +210,7 @@ def test_the_slicer_picks_among_the_best_distinct_orientations():
     assert len(choices) == 4 and np.array_equal(choices[0][0], oriented.search.x)
     assert [v for _, v in choices] == sorted(v for _, v in choices)
     # Distinct: the shape directions they turn up are more than 10 degrees apart.
-    from supportless.framework.skinning import rotation_matrices
+    from supportless.framework.rigging.skinning import rotation_matrices
 
     ups = np.array([rotation_matrices(x[None, 3:], 3)[0].T @ up for x, _ in choices])
     cosines = ups @ ups.T
@@ -243,8 +243,8 @@ def test_the_real_slicer_keeps_the_mushroom_upside_down(prusa_slicer):
 
 def test_a_reused_orientation_is_judged_once():
     from supportless.experiments.solve import Budget, Judge, ProblemSpec, plan
-    from supportless.framework.energy import Printer
-    from supportless.framework.pipeline import DEFAULT_TERMS
+    from supportless.framework.problems.energy import Printer
+    from supportless.framework.problems.pipeline import DEFAULT_TERMS
 
     prepared, oriented = _oriented_mushroom()
     calls = []

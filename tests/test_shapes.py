@@ -7,9 +7,9 @@ import pytest
 import trimesh
 
 from supportless.framework.errors import MeshError
-from supportless.framework.mesh import load_mesh
-from supportless.framework.mesh_formats import save_mesh
-from supportless.framework.shapes import BuiltinShape, builtin_names, builtin_shape
+from supportless.framework.meshes.mesh import load_mesh
+from supportless.framework.meshes.mesh_formats import save_mesh
+from supportless.framework.meshes.shapes import BuiltinShape, builtin_names, builtin_shape
 
 NAMES = ["arch", "cantilever", "figure", "mushroom"]
 
@@ -168,7 +168,7 @@ def test_bad_dimension_and_cell():
 def test_3d_shape_tetrahedralizes(name):
     pytetwild = pytest.importorskip("pytetwild")
     mesh = builtin_shape(name).mesh
-    from supportless.framework.volume import scratch_directory
+    from supportless.framework.rigging.volume import scratch_directory
 
     with scratch_directory():  # fTetWild drops a debug file into the working directory
         vertices, tets = pytetwild.tetrahedralize(mesh.vertices, mesh.faces.astype(np.int32), edge_length_fac=0.1)
@@ -195,9 +195,9 @@ def test_structured_volume_fills_the_surface(name):
     """The grid tet mesh of a built-in shape has the surface's volume and is conforming."""
     import trimesh
 
-    from supportless.framework.shapes import builtin_volume
-    from supportless.framework.solid import boundary_facets
-    from supportless.framework.volume import solid_from_elements
+    from supportless.framework.meshes.shapes import builtin_volume
+    from supportless.framework.geometry.solid import boundary_facets
+    from supportless.framework.rigging.volume import solid_from_elements
 
     vertices, tets = builtin_volume(name, 4.0)
     solid = solid_from_elements(vertices, tets)

@@ -1,6 +1,6 @@
 """Automatic skeletons (handles=skeleton), checked against what is known of the shapes.
 
-The figure's limbs are the boxes of framework/shapes.py (written out here, not
+The figure's limbs are the boxes of framework/meshes/shapes.py (written out here, not
 read from the code), a cylinder's skeleton is its axis, and "inside" is
 checked by trimesh's winding-number containment of the input surface, a
 second library beside the volume mesh's point location the code uses (and,
@@ -23,13 +23,13 @@ import pytest
 import trimesh
 from conftest import shared_mesh
 
-from supportless.framework.cache import Cache
-from supportless.framework.handles import Handles, read_handles
-from supportless.framework.pipeline import HandleSpec, build_solid, choose_handles, load_input, prepare
-from supportless.framework.skeleton import joint_chains, repaired_for, skeleton_handles, surface_skeleton_handles
-from supportless.framework.volume import VolumeOptions, solid_from_elements, tetrahedralize
+from supportless.framework.plumbing.cache import Cache
+from supportless.framework.rigging.handles import Handles, read_handles
+from supportless.framework.problems.pipeline import HandleSpec, build_solid, choose_handles, load_input, prepare
+from supportless.framework.rigging.skeleton import joint_chains, repaired_for, skeleton_handles, surface_skeleton_handles
+from supportless.framework.rigging.volume import VolumeOptions, solid_from_elements, tetrahedralize
 
-# framework/shapes.py's figure: (x, y, z) ranges of its boxes.
+# framework/meshes/shapes.py's figure: (x, y, z) ranges of its boxes.
 TORSO = ((-10.0, 10.0), (-6.0, 6.0), (24.0, 50.0))
 LIMBS = {
     "left leg": ((-8.0, -2.0), (-4.0, 4.0), (0.0, 24.0)),
@@ -108,7 +108,7 @@ def test_joints_are_shared_exactly(figure):
 
 
 def test_the_skeleton_passes_the_handle_checks_and_solves(figure):
-    from supportless.framework.weights import bbw_weights, handle_vertices
+    from supportless.framework.rigging.weights import bbw_weights, handle_vertices
 
     _, solid, handles = figure
     owned = handle_vertices(solid, handles)
@@ -214,7 +214,7 @@ def test_the_surface_skeleton_is_identical_for_two_volume_meshes_of_the_same_sur
     # Along the axis, inside the cylinder, through both volume meshes' handle checks.
     ends = np.vstack([on_first.starts, on_first.ends])
     assert np.linalg.norm(ends[:, :2], axis=1).max() < 2.0 and np.ptp(ends[:, 2]) > 30.0
-    from supportless.framework.weights import handle_vertices
+    from supportless.framework.rigging.weights import handle_vertices
 
     for solid in (first, second):
         handle_vertices(solid, on_first)
@@ -226,8 +226,8 @@ def test_the_surface_skeleton_is_the_same_in_a_fresh_process():
     here = surface_skeleton_handles(mesh.vertices, mesh.faces, 12, spacing)
     code = (
         "import sys, numpy as np\n"
-        "from supportless.framework.pipeline import load_input\n"
-        "from supportless.framework.skeleton import surface_skeleton_handles\n"
+        "from supportless.framework.problems.pipeline import load_input\n"
+        "from supportless.framework.rigging.skeleton import surface_skeleton_handles\n"
         "mesh, _, _ = load_input('builtin:figure')\n"
         f"h = surface_skeleton_handles(mesh.vertices, mesh.faces, 12, {spacing!r})\n"
         "np.save(sys.stdout.buffer, np.stack([h.starts, h.ends]))\n"
@@ -272,7 +272,7 @@ def test_repaired_for_fits_a_skeleton_the_handle_checks_refuse(figure_solid):
     """A bone end outside, a bone inside another (no vertex of its own), a point handle
     outside and a second part without a handle: all fixed, and the weights solve."""
     from supportless.framework.errors import HandleError
-    from supportless.framework.weights import bbw_weights, handle_vertices
+    from supportless.framework.rigging.weights import bbw_weights, handle_vertices
 
     solid = figure_solid
     shift = np.array([100.0, 0.0, 0.0])

@@ -12,14 +12,14 @@ import json
 import numpy as np
 import pytest
 
-from supportless.framework.cache import Cache
+from supportless.framework.plumbing.cache import Cache
 from supportless.framework.errors import HandleError
-from supportless.framework.handles import Handles, read_handles, write_handles
-from supportless.framework.pipeline import HandleSpec, build_solid, load_input
-from supportless.framework.volume import VolumeOptions
-from supportless.framework.weights import bbw_weights, handle_vertices
+from supportless.framework.rigging.handles import Handles, read_handles, write_handles
+from supportless.framework.problems.pipeline import HandleSpec, build_solid, load_input
+from supportless.framework.rigging.volume import VolumeOptions
+from supportless.framework.rigging.weights import bbw_weights, handle_vertices
 
-# The built-in figure (framework/shapes.py): torso x -10..10, y -6..6, z 24..50;
+# The built-in figure (framework/meshes/shapes.py): torso x -10..10, y -6..6, z 24..50;
 # left arm x -30..-10, z 40..46; left leg x -8..-2, z 0..24.
 CHAIN = [  # hand -> shoulder -> chest -> pelvis: three bones, two joints
     [[-26.0, 0.0, 43.0], [-12.0, 0.0, 43.0]],

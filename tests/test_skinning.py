@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from supportless.framework import skinning
+from supportless.framework.rigging import skinning
 
 
 @pytest.fixture(params=[2, 3])

@@ -1,5 +1,5 @@
 """The slices' figures kept by their exact inputs (experiments.measure.slicer, kind ``slice``
-of framework.cache): a repeated slice is read back, any changed input slices again.
+of framework.plumbing.cache): a repeated slice is read back, any changed input slices again.
 
 A stand-in slicer (a small script on SUPPORTLESS_PRUSA_SLICER) logs each call and
 writes G-code whose support is the number in $FAKE_SUPPORT, so every test sees
@@ -144,7 +144,7 @@ def test_a_failed_slice_is_not_kept_and_a_corrupt_entry_is_sliced_again(tmp_path
 
 def test_the_apps_slicer_settings_use_the_runs_cache(tmp_path):
     from supportless.experiments.validate import Settings
-    from supportless.framework.cache import Cache
+    from supportless.framework.plumbing.cache import Cache
 
     run = Settings.__new__(Settings)  # only what slicer_settings reads
     run.cache, run.slicer_profile, run.size_mm = Cache(tmp_path / "runs-cache", enabled=False), None, 50.0

@@ -233,8 +233,8 @@ def test_end_to_end_deformed_t_needs_less_slicer_support(tmp_path):
     that matters is pinned here (terms, weights, bounds, budget, seed), so a
     change of defaults elsewhere does not change what this checks.
     """
-    from supportless.framework import pipeline
-    from supportless.framework.cache import Cache
+    from supportless.framework.problems import pipeline
+    from supportless.framework.plumbing.cache import Cache
     from supportless.framework.registry import OPTIMIZERS
     from supportless.optimizers import Termination
 

@@ -11,9 +11,9 @@ import numpy as np
 import pytest
 
 from supportless.experiments.solve import Budget, ProblemSpec, orient, plan, solve
-from supportless.framework.energy import Printer
+from supportless.framework.problems.energy import Printer
 from supportless.framework.errors import ConfigError
-from supportless.framework.pipeline import DEFAULT_TERMS, TermSpec, prepare
+from supportless.framework.problems.pipeline import DEFAULT_TERMS, TermSpec, prepare
 from supportless.framework.registry import ENERGIES, OPTIMIZERS
 from supportless.optimizers import Status, Termination
 from supportless.optimizers.orientation import search_orientation
@@ -138,7 +138,7 @@ def test_orient_is_the_turned_shape_at_rest(mushroom2d):
 
 def test_framework_errors_get_the_config_key_at_the_app():
     from supportless.experiments.config_errors import in_config_terms
-    from supportless.framework.volume import VolumeOptions
+    from supportless.framework.rigging.volume import VolumeOptions
 
     with pytest.raises(ConfigError) as raised:
         VolumeOptions(edge_length=2.0)

@@ -10,12 +10,12 @@ import numpy as np
 import pytest
 
 from supportless.experiments.measure.distortion import surface_strain_quantiles
-from supportless.framework.energy import DeformationBatch
+from supportless.framework.problems.energy import DeformationBatch
 from supportless.framework.errors import ConfigError
-from supportless.framework.limits import Limits, LimitSet, SurfaceStrainGauge, measure_result, step_back, within
-from supportless.framework.pipeline import build_problem, prepare
-from supportless.framework.shapes import builtin_shape
-from supportless.framework.solid import boundary_facets
+from supportless.framework.problems.limits import Limits, LimitSet, SurfaceStrainGauge, measure_result, step_back, within
+from supportless.framework.problems.pipeline import build_problem, prepare
+from supportless.framework.meshes.shapes import builtin_shape
+from supportless.framework.geometry.solid import boundary_facets
 
 from solids import make_context, rigid_parameters, tee
 from test_experiments import app_env, run_app  # noqa: F401  (app_env is a fixture)
@@ -129,7 +129,7 @@ def test_the_loop_measures_the_written_surface_which_the_proxy_understates(mushr
     """The optimiser's strain column is the written surface's quantile (measure_result's),
     exactly while the written surface has at most LOOP_STRAIN_FACETS facets; a random
     sample of its facets estimates it past that."""
-    from supportless.framework.limits import WrittenStrainSample
+    from supportless.framework.problems.limits import WrittenStrainSample
 
     problem = build_problem(mushroom, limits=Limits(hausdorff=None, volume=None, stretch=None, strain=0.5, strain_quantile=0.95))
     X = 0.5 * np.random.default_rng(1).uniform(problem.lower, problem.upper, size=(6, len(problem.lower)))

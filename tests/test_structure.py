@@ -147,6 +147,33 @@ def test_imports_run_one_way_experiments_to_optimizers_and_energies_to_framework
     assert wrong == []
 
 
+#: framework's rooms, lowest first: a room imports only the rooms below it (and the
+#: plugin API at framework's top, errors and registry, which import no room but plumbing).
+FRAMEWORK_ROOMS = ("plumbing", "geometry", "meshes", "rigging", "problems")
+
+
+def test_inside_framework_imports_run_from_the_problem_to_the_rig_to_mesh_input_and_plumbing():
+    rank = {room: i for i, room in enumerate(FRAMEWORK_ROOMS)}
+    top = {"framework.errors", "framework.registry"}
+
+    def room(name: str) -> str | None:
+        parts = name.split(".")
+        return parts[1] if len(parts) > 2 and parts[1] in rank else None
+
+    graph = import_graph()
+    rooms_found = {room(v) for v in graph if v.startswith("framework.")} - {None}
+    assert rooms_found == set(FRAMEWORK_ROOMS)
+    backwards = [
+        f"{v} imports {w}"
+        for v, targets in graph.items() if room(v) is not None
+        for w in sorted(targets) if room(w) is not None and rank[room(w)] > rank[room(v)]
+    ]
+    upwards = [f"{v} imports {w}" for v in top for w in sorted(graph[v]) if room(w) not in (None, "plumbing")]
+    rooms = {f"framework.{r}" for r in FRAMEWORK_ROOMS}
+    loose = sorted(v for v in graph if v.startswith("framework.") and room(v) is None and v not in top | rooms)
+    assert backwards == [] and upwards == [] and loose == []
+
+
 def test_no_private_name_is_imported_across_modules():
     modules = package_modules()
     crossing = []

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from supportless.energies.support import SupportEnergy
-from supportless.framework.energy import DeformationBatch
+from supportless.framework.problems.energy import DeformationBatch
 from supportless.framework.errors import ConfigError
-from supportless.framework.solid import Solid
+from supportless.framework.geometry.solid import Solid
 from solids import box_union, make_context
 
 
@@ -204,7 +204,7 @@ def test_the_fast_model_agrees_with_the_polygon_reference(bridges, outline):
 
 
 def test_the_fast_model_agrees_with_the_reference_on_a_turned_tee():
-    from supportless.framework.skinning import rotation_matrices
+    from supportless.framework.rigging.skinning import rotation_matrices
 
     solid = tee(30.0, 20.0)
     R = rotation_matrices(np.radians([20.0, 0.0, 0.0]), 3)  # the cap tilts 20 degrees: still an overhang
@@ -219,7 +219,7 @@ def test_a_slightly_tilted_cap_is_supported_like_the_reference():
     # Tilted by 3 degrees, each layer of the cap adds a band resting on the one
     # below; PrusaSlicer supports those bands (docs/bench/fidelity_single_turn.md), and the
     # model must not chain them into one bridged region.
-    from supportless.framework.skinning import rotation_matrices
+    from supportless.framework.rigging.skinning import rotation_matrices
 
     solid = tee(30.0, 20.0)
     R = rotation_matrices(np.radians([3.0, 0.0, 0.0]), 3)
@@ -265,7 +265,7 @@ def test_the_model_agrees_with_prusaslicer_on_a_family_of_tees_after_one_calibra
 
 def _placed_tee(stem_height: float, tilt_deg: float) -> Solid:
     """A 30 mm T whose cap tilts by tilt_deg about x, standing on the plate."""
-    from supportless.framework.skinning import rotation_matrices
+    from supportless.framework.rigging.skinning import rotation_matrices
 
     solid = tee(30.0, stem_height)
     V = solid.vertices @ rotation_matrices(np.radians([tilt_deg, 0.0, 0.0]), 3).T
@@ -307,7 +307,7 @@ def test_a_cap_on_a_slicing_plane_is_one_region_however_the_hits_round():
 
 
 def test_the_default_scale_is_the_printers_print_size():
-    from supportless.framework.energy import DEFAULT_PRINT_SIZE_MM, EnergyContext, Printer
+    from supportless.framework.problems.energy import DEFAULT_PRINT_SIZE_MM, EnergyContext, Printer
 
     solid = tee(30.0, 20.0)
     context, batch = rest_batch(solid)

@@ -1,4 +1,4 @@
-"""Numba's threading layer (framework/threads.py): the choice, and forks after a kernel.
+"""Numba's threading layer (framework/plumbing/threads.py): the choice, and forks after a kernel.
 
 The layer is picked once per process, so every check runs in a fresh interpreter.
 """
@@ -15,7 +15,7 @@ import pytest
 # A parallel kernel of the package, on a tiny batch: it makes numba pick its layer.
 KERNEL = """
 import numpy as np
-from supportless.framework import skinning
+from supportless.framework.rigging import skinning
 skinning.deform(np.ones((70, 8)), np.ones((2, 8, 3)))
 """
 
@@ -55,7 +55,7 @@ def test_the_environment_chooses_the_layer_over_the_package():
 def test_a_fork_after_an_openmp_kernel_is_warned_about_and_one_before_is_not():
     fork_and_wait = """
 import os
-from supportless.framework.threads import openmp_started
+from supportless.framework.plumbing.threads import openmp_started
 print("started", openmp_started())
 pid = os.fork()
 if pid == 0:
@@ -77,7 +77,7 @@ def test_a_sweep_worker_that_ran_an_openmp_kernel_runs_its_job_without_forking(m
     """numba would terminate the forked child at its first kernel, so the job runs in the worker."""
     from supportless.experiments import isolation
 
-    monkeypatch.setattr("supportless.framework.threads.openmp_started", lambda: True)
+    monkeypatch.setattr("supportless.framework.plumbing.threads.openmp_started", lambda: True)
 
     def no_fork():
         raise AssertionError("forked although OpenMP had started")
@@ -89,6 +89,6 @@ def test_a_sweep_worker_that_ran_an_openmp_kernel_runs_its_job_without_forking(m
 
 
 def test_the_omp_check_needs_numba_to_have_picked_a_layer():
-    done = _run("import numba, supportless.framework\nfrom supportless.framework.threads import openmp_started\nprint(openmp_started())")
+    done = _run("import numba, supportless.framework\nfrom supportless.framework.plumbing.threads import openmp_started\nprint(openmp_started())")
     assert done.returncode == 0, done.stderr
     assert done.stdout.split()[-1] == "False"

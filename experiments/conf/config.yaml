@@ -18,7 +18,7 @@ max_seconds: null  # optional wall-clock limit on the optimisation (not on loadi
 resume: null       # a checkpoint.pkl (or the run directory holding it) to continue (pso)
 
 # Limits the result keeps, checked on the written full-resolution surface
-# (framework/limits.py; null switches one off). The optimizer treats them as
+# (framework/problems/limits.py; null switches one off). The optimizer treats them as
 # constraints; a result that breaks one on the written surface is scaled back
 # towards the rest pose until it keeps them all.
 limits:
@@ -48,7 +48,7 @@ bounds:
   max_angle_deg: 15.0    # handle rotations within +-15 degrees
   max_translation: 0.05  # handle translations within +-0.05 x bounding-box diagonal
 
-# volume: the fTetWild proxy (3D surfaces); defaults in framework/volume.py
+# volume: the fTetWild proxy (3D surfaces); defaults in framework/rigging/volume.py
 # VolumeOptions: edge_length (tet edge / diagonal), max_input_facets (denser
 # surfaces are decimated first), epsilon, coarsen, optimize_iterations,
 # stop_energy. Override e.g. volume.edge_length=0.04. volume.path=RUN_DIR reuses

@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from supportless.framework.solid import simplex_volumes
+from supportless.framework.geometry.solid import simplex_volumes
 
 from .support import check_surface, facet_normals_and_areas
 
@@ -154,7 +154,7 @@ def inverted_elements(deformed_volume_vertices: np.ndarray, elements: np.ndarray
 def surface_strain_quantiles(rest: np.ndarray, deformed: np.ndarray, faces: np.ndarray, quantiles) -> np.ndarray:
     """Area-weighted quantiles of the surface's edge strain |l'/l - 1|.
 
-    The same definition as the ``strain`` limit (framework/limits.py), computed
+    The same definition as the ``strain`` limit (framework/problems/limits.py), computed
     here by a sort, independently of its compiled selection: each edge of the
     surface weighs a third of the rest area of each triangle it borders (a 2D
     boundary segment weighs its length); the q-quantile is the smallest strain

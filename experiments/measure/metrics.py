@@ -31,7 +31,7 @@ from typing import Callable
 
 import numpy as np
 
-from supportless.framework.solid import simplex_volumes
+from supportless.framework.geometry.solid import simplex_volumes
 
 from .distortion import STRAIN_QUANTILES, enclosed_volume, hausdorff_after_alignment, inverted_elements, surface_strain_quantiles
 from .support import check_surface, unit_vector, facet_normals_and_areas, risky_facets, support_volume

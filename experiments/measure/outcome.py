@@ -34,7 +34,7 @@ def outcome_flat(problem, x: np.ndarray, alpha_max: float, resolution: int = 256
     rest shape ``rest_V`` (default the problem's own; an oriented problem's
     shape as given), with the proxy's self-overlap volume."""
     from supportless.framework.registry import ENERGIES
-    from supportless.framework.solid import boundary_facets
+    from supportless.framework.geometry.solid import boundary_facets
 
     from .metrics import outcome_metrics
 

@@ -20,7 +20,7 @@ temporary directory with a fresh ``--datadir``.
 Slices are deterministic: the same STL bytes sliced by the same PrusaSlicer
 binary with the same command line (and the same profile file content) give
 the same G-code. Their two figures (support and total filament) are therefore
-kept in the preprocessing cache (:mod:`supportless.framework.cache`, kind
+kept in the preprocessing cache (:mod:`supportless.framework.plumbing.cache`, kind
 ``slice``), keyed by exactly those inputs and by the G-code parser's source,
 so a sweep slices its rest shape once and a re-run of a config slices nothing,
 while any change of mesh, turn, scale, option, profile, binary or parser
@@ -59,8 +59,8 @@ from typing import Sequence
 import numpy as np
 
 from supportless.framework.errors import ConfigError, MeshError
-from supportless.framework.frames import to_z_up
-from supportless.framework.mesh_formats import write_stl
+from supportless.framework.geometry.frames import to_z_up
+from supportless.framework.meshes.mesh_formats import write_stl
 
 # The G-code parser has its own module; its names stay importable from here.
 from .gcode import SUPPORT_TYPES, FilamentUse, parse_gcode_filament
@@ -322,7 +322,7 @@ def _parser_identity() -> str:
 def _slice_key(executable: str, alpha_max: float | None, settings: SlicerSettings, stl: Path) -> str:
     """Everything one slice's figures depend on: the STL bytes, the command line (with
     the run's own paths left out and a profile by its content), the binary and the parser."""
-    from supportless.framework.cache import digest
+    from supportless.framework.plumbing.cache import digest
 
     command = _slicer_command(executable, alpha_max, dataclasses.replace(settings, config=None), Path("work"), Path("part.stl"), Path("part.gcode"))
     profile = hashlib.sha256(Path(settings.config).read_bytes()).hexdigest() if settings.config is not None else None
@@ -334,7 +334,7 @@ def _slice_store(settings: SlicerSettings):
     """The cache the slices' figures are kept in, or None when off."""
     if not settings.cache:
         return None
-    from supportless.framework.cache import Cache
+    from supportless.framework.plumbing.cache import Cache
 
     return Cache(settings.cache_dir)
 
@@ -343,7 +343,7 @@ def _slice_one(
     executable: str, vertices: np.ndarray, faces: np.ndarray, alpha_max: float | None, settings: SlicerSettings, workdir: Path, name: str,
     store=None,
 ) -> SliceResult:
-    """One PrusaSlicer run, or its figures from ``store`` (a framework.cache.Cache) when
+    """One PrusaSlicer run, or its figures from ``store`` (a framework.plumbing.cache.Cache) when
     the same inputs were sliced before."""
     stl = workdir / f"{name}.stl"
     gcode = workdir / f"{name}.gcode"

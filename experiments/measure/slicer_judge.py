@@ -13,7 +13,7 @@ from typing import Sequence
 
 import numpy as np
 
-from supportless.framework.frames import to_z_up
+from supportless.framework.geometry.frames import to_z_up
 
 from . import slicer
 from .slicer import SlicerSettings, common_scale

@@ -125,7 +125,7 @@ def _known_keys(executable: str, workdir: Path) -> set[str]:
 
 def load_profile(path: str | Path, option: str = "printer.slicer_config") -> SlicerProfile:
     """Read and check a PrusaSlicer profile (module docstring); one-line ConfigError when it is bad."""
-    from supportless.framework.mesh_formats import write_stl
+    from supportless.framework.meshes.mesh_formats import write_stl
 
     path = Path(path).expanduser()
     fix_export = "export it from PrusaSlicer with File > Export > Export Config (a .ini file)"

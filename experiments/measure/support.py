@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from supportless.framework.frames import plane_basis
+from supportless.framework.geometry.frames import plane_basis
 
 __all__ = ["PLATE_TOLERANCE", "column_origins", "facet_normals_and_areas", "risky_facets", "support_volume"]
 

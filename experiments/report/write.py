@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Sequence
 
-from supportless.framework.atomic import atomic_write_bytes, atomic_write_text
+from supportless.framework.plumbing.atomic import atomic_write_bytes, atomic_write_text
 from supportless.framework.errors import ConfigError
 
 from .compare import (

@@ -15,7 +15,7 @@ class BuildHeightEnergy:
 
     Parameters
     ----------
-    context : framework.energy.EnergyContext
+    context : framework.problems.energy.EnergyContext
         The rig and the printer (read once, here).
     normalize : bool
         Divide by the rest height, so that the rest pose scores 1.

@@ -4,7 +4,7 @@ For a 3 x 3 matrix H, max over rotations R of tr(R H) is the largest eigenvalue
 of a symmetric 4 x 4 matrix N(H) built from H's entries, and its unit
 eigenvector is that rotation as a quaternion (Horn 1987). ARAP's per-cluster
 rotation term (energies/arap.py: the value, where its quartic solver has a
-multiple root) and the limits' Kabsch alignment (framework/limit_kernels.py:
+multiple root) and the limits' Kabsch alignment (framework/problems/limit_kernels.py:
 the rotation) both take N(H) and its top eigenpair from here.
 """
 

@@ -9,7 +9,7 @@ import numpy as np
 
 from . import skinning
 from .handles import Handles
-from .solid import Solid
+from ..geometry.solid import Solid
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,7 +7,7 @@ app share.
 
 A rigid rotation is a rig with ONE handle at the centroid and all weights 1;
 its parameters are ``x = [t, angles]`` (translation, then extrinsic xyz
-Euler angles in 3D or one angle in 2D; see :mod:`framework.skinning`). The
+Euler angles in 3D or one angle in 2D; see :mod:`framework.rigging.skinning`). The
 translation never matters (the plate follows the lowest point), so it is 0.
 """
 
@@ -18,10 +18,10 @@ from typing import Any
 
 import numpy as np
 
-from .errors import MeshError
+from ..errors import MeshError
 from .handles import Handles
 from .rig import Rig
-from .solid import Solid
+from ..geometry.solid import Solid
 
 __all__ = [
     "OrientationResult",
@@ -91,7 +91,7 @@ def apply_orientation(vertices: np.ndarray, rotation: np.ndarray, center: np.nda
 
 
 def rotation_to_angles(R: np.ndarray) -> np.ndarray:
-    """Angles of rotation matrices in :mod:`framework.skinning`'s convention.
+    """Angles of rotation matrices in :mod:`framework.rigging.skinning`'s convention.
 
     Parameters
     ----------

@@ -34,7 +34,7 @@ is inside it and positive breaks it (``value / limit - 1``):
     ``TIE_TOLERANCE`` of the total (on a grid the cumulative weight can meet q
     exactly, and the order of summation must not decide). Measured
     on the proxy surface in the optimizer's loop (a compiled selection per
-    particle, :func:`framework.limit_kernels.batch_strain_quantiles`) and
+    particle, :func:`framework.problems.limit_kernels.batch_strain_quantiles`) and
     on the written full-resolution surface after the run.
 ``inverted``
     No element turned inside out: the constraint is -min_e(vol'_e / vol_e),
@@ -55,9 +55,9 @@ from dataclasses import dataclass, fields
 from typing import Callable, Mapping
 
 import numpy as np
-from .errors import ConfigError
+from ..errors import ConfigError
 from .limit_kernels import TET_EDGES, aligned_deviations, element_limits, batch_strain_quantiles, tet_limits
-from .solid import boundary_facets, simplex_volumes
+from ..geometry.solid import boundary_facets, simplex_volumes
 
 #: Constraint names in the order of the columns of ``LimitSet.__call__``.
 NAMES = ("hausdorff", "volume", "stretch", "strain", "inverted", "overlap")
@@ -315,7 +315,7 @@ class WrittenStrainSample:
 
     def quantile(self, batch, q: float) -> np.ndarray:
         """(P,) the q-quantile of the sampled written facets' edge strain for a DeformationBatch."""
-        from . import skinning
+        from ..rigging import skinning
 
         return self.gauge.quantile(skinning.deform(self.lbs, batch.transforms), q)
 

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import HandleError
+from ..errors import HandleError
 from .handles import Handles
-from .solid import Solid, simplex_components
+from ..geometry.solid import Solid, simplex_components
 
 
 def handle_vertices(solid: Solid, handles: Handles) -> list[np.ndarray]:

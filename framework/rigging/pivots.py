@@ -1,7 +1,7 @@
 """Centres of rotation of the handles: each bone's joint, or each handle's centroid.
 
 The skinning transform of handle j rotates about its pivot c_j
-(:func:`framework.skinning.transforms`). Two choices (``handles.pivot``):
+(:func:`framework.rigging.skinning.transforms`). Two choices (``handles.pivot``):
 
 ``centroid``
     The point, or the bone's midpoint (:attr:`Handles.centroids`): the seed's
@@ -38,7 +38,7 @@ The skinning transform of handle j rotates about its pivot c_j
     and a point handle have none.
 
 The pivots depend on the handles and the print direction only, so they are
-computed once per problem (:class:`framework.energy.EnergyContext`), never
+computed once per problem (:class:`framework.problems.energy.EnergyContext`), never
 per evaluation.
 """
 
@@ -243,7 +243,7 @@ def rotation_centres(handles: Handles, up: np.ndarray, pivot: str = "centroid") 
 def check_pivot(pivot: str) -> None:
     """Refuse a pivot choice that is not one of ``PIVOTS``, in one line."""
     if pivot not in PIVOTS:
-        from .errors import ConfigError
+        from ..errors import ConfigError
 
         raise ConfigError(f"handles.pivot = {pivot!r} is not a pivot choice", f"use one of {', '.join(PIVOTS)}")
 

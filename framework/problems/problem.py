@@ -7,7 +7,7 @@ from functools import cached_property
 
 import numpy as np
 
-from . import skinning
+from ..rigging import skinning
 from .energy import DeformationBatch, EnergyContext, WeightedSum
 from .limits import LimitSet
 

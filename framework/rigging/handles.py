@@ -54,8 +54,8 @@ def read_handles(path, dim: int) -> Handles:
     """
     from pathlib import Path
 
-    from .errors import HandleError
-    from .textio import read_text
+    from ..errors import HandleError
+    from ..plumbing.textio import read_text
 
     path = Path(path)
     if not path.is_file():
@@ -77,7 +77,7 @@ def read_handles(path, dim: int) -> Handles:
 def _parse_json(text: str, path) -> tuple[list, list]:
     import json
 
-    from .errors import HandleError
+    from ..errors import HandleError
 
     fix = 'write {"handles": [{"point": [x, y, z]}, {"bone": [[x, y, z], [x, y, z]]}]}'
     try:
@@ -109,7 +109,7 @@ def _parse_json(text: str, path) -> tuple[list, list]:
 
 
 def _parse_tgf(text: str, path) -> tuple[list, list]:
-    from .errors import HandleError
+    from ..errors import HandleError
 
     fix = "write one 'index x y z' line per vertex, a '#' line, then one 'i j' line per bone"
     sections: list[list[list[str]]] = [[]]
@@ -144,7 +144,7 @@ def _parse_tgf(text: str, path) -> tuple[list, list]:
 
 
 def _checked(starts, ends, dim: int, origin: str) -> Handles:
-    from .errors import HandleError
+    from ..errors import HandleError
 
     try:
         a = np.asarray(starts, dtype=float)
@@ -176,7 +176,7 @@ def write_handles(path, handles: Handles) -> None:
     import json
     from pathlib import Path
 
-    from .atomic import atomic_write_text
+    from ..plumbing.atomic import atomic_write_text
 
     if Path(path).suffix.lower() == ".tgf":
         atomic_write_text(path, _tgf_text(handles))
@@ -193,7 +193,7 @@ def _tgf_text(handles: Handles) -> str:
     # after them, so only handles in that order come back in the same order.
     is_bone = handles.is_bone
     if is_bone.any() and not is_bone[: int(is_bone.sum())].all():
-        from .errors import HandleError
+        from ..errors import HandleError
 
         raise HandleError("a .tgf file lists bones before point handles", "write the handles as .json, or put the bones first")
     index: dict[tuple[float, ...], int] = {}
@@ -222,7 +222,7 @@ def farthest_point_handles(
     The weights of a part without a handle are undefined, so fewer handles
     than parts is refused.
     """
-    from .errors import HandleError
+    from ..errors import HandleError
 
     vertices = np.asarray(vertices, dtype=float)
     if count < 1:
@@ -257,7 +257,7 @@ def farthest_point_handles(
 
 def _handles_per_part(vertices: np.ndarray, count: int, prefer: np.ndarray | None, parts: np.ndarray) -> Handles:
     """Farthest-point sampling seeded with one handle per connected part."""
-    from .errors import HandleError
+    from ..errors import HandleError
 
     n_parts = int(parts.max()) + 1
     if count < n_parts:

@@ -11,7 +11,7 @@ import re
 
 import numpy as np
 
-from .errors import MeshError
+from ..errors import MeshError
 
 _OBJ_VERTEX = re.compile(r"^[ \t]*v[ \t]+(\S+)[ \t]+(\S+)(?:[ \t]+(\S+))?", re.MULTILINE)
 _OBJ_LINE = re.compile(r"^[ \t]*l[ \t]+(.+)$", re.MULTILINE)

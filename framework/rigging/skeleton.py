@@ -3,7 +3,7 @@
 The curve skeleton is pygel3d's local-separator skeleton (Bærentzen and
 Rotenberg, "Skeletonization via local separators", ACM TOG 2021) of a closed
 surface around the shape, and the bones are checked against the shape's
-interior (framework/skeleton_interior.py). Two entry points:
+interior (framework/rigging/skeleton_interior.py). Two entry points:
 
 * :func:`surface_skeleton_handles` (an input surface, open or closed): the
   interior is the surface's generalized winding number (above 0.5) with a
@@ -52,10 +52,10 @@ import sys
 
 import numpy as np
 
-from .errors import HandleError
+from ..errors import HandleError
 from .handles import Handles
 from .skeleton_interior import SolidInterior, SurfaceInterior
-from .solid import Solid
+from ..geometry.solid import Solid
 
 log = logging.getLogger(__name__)
 
@@ -98,7 +98,7 @@ def surface_skeleton_handles(vertices: np.ndarray, faces: np.ndarray, count: int
 def repaired_for(solid: Solid, handles: Handles) -> Handles:
     """``handles`` (a skeleton made without ``solid``, :func:`surface_skeleton_handles`)
     fitted to the volume mesh the weights are solved on, so that the handle
-    checks (:func:`framework.weights.handle_vertices`) pass.
+    checks (:func:`framework.rigging.weights.handle_vertices`) pass.
 
     When they pass already (the usual case) the same ``handles`` object is
     returned. Otherwise: the point handles are dropped; a joint outside the

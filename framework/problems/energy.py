@@ -19,11 +19,11 @@ from functools import cached_property
 from typing import TYPE_CHECKING, Mapping, Protocol, runtime_checkable
 
 import numpy as np
-from . import skinning
-from .facets import facet_normals_3d, surface_geometry_3d, surface_heights_3d
+from ..rigging import skinning
+from ..geometry.facets import facet_normals_3d, surface_geometry_3d, surface_heights_3d
 
 if TYPE_CHECKING:  # pragma: no cover
-    from .rig import Rig
+    from ..rigging.rig import Rig
 
 
 DEFAULT_ALPHA_MAX = 45.0
@@ -43,7 +43,7 @@ def check_alpha_max(value, name: str = "alpha_max", fix: str | None = None) -> f
         ``"{name} = {value} is outside (0, 90) degrees"``, with ``fix`` (default:
         set ``name`` between 0 and 90).
     """
-    from .errors import ConfigError
+    from ..errors import ConfigError
 
     try:
         angle = float(value)
@@ -75,7 +75,7 @@ class Printer:
         d = np.asarray(self.direction, dtype=float)
         norm = float(np.linalg.norm(d))
         if d.ndim != 1 or d.size not in (2, 3) or not np.isfinite(norm) or norm < 1e-12:
-            from .errors import ConfigError
+            from ..errors import ConfigError
 
             raise ConfigError(
                 f"print direction {list(self.direction)} is not a non-zero 2D or 3D vector",
@@ -84,7 +84,7 @@ class Printer:
         check_alpha_max(self.alpha_max, fix=f"set printer.alpha_max between 0 and 90 ({DEFAULT_ALPHA_MAX:g} is common)")
         size = self.size_mm
         if isinstance(size, bool) or not isinstance(size, (int, float, np.integer, np.floating)) or not (np.isfinite(size) and size > 0):
-            from .errors import ConfigError
+            from ..errors import ConfigError
 
             raise ConfigError(
                 f"printer.size_mm = {size!r} is not a positive length", f"give the part's printed size in mm, e.g. {DEFAULT_PRINT_SIZE_MM:g}"
@@ -108,7 +108,7 @@ class Printer:
 
     def for_dim(self, dim: int) -> "Printer":
         if len(self.direction) != dim:
-            from .errors import ConfigError
+            from ..errors import ConfigError
 
             raise ConfigError(
                 f"print direction {list(self.direction)} has {len(self.direction)} components but the shape is {dim}D",
@@ -120,14 +120,14 @@ class Printer:
 @dataclass(frozen=True)
 class EnergyContext:
     """What an energy may precompute from: the rig, the printer, and where the
-    handles turn (``pivot``: ``centroid``, ``joint`` or ``chain``, :mod:`framework.pivots`)."""
+    handles turn (``pivot``: ``centroid``, ``joint`` or ``chain``, :mod:`framework.rigging.pivots`)."""
 
     rig: "Rig"
     printer: Printer
     pivot: str = "centroid"
 
     def __post_init__(self):
-        from .pivots import check_pivot
+        from ..rigging.pivots import check_pivot
 
         check_pivot(self.pivot)
 
@@ -139,16 +139,16 @@ class EnergyContext:
     def rotation_centres(self) -> np.ndarray:
         """(m, d) each handle's centre of rotation, once per context (the joints
         depend on the print direction, so an oriented rig gets its own)."""
-        from .pivots import rotation_centres
+        from ..rigging.pivots import rotation_centres
 
         return rotation_centres(self.rig.handles, self.printer.up, self.pivot)
 
     @cached_property
     def chain(self) -> tuple[np.ndarray, np.ndarray] | None:
-        """(parents, order) of ``pivot=chain`` (:func:`framework.pivots.joint_parents`), else None."""
+        """(parents, order) of ``pivot=chain`` (:func:`framework.rigging.pivots.joint_parents`), else None."""
         if self.pivot != "chain":
             return None
-        from .pivots import joint_parents
+        from ..rigging.pivots import joint_parents
 
         return joint_parents(self.rig.handles, self.printer.up)
 
@@ -337,7 +337,7 @@ class WeightedSum:
             raise ValueError("terms and weights must name the same energies")
         for key, weight in self.weights.items():
             if not np.isfinite(weight) or weight < 0:
-                from .errors import ConfigError
+                from ..errors import ConfigError
 
                 raise ConfigError(f"weight of energy {key!r} is {weight}", "use a finite weight >= 0")
         self._order = tuple(self.terms)

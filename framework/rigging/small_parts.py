@@ -8,7 +8,7 @@ volume mesh (it loses others, and costs minutes) nor more handles help.
 
 So, by construction, such a part is *carried*: every vertex of it gets the
 same skinning weights, those interpolated from the volume mesh at the part's
-centre (:func:`framework.volume.interpolate_weights`; a centre outside the
+centre (:func:`framework.rigging.volume.interpolate_weights`; a centre outside the
 volume takes the nearest element's, clamped). The part then moves as one
 piece with the volume around it: rigidly where the handles there agree, with a
 small affine blend where they differ. The energies see the other parts only.
@@ -32,7 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .solid import Solid, facet_signed_volumes, simplex_components
+from ..geometry.solid import Solid, facet_signed_volumes, simplex_components
 
 #: A part is small only next to a much larger one: a row of equal cubes keeps every cube.
 SMALL_FRACTION_OF_LARGEST = 0.25

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import MeshError
-from .solid import Solid, boundary_facets, facet_signed_volumes, simplex_volumes
+from ..errors import MeshError
+from ..geometry.solid import Solid, boundary_facets, facet_signed_volumes, simplex_volumes
 
 log = logging.getLogger(__name__)
 
@@ -61,7 +61,7 @@ class VolumeOptions:
     max_elements: int = 200_000
 
     def __post_init__(self):
-        from .errors import ConfigError
+        from ..errors import ConfigError
 
         def number(name: str) -> float:
             value = getattr(self, name)

@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from . import textio
-from .atomic import atomic_write_bytes, atomic_write_text
-from .errors import MeshError
+from ..plumbing import textio
+from ..plumbing.atomic import atomic_write_bytes, atomic_write_text
+from ..errors import MeshError
 
 __all__ = [
     "SURFACE_SUFFIXES",

@@ -10,7 +10,7 @@ y, then z, i.e. ``R = Rz(gamma) @ Ry(beta) @ Rx(alpha)`` for angles
 ``(alpha, beta, gamma)``; the same as scipy's ``Rotation.from_euler("xyz", ...)``.
 
 Each handle rotates about its own pivot c_j (METHOD section 3: its centroid;
-or, for a bone, the joint it hangs from, :mod:`framework.pivots`):
+or, for a bone, the joint it hangs from, :mod:`framework.rigging.pivots`):
 ``A_j(v) = R_j (v - c_j) + c_j + t_j``, so ``T_j = [R_j | c_j + t_j - R_j c_j]``.
 With ``chain`` (``handles.pivot=chain``) a bone's A_j is then composed with its
 parent's world transform (:func:`transforms`).
@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numba import carray, njit, prange
 
-from .scratch import stack_doubles
+from ..plumbing.scratch import stack_doubles
 
 
 def rotation_dofs(dim: int) -> int:
@@ -96,7 +96,7 @@ def transforms(X: np.ndarray, pivots: np.ndarray, chain: tuple[np.ndarray, np.nd
     ----------
     X : (P, m (d + r)) or (m (d + r),) array of parameters
     pivots : (m, d) array, the handles' centres of rotation (``EnergyContext.rotation_centres``)
-    chain : optional ``(parents, order)`` (:func:`framework.pivots.joint_parents`):
+    chain : optional ``(parents, order)`` (:func:`framework.rigging.pivots.joint_parents`):
         each handle's own transform L_j is then carried by its parent's,
         ``A_j = A_parent(j) o L_j`` (forward kinematics), composed in ``order``
         (parents first); None: every handle moves on its own

@@ -3,7 +3,7 @@
 Parsing and repairing a dense scan costs about a second (the 124k-facet ogre:
 trimesh's OBJ reader, vertex merging, the outward-orientation pass); reading
 its arrays back from an ``.npz`` costs milliseconds. So a run that has seen a
-file before loads it from :class:`framework.cache.Cache` instead, which is what
+file before loads it from :class:`framework.plumbing.cache.Cache` instead, which is what
 keeps the warm preparation of a large mesh under a second.
 
 An entry is keyed by
@@ -33,24 +33,24 @@ from typing import Callable
 
 import numpy as np
 
-from .cache import Cache, digest
+from ..plumbing.cache import Cache, digest
 from .mesh_repair import InputMesh
 
 #: The arrays an entry holds (``tets`` has no rows for a surface).
 ENTRY_KEYS = ("vertices", "faces", "tets", "dim", "repairs")
-#: The modules that read and repair a mesh (their source is part of every key).
-LOADER_MODULES = ("mesh", "mesh_formats", "mesh_repair", "outline", "solid", "textio")
+#: The modules that read and repair a mesh, under supportless.framework (their source is part of every key).
+LOADER_MODULES = ("meshes.mesh", "meshes.mesh_formats", "meshes.mesh_repair", "meshes.outline", "geometry.solid", "plumbing.textio")
 #: The libraries whose behaviour the loaded arrays depend on.
 LOADER_LIBRARIES = ("numpy", "scipy", "trimesh", "triangle")
 
 
 @functools.lru_cache(maxsize=1)
 def loader_fingerprint() -> str:
-    """A hash of the loading code (framework.mesh and the modules it reads and
+    """A hash of the loading code (framework.meshes.mesh and the modules it reads and
     repairs with) and of the libraries' versions: computed once per process."""
-    # The modules' files are found, not imported: framework.mesh imports this module,
+    # The modules' files are found, not imported: framework.meshes.mesh imports this module,
     # and an import back would make the two a circle.
-    sources = [Path(importlib.util.find_spec(f"{__package__}.{name}").origin).read_bytes() for name in LOADER_MODULES]
+    sources = [Path(importlib.util.find_spec(f"supportless.framework.{name}").origin).read_bytes() for name in LOADER_MODULES]
     sources.append(Path(sys.modules[__name__].__file__).read_bytes())
     versions = []
     for library in LOADER_LIBRARIES:

@@ -1,4 +1,4 @@
-"""What the automatic skeleton (framework/skeleton.py) is checked against: a solid's interior.
+"""What the automatic skeleton (framework/rigging/skeleton.py) is checked against: a solid's interior.
 
 The skeleton's simplification asks the same few questions of the shape
 whatever it is made from: which points are inside, the nearest inside point,
@@ -22,11 +22,11 @@ times the volume mesh's target edge around it:
 * inside: winding number above 0.5 (what fTetWild keeps of an open surface);
 * the grid nodes inside, cut into connected parts (26-neighbours); parts
   smaller than one target edge across (and than a quarter of the largest)
-  are dropped, as framework/small_parts.py drops the volume mesh's;
+  are dropped, as framework/rigging/small_parts.py drops the volume mesh's;
 * nearest inside: the nearest kept node;
 * a bone's "vertices of its own": the kept nodes of a coarser lattice (every
   :data:`OWN_STRIDE`-th node, half a target edge apart), split between bones by
-  the rule framework/weights.py applies to volume-mesh vertices; a bone needs
+  the rule framework/rigging/weights.py applies to volume-mesh vertices; a bone needs
   :data:`MIN_OWN_NODES` of them (a margin for fTetWild's irregular elements);
 * how deep a point is: its distance to the closed surface below, which also
   caps a scan's holes (leaf joints are kept :data:`LEAF_DEPTH` inside);
@@ -41,9 +41,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from .errors import HandleError
+from ..errors import HandleError
 from .handles import Handles
-from .solid import Solid
+from ..geometry.solid import Solid
 
 #: The grid's spacing as a fraction of the volume mesh's target edge (docs/bench/skeleton.md).
 GRID_FRACTION = 0.25
@@ -64,7 +64,7 @@ MIN_OWN_NODES = 3
 #: Leaf joints are kept this far (times the target edge) inside the grid's closed surface,
 #: where the volume mesh is inside too (it cuts across a scan's holes by whole elements).
 LEAF_DEPTH = 0.5
-#: A part is small only next to a much larger one (framework/small_parts.py's SMALL_FRACTION_OF_LARGEST).
+#: A part is small only next to a much larger one (framework/rigging/small_parts.py's SMALL_FRACTION_OF_LARGEST).
 SMALL_FRACTION_OF_LARGEST = 0.25
 
 
@@ -77,7 +77,7 @@ class SolidInterior:
         self.solid = solid
         self.diagonal = solid.diagonal
         self.spacing = mean_edge_length(solid)
-        #: The resolution bones are measured in (framework/skeleton.py's MIN_BONE_EDGES).
+        #: The resolution bones are measured in (framework/rigging/skeleton.py's MIN_BONE_EDGES).
         self.unit = self.spacing
         self.labels, self.part_count = connected_parts(solid)
         self._centroids = None
@@ -251,7 +251,7 @@ class SurfaceInterior:
         return self.nodes[self._tree.query(np.asarray(points, dtype=float).reshape(-1, 3))[1]]
 
     def orphans(self, handles: Handles) -> list[int]:
-        """The handles that the split of the lattice's nodes (framework/weights.py's rule for
+        """The handles that the split of the lattice's nodes (framework/rigging/weights.py's rule for
         volume vertices) leaves with fewer than :data:`MIN_OWN_NODES` of their own."""
         from .weights import split_shared_vertices
 

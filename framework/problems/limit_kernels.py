@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 from numba import carray, njit, prange
 
-from .quaternion import horn_top_eigen
-from .scratch import stack_doubles
+from ..geometry.quaternion import horn_top_eigen
+from ..plumbing.scratch import stack_doubles
 
 
 def aligned_deviations(V, rest_centred):

@@ -18,7 +18,7 @@ name                    shape
 ======================  ====================================================
 
 Anywhere a mesh path is accepted, ``builtin:NAME`` gives the 3D shape and
-``builtin:NAME2d`` the 2D one (see :func:`framework.mesh.load_mesh`).
+``builtin:NAME2d`` the 2D one (see :func:`framework.meshes.mesh.load_mesh`).
 
 How they are built: box unions are the occupied cells of a rectilinear grid
 whose lines include every box face; the surface is the set of grid faces
@@ -35,7 +35,7 @@ from typing import Callable
 
 import numpy as np
 
-from .errors import MeshError
+from ..errors import MeshError
 from .mesh_repair import InputMesh
 
 # Target grid spacing (mm): a few hundred to a few thousand triangles per shape.
@@ -153,7 +153,7 @@ _KUHN = np.array(
 def _grid_tets(axes: list[np.ndarray], occupied: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Conforming tetrahedra filling the occupied cells of a 3D rectilinear grid.
 
-    Orientation is left to the caller (``framework.volume.solid_from_elements``
+    Orientation is left to the caller (``framework.rigging.volume.solid_from_elements``
     orients every element positively).
     """
     shape = tuple(len(a) for a in axes)

@@ -13,18 +13,18 @@ from typing import Any, Mapping
 
 import numpy as np
 
-from . import skinning, small_parts
-from .cache import Cache, digest
+from ..rigging import skinning, small_parts
+from ..plumbing.cache import Cache, digest
 from .energy import EnergyContext, Printer, WeightedSum
-from .errors import ConfigError, HandleError
-from .handles import Handles, farthest_point_handles, read_handles
+from ..errors import ConfigError, HandleError
+from ..rigging.handles import Handles, farthest_point_handles, read_handles
 from .limits import Limits, LimitSet
 from .problem import OutputSurface, Problem
-from .registry import ENERGIES
-from .rig import Rig
-from .solid import Solid
-from .volume import VolumeOptions, check_element_limit, estimated_elements, interpolate_weights, solid_from_elements, tetrahedralize
-from .weights import bbw_weights, connected_parts
+from ..registry import ENERGIES
+from ..rigging.rig import Rig
+from ..geometry.solid import Solid
+from ..rigging.volume import VolumeOptions, check_element_limit, estimated_elements, interpolate_weights, solid_from_elements, tetrahedralize
+from ..rigging.weights import bbw_weights, connected_parts
 
 log = logging.getLogger(__name__)
 
@@ -35,7 +35,7 @@ class HandleSpec:
 
     source : "auto" (farthest-point sampling inside the solid), "skeleton"
         (about ``count`` bones along the solid's curve skeleton,
-        framework/skeleton.py), "default" (the built-in shape's own set; "auto"
+        framework/rigging/skeleton.py), "default" (the built-in shape's own set; "auto"
         for files), or a .json/.tgf path.
     count : number of automatic handles (bones for "skeleton").
     """
@@ -104,11 +104,11 @@ class RunInputs:
 def load_input(spec: str, cache: Cache | None = None):
     """(InputMesh, default Handles or None, built-in shape name or None) for a
     path or ``builtin:NAME[2d]``; a file's parsed arrays come from ``cache`` when it has them."""
-    from .mesh import load_mesh, parse_builtin_spec
+    from ..meshes.mesh import load_mesh, parse_builtin_spec
 
     builtin = parse_builtin_spec(spec)
     if builtin is not None:
-        from .shapes import builtin_shape
+        from ..meshes.shapes import builtin_shape
 
         name, dim = builtin
         shape = builtin_shape(name, dim=dim)
@@ -144,7 +144,7 @@ def build_solid(
     if builtin is not None:
         # Built-in shapes are grids: their structured tet mesh is exact,
         # instant and the same on every run, unlike fTetWild's.
-        from .shapes import builtin_volume
+        from ..meshes.shapes import builtin_volume
 
         # Estimated first: the grid itself would not fit in memory at a tiny edge length.
         estimate = estimated_elements(mesh.vertices, mesh.faces, volume.edge_length)
@@ -191,7 +191,7 @@ def choose_handles(
     A skeleton of a surface that fTetWild meshed (``surface``: its vertices,
     faces and the volume mesh's target edge length) is made from that surface,
     so it is the same whatever volume mesh fTetWild returns, then fitted to
-    ``solid`` (:func:`framework.skeleton.repaired_for`: the same handles unless
+    ``solid`` (:func:`framework.rigging.skeleton.repaired_for`: the same handles unless
     a bone lost its vertices); any other solid's skeleton (a built-in's grid,
     a tet mesh: the same on every run) is made from the solid, cached under
     ``solid_key``."""
@@ -215,7 +215,7 @@ def choose_handles(
 def _cached_skeleton(solid: Solid, count: int, cache: Cache, solid_key: str) -> Handles:
     from importlib.metadata import version
 
-    from .skeleton import SKELETON_VERSION, skeleton_handles
+    from ..rigging.skeleton import SKELETON_VERSION, skeleton_handles
 
     if count < 1:
         raise HandleError(f"HandleSpec.count = {count} is below 1", "ask for at least one bone")
@@ -233,7 +233,7 @@ def _cached_skeleton(solid: Solid, count: int, cache: Cache, solid_key: str) -> 
 def _surface_skeleton(solid: Solid, count: int, cache: Cache, vertices: np.ndarray, faces: np.ndarray, spacing: float) -> Handles:
     from importlib.metadata import version
 
-    from .skeleton import SKELETON_VERSION, repaired_for, surface_skeleton_handles
+    from ..rigging.skeleton import SKELETON_VERSION, repaired_for, surface_skeleton_handles
 
     if count < 1:
         raise HandleError(f"HandleSpec.count = {count} is below 1", "ask for at least one bone")
@@ -301,7 +301,7 @@ def prepare(
     lap("volume mesh")
     carried = None
     if mesh.dim == 3 and mesh.tets is None:
-        # Parts too small for the volume mesh move as one piece (framework/small_parts.py).
+        # Parts too small for the volume mesh move as one piece (framework/rigging/small_parts.py).
         automatic = handles.source in AUTOMATIC_SOURCES or (handles.source == "default" and defaults is None)
         carried = small_parts.plan(mesh.vertices, mesh.faces, solid, volume.edge_length, automatic_handles=automatic)
         if carried.removed_elements:
@@ -401,7 +401,7 @@ def build_problem(
 ) -> Problem:
     """A Problem over the prepared rig with box bounds for x, and the distortion
     ``limits`` as its constraints (None: unconstrained); the handles turn about
-    ``pivot`` (``centroid`` or ``joint``, :mod:`framework.pivots`)."""
+    ``pivot`` (``centroid`` or ``joint``, :mod:`framework.rigging.pivots`)."""
     rig = prepared.rig
     printer = (printer or Printer.default(rig.dim)).for_dim(rig.dim)
     context = EnergyContext(rig, printer, pivot)

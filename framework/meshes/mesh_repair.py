@@ -16,8 +16,8 @@ import numpy as np
 import scipy.sparse
 import scipy.sparse.csgraph
 
-from .errors import MeshError
-from .solid import boundary_facets, facet_signed_volumes, simplex_volumes
+from ..errors import MeshError
+from ..geometry.solid import boundary_facets, facet_signed_volumes, simplex_volumes
 
 __all__ = ["InputMesh", "surface_mesh", "volume_mesh", "orient_outward", "boundary_edge_count", "PLANAR_TOLERANCE"]
 
