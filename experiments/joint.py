@@ -51,8 +51,9 @@ from supportless.framework.problems.pipeline import Prepared
 from supportless.framework.problems.problem import OutputSurface, Problem
 from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.orientation import distinct_orientations, orientation_at
+from supportless.optimizers.restarts import Restarts, minimize_restarts, restart_seed, split_termination
 
-from .select import Candidate, Selection, candidate_points, judge_by_slicer
+from .select import Candidate, Selection, candidate_points, judge_by_slicer, with_every_search
 
 __all__ = [
     "AS_GIVEN", "DEFAULT_CANDIDATES", "Placement", "PlacementOutcome", "choose_placements", "identity_of",
@@ -179,6 +180,16 @@ class PlacementOutcome:
     deformed: list[Candidate] = field(default_factory=list)  # stepped back, best objective first
     seconds: float = 0.0  # its optimizer runs
     ranking_seconds: float = 0.0  # the slices that chose it for the budget's second half
+    #: Every independent search's result when optimizer.restarts > 1 (``result`` is the best,
+    #: with all their evaluations); each one's optimum goes to the judge.
+    optima: list = field(default_factory=list)
+
+    def candidates(self) -> list[Candidate]:
+        """The optimum, every other search's optimum, then the archive (:func:`.select.with_every_search`)."""
+        if self.result is None:
+            return []
+        found = candidate_points(self.result, self.placement.problem)
+        return with_every_search(found, Restarts(self.result, self.optima)) if len(self.optima) > 1 else found
 
     def best_deformed(self) -> Candidate | None:
         """The deformed candidate with the least support (mean over every turn, else the first turn)."""
@@ -239,7 +250,7 @@ def _scaled(termination: Termination, share: float) -> Termination:
 def deform_placements(
     placements: Sequence[Placement], optimizer: Optimizer, termination: Termination, *, seed: int,
     callbacks: Iterable[Callable[[IterationInfo], Any]] = (), archive: int = 16, focus: float = FOCUS_SHARE,
-    slice_fn=None,
+    slice_fn=None, restarts: int = 1,
 ) -> list[PlacementOutcome]:
     """Deform every placement on its share of ``termination`` (module docstring, step 2).
 
@@ -253,6 +264,11 @@ def deform_placements(
     a part's turns wrongly often enough, the bunny's by a factor of two), else
     the least objective, feasible first. Otherwise (one placement, or an
     optimizer that cannot resume) the whole budget is split equally.
+
+    ``restarts`` > 1 (optimizer.restarts) splits the second round between the
+    resumed run and ``restarts - 1`` fresh independent searches of the same
+    placement (in one round: each placement's share between ``restarts``
+    searches), every one's optimum judged (optimizers/restarts.py).
 
     The callbacks see one run: evaluations and seconds go on from the runs
     before. A run that stops for an interrupt or an error ends the loop; the
@@ -279,11 +295,14 @@ def deform_placements(
             outcomes.append(PlacementOutcome(placement, None, alone))
             continue
         started = time.perf_counter()
-        result = optimizer.minimize(
-            problem, problem.lower, problem.upper, termination=share, seed=seed, callbacks=[shifted((done[0], done[1]))],
-            archive=Archive(problem.lower, problem.upper, size=archive),
+        # Two rounds: the first is one search each (the second adds the restarts); one round: all of them here.
+        searches = minimize_restarts(
+            optimizer, problem, problem.lower, problem.upper, termination=share, seed=seed,
+            count=1 if two_rounds else restarts, callbacks=[shifted((done[0], done[1]))], archive_size=archive,
         )
-        outcomes.append(PlacementOutcome(placement, result, alone, seconds=time.perf_counter() - started))
+        result = searches.result
+        outcomes.append(PlacementOutcome(placement, result, alone, seconds=time.perf_counter() - started,
+                                         optima=searches.optima if len(searches.optima) > 1 else []))
         done[0] += int(result.nfev)
         done[1] += float(result.seconds)
         stopped = result.status in (Status.INTERRUPTED, Status.ERROR)
@@ -299,9 +318,11 @@ def deform_placements(
     )
     best.ranking_seconds = time.perf_counter() - ranking
     before = best.result
-    limits: dict[str, Any] = {"max_evaluations": int(before.nfev) + left}
+    rest = Termination(max_evaluations=left, max_seconds=None if termination.max_seconds is None else max(termination.max_seconds - done[1], 1e-9))
+    shares = split_termination(rest, max(1, restarts))
+    limits: dict[str, Any] = {"max_evaluations": int(before.nfev) + shares[0].max_evaluations}
     if termination.max_seconds is not None:
-        limits["max_seconds"] = float(before.seconds) + max(termination.max_seconds - done[1], 1e-9)
+        limits["max_seconds"] = float(before.seconds) + shares[0].max_seconds
     problem = best.placement.problem
     started = time.perf_counter()
     result = optimizer.minimize(
@@ -309,6 +330,39 @@ def deform_placements(
         callbacks=[shifted((done[0] - int(before.nfev), done[1] - float(before.seconds)))], resume=before.checkpoint,
         archive=Archive(problem.lower, problem.upper, size=archive),
     )
+    optima = [result]
+    done[0] += int(result.nfev) - int(before.nfev)
+    done[1] += float(result.seconds) - float(before.seconds)
+    for index, share in enumerate(shares[1:], start=1):
+        if result.status in (Status.INTERRUPTED, Status.ERROR) or share.max_evaluations < 1:
+            break
+        # A fresh, independent search of the same placement on its share (search 0 is the resumed one).
+        fresh = optimizer.minimize(
+            problem, problem.lower, problem.upper, termination=dataclasses.replace(termination, **{
+                k: v for k, v in (("max_evaluations", share.max_evaluations), ("max_seconds", share.max_seconds)) if v is not None
+            }), seed=restart_seed(seed, index), callbacks=[shifted((done[0], done[1]))],
+            archive=Archive(problem.lower, problem.upper, size=archive),
+        )
+        optima.append(fresh)
+        done[0] += int(fresh.nfev)
+        done[1] += float(fresh.seconds)
+        if fresh.status in (Status.INTERRUPTED, Status.ERROR):
+            break
+    if len(optima) > 1:
+        chosen = min(optima, key=lambda r: (r.violation > 0, r.violation, r.fun))
+        stopped = next((r for r in optima if r.status in (Status.INTERRUPTED, Status.ERROR)), None)
+        merged = Archive(problem.lower, problem.upper, size=archive)
+        for r in optima:
+            if r.archive is not None and r.archive.points:
+                merged.update(np.asarray(r.archive.points), np.asarray(r.archive.values), np.zeros(len(r.archive.values)))
+        result = dataclasses.replace(
+            chosen, nfev=sum(int(r.nfev) for r in optima), nit=sum(int(r.nit) for r in optima),
+            seconds=sum(float(r.seconds) for r in optima), archive=merged, checkpoint=None,
+            status=stopped.status if stopped is not None else chosen.status,
+            message=(stopped.message if stopped is not None else chosen.message) + f" (best of {len(optima)} independent searches)",
+            success=stopped is None and chosen.success,
+        )
+        best.optima = optima
     best.result = result
     best.seconds += time.perf_counter() - started
     return outcomes
@@ -354,7 +408,7 @@ def judge_placements(
     given = next(o for o in outcomes if o.placement.is_given)
     per_placement: list[list[Candidate]] = []
     for o in outcomes:
-        per_placement.append(candidate_points(o.result, o.placement.problem) if o.result is not None else [])
+        per_placement.append(o.candidates())
     # Each placement's best, then the best of all the rest by the objective, up to top_k.
     picked: list[tuple[int, Candidate]] = [(i, c[0]) for i, c in enumerate(per_placement) if c]
     rest = sorted(((i, c) for i, cs in enumerate(per_placement) for c in cs[1:]), key=lambda ic: ic[1].objective)

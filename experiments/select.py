@@ -224,14 +224,15 @@ def with_every_search(candidates: list[Candidate], searches) -> list[Candidate]:
     """``candidates`` with the optimum of every other independent search of the run
     (optimizers.restarts.Restarts) right after the run's own optimum, best first, so
     that the judge slices each search's pick before the archive's runners-up."""
-    others = [r for r in searches.optima if r is not searches.result and not np.array_equal(r.x, searches.result.x)]
+    # By position, not by ==: results hold arrays, which == compares element-wise.
+    others = [(i, r) for i, r in enumerate(searches.optima) if r is not searches.result and not np.array_equal(r.x, searches.result.x)]
     if not others:
         return candidates
     extra = []
-    for r in sorted(others, key=lambda r: (r.violation > 0, r.fun)):
+    for i, r in sorted(others, key=lambda ir: (ir[1].violation > 0, ir[1].fun)):
         x = np.asarray(r.x, dtype=float)
         if not any(np.array_equal(x, c.x) for c in candidates[:1] + extra):
-            extra.append(Candidate(f"search {searches.optima.index(r)} optimum", x, float(r.fun)))
+            extra.append(Candidate(f"search {i} optimum", x, float(r.fun)))
     rest = [c for c in candidates[1:] if not any(np.array_equal(c.x, e.x) for e in extra)]
     return candidates[:1] + extra + rest
 

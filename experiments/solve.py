@@ -33,7 +33,7 @@ from supportless.framework.errors import ConfigError
 from supportless.framework.rigging.orientation import OrientationResult, rotate_rig
 from supportless.framework.problems.pipeline import Prepared, TermSpec, build_problem
 from supportless.framework.problems.problem import OutputSurface, Problem
-from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
+from supportless.optimizers import IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.optimizer import interrupt_inside
 from supportless.optimizers.orientation import OrientationOptions, distinct_orientations, orientation_at, search_orientation
 from supportless.optimizers.restarts import minimize_restarts
@@ -285,15 +285,10 @@ class Plan:
         """The joint search (:mod:`.joint`): deform every placement, judge them all, keep the best."""
         from .joint import deform_placements, judge_placements
 
-        if restarts > 1:
-            raise ConfigError(
-                f"optimizer.restarts={restarts} runs several searches of one placement, but this run deforms {len(self.placements)}",
-                "use orientation.candidates=1 (the placement judged best alone) or mode=deform with optimizer.restarts",
-            )
 
         outcomes = deform_placements(
             self.placements, optimizer, self.termination, seed=self.seed, callbacks=callbacks, archive=judge.archive,
-            slice_fn=judge.slice_fn if judge.top_k > 0 else None,
+            slice_fn=judge.slice_fn if judge.top_k > 0 else None, restarts=restarts,
         )
         results = [o.result for o in outcomes if o.result is not None]
         interrupted = next((r for r in results if r.status in (Status.INTERRUPTED, Status.ERROR)), None)

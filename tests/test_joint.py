@@ -127,6 +127,32 @@ def test_each_placement_is_deformed_on_its_share(mushroom):
     assert seen == sorted(seen) and seen[-1] == 200 and any(n <= 100 for n in seen) and any(n > 100 for n in seen)
 
 
+def test_restarts_split_the_second_half_into_independent_searches_of_the_focused_placement(mushroom):
+    """optimizer.restarts=3: the focused placement's second half is the resumed run and two
+    fresh searches (seeds from restart_seed), every optimum offered to the judge; restarts=1
+    is the plain joint search, evaluation for evaluation."""
+    from supportless.optimizers.restarts import restart_seed
+
+    solving, plain = _solved_placements(mushroom)
+    outcomes = deform_placements(solving.placements, OPTIMIZERS.create("pso"), solving.termination, seed=0, archive=8, restarts=3)
+    evaluations = [o.result.nfev for o in outcomes]
+    assert sum(evaluations) == 900 and sorted(evaluations) == [150, 150, 600]
+    focused = max(outcomes, key=lambda o: o.result.nfev)
+    assert len(focused.optima) == 3 and [r.nfev for r in focused.optima] == [150 + 150, 150, 150]
+    assert focused.result.fun == min(r.fun for r in focused.optima)
+    problem = focused.placement.problem
+    fresh = OPTIMIZERS.create("pso").minimize(problem, problem.lower, problem.upper, termination=Termination(max_evaluations=150),
+                                             seed=restart_seed(0, 1))
+    assert np.array_equal(focused.optima[1].x, fresh.x)
+    # Every search's optimum reaches the judge (once: here they may coincide at the rest pose).
+    judged = focused.candidates()
+    assert judged[0].source == "optimum"
+    assert all(any(np.array_equal(r.x, c.x) for c in judged) for r in focused.optima)
+    # restarts=1: the same numbers as the plain joint search.
+    for a, b in zip(plain, deform_placements(solving.placements, OPTIMIZERS.create("pso"), solving.termination, seed=0, archive=8, restarts=1)):
+        assert np.array_equal(a.result.x, b.result.x) and a.result.nfev == b.result.nfev and not b.optima
+
+
 def test_the_slicer_picks_the_placement_that_gets_the_second_half(mushroom):
     """With a slicer the budget's second half goes to the placement the slicer prefers at its
     first turn, not the proxy's: here the last placement, whatever the objective says."""
