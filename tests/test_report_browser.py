@@ -138,3 +138,19 @@ def test_probe_detects_a_broken_and_a_missing_image(tmp_path, serve):
     assert sorted(found["broken"]) == ["corrupt", "missing"]
     assert any(name.endswith("present.png") for name in found["fetched"])
     assert any(name.endswith("missing.png") for name in found["fetched"])
+
+
+def test_the_comparison_line_reads_in_a_real_browser(tmp_path, serve):
+    """Issue 27: two configurations over two meshes and three seeds; the rendered page (not the
+    HTML source) holds the comparison table and the one-line verdict a reader acts on."""
+    from test_report import compared_sweep
+
+    executable = chromium()
+    written = report.write_report([compared_sweep(tmp_path / "sweep")], tmp_path / "report")
+    page = written.files["html"]
+    done = browser(executable, tmp_path / "profile", "--virtual-time-budget=10000", "--dump-dom", serve(page.parent, page.name))
+    text = re.sub(r"<[^>]+>", " ", done.stdout)
+    text = " ".join(html.unescape(text).split())
+    assert "Comparison" in text, done.stderr[-2000:]
+    assert re.search(r"optimizer=pso needs 11\.0 points less support than optimizer=bobyqa on the same 6 mesh/seed pairs "
+                     r"\(95 % interval [\d.]+ to [\d.]+\): larger than the noise", text)
