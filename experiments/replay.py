@@ -58,6 +58,11 @@ def read_volume_mesh(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
         raise ConfigError(f"volume mesh {path.name} has no {err} array", fix) from None
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as err:
         raise ConfigError(f"volume mesh {path.name} cannot be read ({' '.join(str(err).split()) or type(err).__name__})", fix) from None
+    if vertices.ndim == 2 and vertices.shape[1] == 2:
+        raise ConfigError(
+            f"volume mesh {path.name} is a 2D run's triangle mesh, which is its own volume mesh and the same on every run",
+            "drop volume.path (it is for a 3D surface file, which fTetWild meshes differently on every call)",
+        )
     if vertices.ndim != 2 or vertices.shape[1] != 3 or elements.ndim != 2 or elements.shape[1] != 4:
         raise ConfigError(
             f"volume mesh {path.name} holds vertices {vertices.shape} and elements {elements.shape}, not (n, 3) and (t, 4)", fix

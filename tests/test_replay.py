@@ -85,8 +85,11 @@ def test_volume_path_errors_name_the_problem_and_the_fix(tmp_path):
     with pytest.raises(ConfigError, match="cannot be read.*give the volume.npz a run wrote"):
         read_volume_mesh(bad)
     np.savez(tmp_path / "flat.npz", vertices=np.zeros((4, 2)), elements=np.zeros((1, 3), int))
-    with pytest.raises(ConfigError, match=r"not \(n, 3\) and \(t, 4\)"):
+    with pytest.raises(ConfigError, match="2D run's triangle mesh.*drop volume.path"):
         read_volume_mesh(tmp_path / "flat.npz")
+    np.savez(tmp_path / "odd.npz", vertices=np.zeros((4, 3)), elements=np.zeros((1, 3), int))
+    with pytest.raises(ConfigError, match=r"not \(n, 3\) and \(t, 4\)"):
+        read_volume_mesh(tmp_path / "odd.npz")
     np.savez(tmp_path / "dangling.npz", vertices=np.zeros((4, 3)), elements=np.array([[0, 1, 2, 7]]))
     with pytest.raises(ConfigError, match="missing vertices"):
         read_volume_mesh(tmp_path / "dangling.npz")
