@@ -51,7 +51,7 @@ from supportless.framework.problems.pipeline import Prepared
 from supportless.framework.problems.problem import OutputSurface, Problem
 from supportless.optimizers import Archive, IterationInfo, OptimizeResult, Optimizer, Status, Termination
 from supportless.optimizers.orientation import distinct_orientations, orientation_at
-from supportless.optimizers.restarts import Restarts, minimize_restarts, restart_seed, split_termination
+from supportless.optimizers.restarts import Restarts, best_of, minimize_restarts, restart_seed, split_termination
 
 from .select import Candidate, Selection, candidate_points, judge_by_slicer, with_every_search
 
@@ -349,19 +349,7 @@ def deform_placements(
         if fresh.status in (Status.INTERRUPTED, Status.ERROR):
             break
     if len(optima) > 1:
-        chosen = min(optima, key=lambda r: (r.violation > 0, r.violation, r.fun))
-        stopped = next((r for r in optima if r.status in (Status.INTERRUPTED, Status.ERROR)), None)
-        merged = Archive(problem.lower, problem.upper, size=archive)
-        for r in optima:
-            if r.archive is not None and r.archive.points:
-                merged.update(np.asarray(r.archive.points), np.asarray(r.archive.values), np.zeros(len(r.archive.values)))
-        result = dataclasses.replace(
-            chosen, nfev=sum(int(r.nfev) for r in optima), nit=sum(int(r.nit) for r in optima),
-            seconds=sum(float(r.seconds) for r in optima), archive=merged, checkpoint=None,
-            status=stopped.status if stopped is not None else chosen.status,
-            message=(stopped.message if stopped is not None else chosen.message) + f" (best of {len(optima)} independent searches)",
-            success=stopped is None and chosen.success,
-        )
+        result = best_of(optima, problem.lower, problem.upper, archive)
         best.optima = optima
     best.result = result
     best.seconds += time.perf_counter() - started

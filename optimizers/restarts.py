@@ -78,6 +78,32 @@ class _Offset:
         ))
 
 
+def best_of(optima: list[OptimizeResult], lower, upper, archive_size: int, what: str = "independent searches") -> OptimizeResult:
+    """One result for several searches of one problem: the best (feasible first, then the
+    lowest objective, the optimizers' own order) with every search's evaluations,
+    iterations and seconds, their archives merged, and the status of a search that
+    was interrupted or failed (it ended the run)."""
+    best = min(optima, key=lambda r: (r.violation > 0, r.violation, r.fun))
+    stopped = next((r for r in optima if r.status in (Status.INTERRUPTED, Status.ERROR)), None)
+    merged = Archive(lower, upper, size=archive_size)
+    for r in optima:
+        if r.archive is not None and r.archive.points:
+            merged.update(np.asarray(r.archive.points), np.asarray(r.archive.values), np.zeros(len(r.archive.values)))
+    ended = stopped if stopped is not None else best
+    return dataclasses.replace(
+        best,
+        nfev=sum(int(r.nfev) for r in optima),
+        nit=sum(int(r.nit) for r in optima),
+        seconds=sum(float(r.seconds) for r in optima),
+        status=ended.status,
+        message=ended.message + f" (best of {len(optima)} {what})",
+        success=stopped is None and best.success,
+        exception=ended.exception,
+        archive=merged,
+        checkpoint=None,  # several searches: nothing to resume bit for bit
+    )
+
+
 def minimize_restarts(
     optimizer, problem, lower, upper, *, termination: Termination, seed: int, count: int,
     callbacks: Iterable[Callable[[IterationInfo], Any]] = (), archive_size: int = 16, resume: Any = None,
@@ -94,7 +120,6 @@ def minimize_restarts(
         )
         return Restarts(result, [result])
     wrapped = [_Offset(c) for c in callbacks]
-    merged = Archive(lower, upper, size=archive_size)
     optima: list[OptimizeResult] = []
     for index, share in enumerate(split_termination(termination, count)):
         result = optimizer.minimize(
@@ -102,31 +127,14 @@ def minimize_restarts(
             archive=Archive(lower, upper, size=archive_size),
         )
         optima.append(result)
-        if result.archive is not None and result.archive.points:
-            merged.update(np.asarray(result.archive.points), np.asarray(result.archive.values), np.zeros(len(result.archive.values)))
         for w in wrapped:
             w.nfev += int(result.nfev)
             w.iterations += int(result.nit)
             w.seconds += float(result.seconds)
         if result.status in (Status.INTERRUPTED, Status.ERROR):
             break
-    # Feasible first, then the lowest objective (the optimizers' own order).
-    best = min(optima, key=lambda r: (r.violation > 0, r.violation, r.fun))
-    last = optima[-1]
-    stopped = last.status in (Status.INTERRUPTED, Status.ERROR)
-    combined = dataclasses.replace(
-        best,
-        nfev=sum(int(r.nfev) for r in optima),
-        nit=sum(int(r.nit) for r in optima),
-        seconds=sum(float(r.seconds) for r in optima),
-        status=last.status if stopped else best.status,
-        message=(last.message if stopped else best.message) + f" (best of {len(optima)} of {count} independent searches)",
-        success=not stopped and best.success,
-        exception=last.exception if stopped else best.exception,
-        archive=merged,
-        checkpoint=None,  # several searches: nothing to resume bit for bit
-        seed=int(seed),
-    )
+    # The run's own seed repeats it (search r's is derived from it).
+    combined = dataclasses.replace(best_of(optima, lower, upper, archive_size, f"of {count} independent searches"), seed=int(seed))
     for callback in callbacks:
         close = getattr(callback, "close", None)
         if close is not None:
