@@ -74,6 +74,17 @@ def _overrides(mode: str, candidates: int) -> list[str]:
     return ["mode=orient_deform", f"orientation.candidates={1 if mode == 'sequential' else candidates}"]
 
 
+def run_console(args: list[str], folder: Path) -> tuple[float, str | None, dict | None]:
+    """``supportless run ARGS`` (its output in ``folder``): (wall seconds, why it failed or None, its result.json or None)."""
+    start = time.perf_counter()
+    done = subprocess.run([str(Path(sys.executable).with_name("supportless")), "run", *args], capture_output=True, text=True)
+    wall = time.perf_counter() - start
+    if done.returncode != 0:
+        tail = (done.stderr or done.stdout).strip().splitlines()
+        return wall, f"failed: {tail[-1][:200] if tail else done.returncode}", None
+    return wall, None, json.loads((folder / "result.json").read_text())
+
+
 def run_row(case_name: str, preset: str, mode: str, workdir: Path, candidates: int, spins: int, seed: int) -> list[Row]:
     case = CASES[case_name]
     folder = workdir / f"{case_name}-{preset}-{mode}-s{seed}"
@@ -82,14 +93,10 @@ def run_row(case_name: str, preset: str, mode: str, workdir: Path, candidates: i
         f"hydra.run.dir={folder}", "output.renders=false", "output.progress=off",
     ]
     row = Row(case_name, preset, mode, " ".join(["supportless", "run", *overrides[:-3]]))
-    start = time.perf_counter()
-    done = subprocess.run([str(Path(sys.executable).with_name("supportless")), "run", *overrides], capture_output=True, text=True)
-    row.wall_s = time.perf_counter() - start
-    if done.returncode != 0:
-        tail = (done.stderr or done.stdout).strip().splitlines()
-        row.status = f"failed: {tail[-1][:200] if tail else done.returncode}"
+    row.wall_s, failure, result = run_console(overrides, folder)
+    if failure is not None:
+        row.status = failure
         return [row]
-    result = json.loads((folder / "result.json").read_text())
     row.status = result.get("status", "")
     row.optimisation_s = result.get("seconds")
     selection = result.get("selection") or {}
@@ -120,11 +127,11 @@ def run_row(case_name: str, preset: str, mode: str, workdir: Path, candidates: i
     return rows
 
 
-def _num(v, fmt: str) -> str:
+def number(v, fmt: str) -> str:
     return "" if v is None else fmt.format(v)
 
 
-def _pct(v) -> str:
+def percent_change(v) -> str:
     return "" if v is None else f"{-100 * v + 0.0:+.1f}%"
 
 
@@ -146,10 +153,10 @@ def markdown(rows: list[dict], info: dict) -> str:
         o = r.get("outcome") or {}
         independent = o.get("support_reduction_spins", o.get("support_reduction"))
         cells = [
-            r["case"], r["preset"], r["mode"], _num(r["given_mm"], "{:.0f}"), _num(r["after_mm"], "{:.0f}"), _pct(r["reduction"]),
-            _num(r["noise"], "{:.1%}"), _pct(r["orientation_share"]), _pct(r["deformation_share"]), r["placement"] or "",
-            _pct(independent), _num(o.get("hausdorff_rel_aligned"), "{:.1%}"), _num(o.get("volume_change"), "{:+.2%}"),
-            _num(r["wall_s"], "{:.0f}"), _num(r["judge_s"], "{:.0f}"),
+            r["case"], r["preset"], r["mode"], number(r["given_mm"], "{:.0f}"), number(r["after_mm"], "{:.0f}"), percent_change(r["reduction"]),
+            number(r["noise"], "{:.1%}"), percent_change(r["orientation_share"]), percent_change(r["deformation_share"]), r["placement"] or "",
+            percent_change(independent), number(o.get("hausdorff_rel_aligned"), "{:.1%}"), number(o.get("volume_change"), "{:+.2%}"),
+            number(r["wall_s"], "{:.0f}"), number(r["judge_s"], "{:.0f}"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "## Medians by preset and mode (change against the shape as given)", "", "| preset | mode | meshes | median change | range |", "|---|---|---|---|---|"]
@@ -158,7 +165,7 @@ def markdown(rows: list[dict], info: dict) -> str:
         if r["reduction"] is not None:
             groups.setdefault((r["preset"], r["mode"]), []).append(r["reduction"])
     for (preset, mode), values in groups.items():
-        lines.append(f"| {preset} | {mode} | {len(values)} | {_pct(statistics.median(values))} | {_pct(max(values))} to {_pct(min(values))} |")
+        lines.append(f"| {preset} | {mode} | {len(values)} | {percent_change(statistics.median(values))} | {percent_change(max(values))} to {percent_change(min(values))} |")
     lines += ["", "## Each placement of the joint runs (support alone and after deformation, mm; `(1)`: one turn only)", "",
               "| mesh | preset | placement | turn | alone | deformed |", "|---|---|---|---|---|---|"]
     for r in rows:

@@ -24,14 +24,13 @@ import argparse
 import json
 import shlex
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
-from benchmarks.bench_orient_pose import CASES, PRESETS
+from benchmarks.bench_orient_pose import CASES, PRESETS, number, percent_change, run_console
 from benchmarks.common import machine
 
 
@@ -88,14 +87,10 @@ def run_row(case_name: str, preset: str, config: str, overrides: list[str], draw
         f"hydra.run.dir={folder}", "output.renders=false", "output.progress=off",
     ]
     row = Row(case_name, preset, config, draw, seed, " ".join(["supportless", "run", *map(shlex.quote, args[:-3])]))
-    start = time.perf_counter()
-    done = subprocess.run([str(Path(sys.executable).with_name("supportless")), "run", *args], capture_output=True, text=True)
-    row.wall_s = time.perf_counter() - start
-    if done.returncode != 0:
-        tail = (done.stderr or done.stdout).strip().splitlines()
-        row.status = f"failed: {tail[-1][:200] if tail else done.returncode}"
+    row.wall_s, failure, result = run_console(args, folder)
+    if failure is not None:
+        row.status = failure
         return row
-    result = json.loads((folder / "result.json").read_text())
     row.status = result.get("status", "")
     row.optimisation_s = result.get("seconds")
     row.judge_s = (result.get("selection") or {}).get("seconds")
@@ -105,10 +100,6 @@ def run_row(case_name: str, preset: str, config: str, overrides: list[str], draw
     row.placement = (result.get("orientation") or {}).get("turn")
     row.volume_vertices = (result.get("mesh") or {}).get("volume_vertices")
     return row
-
-
-def _pct(v) -> str:
-    return "" if v is None else f"{-100 * v + 0.0:+.1f}%"
 
 
 def summary(rows: list[dict]) -> list[dict]:
@@ -131,10 +122,6 @@ def summary(rows: list[dict]) -> list[dict]:
     return out
 
 
-def _num(v, fmt: str) -> str:
-    return "" if v is None else fmt.format(v)
-
-
 def markdown(data: dict) -> str:
     rows = data["rows"]
     lines = [
@@ -143,17 +130,17 @@ def markdown(data: dict) -> str:
     ]
     for s in summary(rows):
         cells = [
-            s["case"], s["preset"], s["config"], f"{s['judged']}/{s['runs']}", _pct(s["median"]), f"{_pct(s['best'])} to {_pct(s['worst'])}",
-            _num(s["range_points"], "{:.1f}"), _num(s["median_seconds"], "{:.0f}"), _num(s["median_wall_s"], "{:.0f}"),
+            s["case"], s["preset"], s["config"], f"{s['judged']}/{s['runs']}", percent_change(s["median"]), f"{percent_change(s['best'])} to {percent_change(s['worst'])}",
+            number(s["range_points"], "{:.1f}"), number(s["median_seconds"], "{:.0f}"), number(s["median_wall_s"], "{:.0f}"),
         ]
         lines.append("| " + " | ".join(cells) + " |")
     lines += ["", "| mesh | preset | config | draw | seed | change | noise | deformation | placement | volume vertices | wall s | status |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         cells = [
-            r["case"], r["preset"], r["config"], str(r["draw"]), str(r["seed"]), _pct(r["reduction"]),
-            _num(None if r["noise"] is None else 100 * r["noise"], "{:.1f}%"), _pct(r["deformation_share"]), r["placement"] or "",
-            _num(r["volume_vertices"], "{}"), _num(r["wall_s"], "{:.0f}"), r["status"],
+            r["case"], r["preset"], r["config"], str(r["draw"]), str(r["seed"]), percent_change(r["reduction"]),
+            number(None if r["noise"] is None else 100 * r["noise"], "{:.1f}%"), percent_change(r["deformation_share"]), r["placement"] or "",
+            number(r["volume_vertices"], "{}"), number(r["wall_s"], "{:.0f}"), r["status"],
         ]
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"

@@ -338,10 +338,9 @@ def deform_placements(
             break
         # A fresh, independent search of the same placement on its share (search 0 is the resumed one).
         fresh = optimizer.minimize(
-            problem, problem.lower, problem.upper, termination=dataclasses.replace(termination, **{
-                k: v for k, v in (("max_evaluations", share.max_evaluations), ("max_seconds", share.max_seconds)) if v is not None
-            }), seed=restart_seed(seed, index), callbacks=[shifted((done[0], done[1]))],
-            archive=Archive(problem.lower, problem.upper, size=archive),
+            problem, problem.lower, problem.upper,
+            termination=dataclasses.replace(termination, max_evaluations=share.max_evaluations, max_seconds=share.max_seconds),
+            seed=restart_seed(seed, index), callbacks=[shifted((done[0], done[1]))], archive=Archive(problem.lower, problem.upper, size=archive),
         )
         optima.append(fresh)
         done[0] += int(fresh.nfev)

@@ -23,7 +23,7 @@ from typing import Any, Sequence
 import numpy as np
 
 from .load import RunRow
-from .tables import SUMMARY_HEADINGS, SUMMARY_SOURCES, percent, swept_keys
+from .tables import SUMMARY_HEADINGS, SUMMARY_SOURCES, Group, group_label, percent, swept_keys
 
 __all__ = [
     "LARGER_THAN_NOISE",
@@ -123,22 +123,13 @@ def paired_difference(
 
 
 def configuration_label(row: RunRow, keys: Sequence[str]) -> str:
-    """Runs differing only in their mesh and seed share a label: the other swept overrides,
-    or (nothing else swept) the optimizer and energy."""
-    parts = [f"{k}={row.overrides[k]}" for k in keys if k not in PAIRING_KEYS and k in row.overrides]
-    return ", ".join(parts) if parts else f"{row.optimizer}, {row.energy}"
+    """Runs differing only in their mesh and seed (the pairing keys) share a label."""
+    return group_label(row, keys, ignored=PAIRING_KEYS)
 
 
 @dataclass
-class Configuration:
+class Configuration(Group):
     """The runs of one configuration, over meshes and seeds."""
-
-    label: str
-    rows: list[RunRow]
-
-    @property
-    def ok_rows(self) -> list[RunRow]:
-        return [r for r in self.rows if r.ok]
 
     def outcomes(self, column: str) -> dict[tuple[str, str], float]:
         """``{(mesh, seed): value}`` of a summary column over the finished runs with a value;

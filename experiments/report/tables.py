@@ -146,11 +146,12 @@ def relative(path: Path, base: Path) -> str:
         return str(path)
 
 
-def group_label(row: RunRow, keys: Sequence[str]) -> str:
-    """Runs differing only in their seed share a label."""
-    parts = [f"{k}={row.overrides[k]}" for k in keys if k != "seed" and k in row.overrides]
+def group_label(row: RunRow, keys: Sequence[str], ignored: Sequence[str] = ("seed",)) -> str:
+    """Runs differing only in the ``ignored`` keys (the seed) share a label: the other swept
+    overrides, or (nothing else swept) the mesh, unless ignored, the optimizer and energy."""
+    parts = [f"{k}={row.overrides[k]}" for k in keys if k not in ignored and k in row.overrides]
     if not parts:
-        parts = [row.mesh, row.optimizer, row.energy]
+        parts = ([] if "mesh" in ignored else [row.mesh]) + [row.optimizer, row.energy]
     return ", ".join(parts)
 
 
